@@ -1,0 +1,1 @@
+"""Shared parts of the PICO stack: messages, codec, keys, sessions, the service shell, worlds."""

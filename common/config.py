@@ -1,0 +1,50 @@
+"""Strict pydantic models for files a user writes: unknown keys are refused with a suggestion."""
+
+from __future__ import annotations
+
+import difflib
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+
+
+def did_you_mean(word: str, choices: list[str]) -> str:
+    """Return " (did you mean 'x'?)" for the closest choice, or "" when none is close."""
+    close = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+class StrictModel(BaseModel):
+    """A model that refuses unknown keys, naming the closest known one."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _refuse_unknown_keys(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            known = [field.alias or name for name, field in cls.model_fields.items()]
+            for key in data:
+                if isinstance(key, str) and key not in known and not key.startswith("_"):
+                    raise ValueError(f"unknown key '{key}'{did_you_mean(key, known)}")
+            return {k: v for k, v in data.items() if not (isinstance(k, str) and k.startswith("_"))}
+        return data
+
+
+def format_location(loc: tuple[int | str, ...]) -> str:
+    """Turn a pydantic error location into 'sim.movers[0].velocity'."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def first_error(exc: ValidationError) -> tuple[str, str]:
+    """The location and message of the first validation error, for a one-line report."""
+    err = exc.errors()[0]
+    loc = tuple(p for p in err["loc"] if p not in ("function-after", "function-before"))
+    message = err["msg"].removeprefix("Value error, ")
+    return format_location(loc), message

@@ -1,0 +1,294 @@
+"""The service shell every PICO service runs in.
+
+It parses the common flags, reads the service's section of ``--config``, opens the Zenoh session,
+declares the liveliness token ``<ns>/alive/<service>`` and the queryable ``<ns>/<service>/state``,
+turns subscriptions into latest-value holders (Zenoh callbacks only decode, validate and store;
+the work happens in the service's own loop), counts and logs (rate-limited) rejected messages,
+and shuts down cleanly on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, ClassVar, Generic, TypeVar
+
+import zenoh
+from pydantic import BaseModel, ValidationError
+
+from common.config import StrictModel, did_you_mean, first_error
+from common.keys import Keys
+from common.messages import MessageError, decode, encode, pack
+from common.session import SessionOptions, add_session_arguments, open_session, session_options
+
+SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
+M = TypeVar("M", bound=BaseModel)
+
+
+class ConfigError(ValueError):
+    """A config file that cannot be used; one line naming file and key."""
+
+
+class RateLimitedLog:
+    """Logs each kind of message at most once per ``interval`` seconds (wall clock)."""
+
+    def __init__(self, logger: logging.Logger, interval: float = 1.0) -> None:
+        self.logger = logger
+        self.interval = interval
+        self._last: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def warning(self, kind: str, text: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            if now - self._last.get(kind, -1e9) < self.interval:
+                self._suppressed[kind] = self._suppressed.get(kind, 0) + 1
+                return
+            self._last[kind] = now
+            hidden = self._suppressed.pop(kind, 0)
+        self.logger.warning("%s%s", text, f" (+{hidden} more like it)" if hidden else "")
+
+
+class Latest(Generic[M]):
+    """The newest valid message of one input, with a count of how many have arrived."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._value: M | None = None
+        self.count = 0
+
+    def put(self, value: M) -> None:
+        with self._cond:
+            self._value = value
+            self.count += 1
+            self._cond.notify_all()
+
+    def get(self) -> M | None:
+        return self._value
+
+    def take(self, seen: int) -> tuple[int, M | None]:
+        """``(count, value)``, the value only when something arrived after count ``seen``."""
+        with self._cond:
+            return self.count, (self._value if self.count != seen else None)
+
+    def wait_for(self, accept: Callable[[M], bool], timeout: float) -> M | None:
+        """Block up to ``timeout`` s for a latest value that ``accept`` takes; None on timeout."""
+        with self._cond:
+            ok = self._cond.wait_for(
+                lambda: self._value is not None and accept(self._value), timeout
+            )
+            return self._value if ok else None
+
+
+class EmptyConfig(StrictModel):
+    """A service without parameters of its own."""
+
+
+class Service:
+    """Base of every service: subclasses set ``name``, ``Config`` and implement ``run``."""
+
+    name: ClassVar[str] = "service"
+    description: ClassVar[str] = ""
+    Config: ClassVar[type[StrictModel]] = EmptyConfig
+
+    def __init__(self, options: SessionOptions, config: StrictModel | None = None) -> None:
+        self.options = options
+        self.keys = Keys(options.namespace)
+        self.config = config if config is not None else self.Config()
+        self.logger = logging.getLogger(f"pico.{self.name}")
+        self.log = RateLimitedLog(self.logger)
+        self.stopping = threading.Event()
+        self.rejected: dict[str, int] = {}
+        self._reject_lock = threading.Lock()
+        self._declared: list[Any] = []
+        self.session = open_session(options)
+        self._declared.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
+        self._declared.append(
+            self.session.declare_queryable(self.keys.state(self.name), self._answer_state)
+        )
+
+    # --- inputs and outputs -------------------------------------------------------------
+    def reject(self, key: str, reason: str) -> None:
+        """Count a dropped message and log it, once per key per second."""
+        with self._reject_lock:
+            self.rejected[key] = self.rejected.get(key, 0) + 1
+        self.log.warning(f"reject:{key}", f"dropped message on {key}: {reason}")
+
+    def subscribe(
+        self, key: str, model: type[M], on_message: Callable[[M], None] | None = None
+    ) -> Latest[M]:
+        """Keep the newest valid ``model`` message on ``key``; invalid ones are counted."""
+        holder: Latest[M] = Latest()
+
+        def callback(sample: zenoh.Sample) -> None:
+            try:
+                message = decode(sample.payload.to_bytes(), model)
+            except MessageError as exc:
+                self.reject(key, str(exc))
+                return
+            holder.put(message)
+            if on_message is not None:
+                on_message(message)
+
+        self._declared.append(self.session.declare_subscriber(key, callback))
+        return holder
+
+    def publisher(self, key: str) -> Callable[[BaseModel], None]:
+        """A function that encodes and publishes a message on ``key``."""
+        pub = self.session.declare_publisher(key)
+        self._declared.append(pub)
+
+        def put(message: BaseModel) -> None:
+            pub.put(encode(message))
+
+        return put
+
+    def requests(self, key: str) -> zenoh.Queryable[Any]:
+        """A queryable whose queries wait in a FIFO for the service loop to answer."""
+        queryable = self.session.declare_queryable(key, zenoh.handlers.FifoChannel(64))
+        self._declared.append(queryable)
+        return queryable
+
+    # --- state ----------------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        """The live state map; subclasses extend it (must be cheap and never block)."""
+        with self._reject_lock:
+            rejected = dict(self.rejected)
+        return {
+            "service": self.name,
+            "rejected": rejected,
+            "rejected_total": sum(rejected.values()),
+        }
+
+    def _answer_state(self, query: zenoh.Query) -> None:
+        try:
+            payload = pack(self.state())
+        except Exception as exc:  # a state bug must not take the service down
+            payload = pack({"service": self.name, "error": f"state failed: {exc}"})
+        query.reply(query.key_expr, payload)
+
+    # --- life cycle -----------------------------------------------------------------------
+    def run(self) -> None:
+        """The service loop; must return soon after ``self.stopping`` is set."""
+        self.stopping.wait()
+
+    def stop(self) -> None:
+        self.stopping.set()
+
+    def close(self) -> None:
+        for entity in reversed(self._declared):
+            with contextlib.suppress(zenoh.ZError):
+                entity.undeclare()
+        self._declared.clear()
+        self.session.close()
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        """Flags of this service beyond the common ones."""
+
+    @classmethod
+    def from_args(
+        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
+    ) -> Service:
+        """Build the service from parsed flags; subclasses with flags override this."""
+        return cls(options, config)
+
+    @classmethod
+    def parser(cls) -> argparse.ArgumentParser:
+        parser = argparse.ArgumentParser(
+            prog=f"python -m services.{cls.name}", description=cls.description
+        )
+        add_session_arguments(parser)
+        parser.add_argument(
+            "--config", type=Path, help="JSON file with a 'zenoh' and per-service sections"
+        )
+        parser.add_argument(
+            "--log-level", default="INFO", help="DEBUG, INFO, WARNING (default INFO)"
+        )
+        cls.add_arguments(parser)
+        return parser
+
+    @classmethod
+    def main(cls, argv: Sequence[str] | None = None) -> int:
+        """Parse flags, run until SIGINT/SIGTERM, close. Exit 2 on bad arguments or config."""
+        args = cls.parser().parse_args(argv)
+        logging.basicConfig(
+            level=args.log_level.upper(),
+            format=f"{cls.name}: %(levelname)s %(message)s",
+            stream=sys.stderr,
+        )
+        try:
+            zenoh_section, config = load_config(args.config, cls.name, cls.Config)
+            options = session_options(args, zenoh_section)
+        except (ConfigError, ValueError) as exc:
+            print(f"{cls.name}: {exc}", file=sys.stderr)
+            return 2
+        try:
+            service = cls.from_args(args, options, config)
+        except (ValueError, OSError) as exc:
+            print(f"{cls.name}: {exc}", file=sys.stderr)
+            return 2
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: service.stop())
+        try:
+            service.run()
+        finally:
+            service.close()
+        return 0
+
+
+def load_config(
+    path: Path | None, service: str, model: type[StrictModel]
+) -> tuple[dict[str, Any], StrictModel]:
+    """The ``zenoh`` section and the validated section of ``service`` from a stack config file."""
+    if path is None:
+        return {}, model()
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config file: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(
+            f"{path}: not valid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
+        ) from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a config file must be a JSON object")
+    known = ["zenoh", *SERVICE_NAMES]
+    for key in data:
+        if key not in known:
+            raise ConfigError(f"{path}: unknown section '{key}'{did_you_mean(key, known)}")
+    zenoh_section = data.get("zenoh", {})
+    if not isinstance(zenoh_section, dict):
+        raise ConfigError(f"{path}: zenoh: must be an object of Zenoh config keys")
+    try:
+        config = model.model_validate(data.get(service, {}))
+    except ValidationError as exc:
+        where, problem = first_error(exc)
+        raise ConfigError(f"{path}: {service}{'.' + where if where else ''}: {problem}") from None
+    return zenoh_section, config
+
+
+class Placeholder(Service):
+    """A service that is not built yet: it idles with its token and state so the stack starts."""
+
+    def state(self) -> dict[str, Any]:
+        return {**super().state(), "implemented": False}
+
+
+def placeholder_main(name: str) -> int:
+    """``python -m services.<name>`` for a service that is not implemented yet."""
+    cls = type(
+        f"{name.title()}Placeholder",
+        (Placeholder,),
+        {"name": name, "description": f"PICO {name} (not implemented yet: idles)"},
+    )
+    return cls.main()

@@ -1,0 +1,1 @@
+"""The ``pico`` command: run demos and benchmarks, check and generate worlds, inspect a robot."""

@@ -1,0 +1,176 @@
+"""``pico bench sim``: ray-cast time per scan and lockstep ticks per second of the simulator."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from common.geometry import footprint_clearance
+from common.messages import Scan, Twist, decode, encode
+from common.router import open_router
+from common.session import SessionOptions, open_session
+from common.world import World, load_world
+from pico.stack import free_port
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
+from services.sim.raycast import cast, cast_all_pairs
+from services.sim.service import SimService
+
+
+def free_poses(world: World, count: int, seed: int) -> list[tuple[float, float, float]]:
+    """Random poses where the footprint touches nothing, spread over the world's extent."""
+    rng = np.random.default_rng(seed)
+    lo, hi = world.points.min(axis=0), world.points.max(axis=0)
+    solid = world.static_segments()
+    poses: list[tuple[float, float, float]] = []
+    while len(poses) < count:
+        x, y = rng.uniform(lo, hi)
+        pose = (float(x), float(y), float(rng.uniform(-np.pi, np.pi)))
+        if footprint_clearance(pose, solid) > 0.05:
+            poses.append(pose)
+    return poses
+
+
+def _time_per_pose(
+    fn: Callable[[tuple[float, float, float]], object], poses: list[tuple[float, float, float]]
+) -> float:
+    start = time.perf_counter()
+    for pose in poses:
+        fn(pose)
+    return (time.perf_counter() - start) / len(poses)
+
+
+def bench_raycast(world: World, repeats: int, poses: int) -> dict[str, Any]:
+    """Median time (ms) per 1000-beam scan, fast cast against the all-pairs cast, same process."""
+    segments = SimCore(world).obstacles
+    sample = free_poses(world, poses, seed=1)
+
+    def fast_cast(pose: tuple[float, float, float]) -> np.ndarray:
+        return cast(pose, segments, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+
+    def naive_cast(pose: tuple[float, float, float]) -> np.ndarray:
+        return cast_all_pairs(pose, segments, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+
+    fast = [_time_per_pose(fast_cast, sample) for _ in range(repeats)]
+    naive = [_time_per_pose(naive_cast, sample) for _ in range(repeats)]
+    both_hit = [(fast_cast(p), naive_cast(p)) for p in sample]
+    worst = max(float(np.max(np.abs(np.where(np.isfinite(a), a - b, 0.0)))) for a, b in both_hit)
+    return {
+        "segments": len(segments),
+        "cast_ms": statistics.median(fast) * 1e3,
+        "all_pairs_ms": statistics.median(naive) * 1e3,
+        "speedup": statistics.median(naive) / statistics.median(fast),
+        "max_difference_m": worst,
+    }
+
+
+def _scripted_command(tick: int) -> tuple[float, float, float]:
+    """A wandering drive: forward with a turn that changes direction every 2 s."""
+    phase = (tick // 60) % 4
+    return (0.4, 0.1 * (phase - 1.5), 0.6 if phase % 2 else -0.6)
+
+
+def bench_ticks(world: World, repeats: int, ticks: int) -> float:
+    """Median lockstep ticks per second of ``SimCore`` alone (no middleware)."""
+    rates = []
+    for _ in range(repeats):
+        core = SimCore(world)
+        start = time.perf_counter()
+        for k in range(ticks):
+            core.set_command(*_scripted_command(k))
+            core.step()
+        rates.append(ticks / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def bench_zenoh_lockstep(world: World, ticks: int) -> float:
+    """Lockstep ticks per second through real Zenoh: router, sim and a responder in one process."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = open_router([endpoint])
+    options = SessionOptions(connect=(endpoint,))
+    sim = SimService(options, world=world, clock="lockstep")
+    client = open_session(options, wait=False)
+    publish = client.declare_publisher(sim.keys.cmd_vel)
+    done = threading.Event()
+    count = {"n": 0, "t0": 0.0, "t1": 0.0}
+
+    def answer(sample: Any) -> None:
+        scan = decode(sample.payload.to_bytes(), Scan)
+        if count["n"] == 0:
+            count["t0"] = time.perf_counter()
+        count["n"] += 1
+        if count["n"] > ticks:
+            count["t1"] = time.perf_counter()
+            done.set()
+            return
+        vx, vy, va = _scripted_command(scan.seq)
+        publish.put(encode(Twist(stamp=scan.stamp, seq=scan.seq, vx=vx, vy=vy, va=va)))
+
+    subscriber = client.declare_subscriber(sim.keys.scan, answer)
+    runner = threading.Thread(target=sim.run)
+    time.sleep(0.3)
+    runner.start()
+    done.wait(120)
+    sim.stop()
+    runner.join()
+    subscriber.undeclare()
+    client.close()
+    sim.close()
+    router.close()
+    return ticks / (count["t1"] - count["t0"]) if done.is_set() else 0.0
+
+
+def run_sim_bench(world_name: str, repeats: int, report: Path | None) -> int:
+    world = load_world(world_name)
+    print(
+        f"pico bench sim: world '{world.name}', {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, numpy {np.__version__}; medians of {repeats} runs",
+        flush=True,
+    )
+    ray = bench_raycast(world, repeats, poses=200)
+    ticks = bench_ticks(world, repeats, ticks=3000)
+    zenoh_ticks = bench_zenoh_lockstep(world, ticks=1500)
+    rows = [
+        ("ray cast per 1000-beam scan", f"{ray['cast_ms']:.3f} ms", "<= 0.5 ms"),
+        (
+            "all-pairs cast (baseline)",
+            f"{ray['all_pairs_ms']:.3f} ms",
+            f"{ray['segments']} segments",
+        ),
+        (
+            "speed-up over baseline",
+            f"{ray['speedup']:.1f} x",
+            f"max diff {ray['max_difference_m']:.1e} m",
+        ),
+        ("lockstep ticks/s, sim core", f"{ticks:.0f}", ">= 1000 on one core"),
+        ("lockstep ticks/s over Zenoh", f"{zenoh_ticks:.0f}", "router+sim+responder, 1 process"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    print(f"{'measure':<{width}}  {'value':>12}  note")
+    for name, value, note in rows:
+        print(f"{name:<{width}}  {value:>12}  {note}")
+    if report is not None:
+        data = {
+            "world": world.name,
+            "cores": os.cpu_count(),
+            "raycast": ray,
+            "ticks_per_s": ticks,
+            "zenoh_lockstep_ticks_per_s": zenoh_ticks,
+        }
+        report.write_text(json.dumps(data, indent=2) + "\n")
+        print(f"report written to {report}")
+    ok = ray["cast_ms"] <= 0.5 and ticks >= 1000
+    verdict = "targets met" if ok else "TARGETS MISSED"
+    print(
+        f"summary: cast {ray['cast_ms']:.3f} ms/scan ({ray['speedup']:.1f}x the all-pairs cast), "
+        f"{ticks:.0f} ticks/s: {verdict}"
+    )
+    return 0

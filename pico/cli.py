@@ -1,0 +1,139 @@
+"""``pico``: the project's command line (see ``pico --help``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from common.world import WorldError, load_world, world_from_dict
+from worlds import DEFAULT_WORLD, shipped
+from worlds.escape import random_escape_room
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from pico.demo import run_demo
+
+    load_world(args.world)  # refuse a bad world before starting anything
+    return run_demo(args.world, args.speed, args.side, args.laps, args.endpoint, args.timeout)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from pico.bench import run_sim_bench
+
+    return run_sim_bench(args.world, args.repeats, args.report)
+
+
+def _world_check(args: argparse.Namespace) -> int:
+    for name in args.worlds:
+        world = load_world(name)
+        print(
+            f"{world.source}: ok ({len(world.walls)} walls, {len(world.cabinets)} cabinets, "
+            f"{len(world.doors)} doors, {len(world.sim.movers)} movers)"
+        )
+    return 0
+
+
+def _world_generate(args: argparse.Namespace) -> int:
+    data = random_escape_room(args.seed)
+    world_from_dict(data, f"generated room (seed {args.seed})")
+    text = json.dumps(data, indent=1) + "\n"
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        args.out.write_text(text)
+        print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def _state(args: argparse.Namespace) -> int:
+    from common.keys import Keys
+    from common.messages import MessageError, unpack_map
+    from common.session import SessionOptions, open_session
+
+    keys = Keys(args.namespace)
+    session = open_session(
+        SessionOptions(namespace=args.namespace, connect=(args.endpoint,)), wait=False
+    )
+    try:
+        replies = list(session.get(keys.all_states, timeout=args.timeout))
+    finally:
+        session.close()
+    for reply in replies:
+        if reply.ok is None:
+            continue
+        try:
+            state = unpack_map(reply.ok.payload.to_bytes())
+        except MessageError as exc:
+            state = {"error": str(exc)}
+        print(f"{reply.ok.key_expr}: {json.dumps(state, default=str)}")
+    if not replies:
+        print(f"no service answered on {args.endpoint} under '{args.namespace}'", file=sys.stderr)
+        return 1
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pico", description="PICO navigation stack over Zenoh.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    demo = sub.add_parser(
+        "demo", help="router + simulator, drive a square, print scan rate and drift"
+    )
+    demo.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")
+    demo.add_argument(
+        "--speed", type=float, default=1.0, help="realtime speed factor (default 1.0)"
+    )
+    demo.add_argument("--side", type=float, default=0.7, help="side of the square in metres")
+    demo.add_argument("--laps", type=int, default=2, help="number of squares (default 2)")
+    demo.add_argument("--endpoint", help="where the router listens (default: a free loopback port)")
+    demo.add_argument("--timeout", type=float, default=120.0, help="give up after S sim seconds")
+    demo.set_defaults(func=_demo)
+
+    bench = sub.add_parser("bench", help="benchmarks (suite: sim)")
+    bench.add_argument("suite", choices=["sim"], help="which benchmark")
+    bench.add_argument("--world", default=DEFAULT_WORLD, help="world for the sim benchmark")
+    bench.add_argument("--repeats", type=int, default=7, help="runs per figure; medians are quoted")
+    bench.add_argument("--report", type=Path, help="also write the figures as JSON")
+    bench.set_defaults(func=_bench)
+
+    world = sub.add_parser("world", help="check or generate world files")
+    world_sub = world.add_subparsers(dest="world_command", required=True, metavar="ACTION")
+    check = world_sub.add_parser(
+        "check", help="validate world files (shipped: " + ", ".join(shipped()) + ")"
+    )
+    check.add_argument("worlds", nargs="+", help="world files or shipped names")
+    check.set_defaults(func=_world_check)
+    generate = world_sub.add_parser("generate", help="a random escape room, seeded")
+    generate.add_argument("--seed", type=int, default=0)
+    generate.add_argument("--out", type=Path, help="file to write (default: standard output)")
+    generate.set_defaults(func=_world_generate)
+
+    state = sub.add_parser("state", help="print the live state of every service")
+    state.add_argument("--endpoint", default="tcp/127.0.0.1:7447")
+    state.add_argument("--namespace", default="pico")
+    state.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for answers")
+    state.set_defaults(func=_state)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "speed", 1.0) <= 0:
+        print("pico: --speed must be positive", file=sys.stderr)
+        return 2
+    try:
+        code: int = args.func(args)
+    except WorldError as exc:
+        print(f"pico: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pico: interrupted", file=sys.stderr)
+        return 130
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

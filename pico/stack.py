@@ -1,0 +1,142 @@
+"""Start the router and services as separate processes, wait until they are up, stop them all."""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+
+import zenoh
+
+from common.keys import Keys
+from common.session import SessionOptions, open_session
+
+READY_TIMEOUT_S = 20.0
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nothing listens on right now."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def port_open(host: str, port: int) -> bool:
+    with contextlib.closing(socket.socket()) as sock:
+        sock.settimeout(0.2)
+        return sock.connect_ex((host, port)) == 0
+
+
+class StackError(RuntimeError):
+    """A process of the stack did not start."""
+
+
+class Stack:
+    """A router on ``endpoint`` plus services, each its own process; a context manager.
+
+    Everything started is terminated on exit, also when starting fails half-way.
+    """
+
+    def __init__(self, endpoint: str, namespace: str = "pico", log_dir: Path | None = None) -> None:
+        self.endpoint = endpoint
+        self.namespace = namespace
+        self.log_dir = log_dir or Path(tempfile.mkdtemp(prefix="pico-logs-"))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.processes: dict[str, subprocess.Popen[bytes]] = {}
+
+    def __enter__(self) -> Stack:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.stop()
+
+    def log_path(self, name: str) -> Path:
+        return self.log_dir / f"{name}.log"
+
+    def _spawn(self, name: str, args: Sequence[str]) -> subprocess.Popen[bytes]:
+        with self.log_path(name).open("wb") as log:
+            process = subprocess.Popen(
+                [sys.executable, *args], stdout=log, stderr=subprocess.STDOUT
+            )
+        self.processes[name] = process
+        return process
+
+    def _failed(self, name: str) -> StackError:
+        lines = self.log_path(name).read_text(errors="replace").strip().splitlines()
+        last = lines[-1] if lines else f"exit code {self.processes[name].returncode}"
+        return StackError(f"{name} did not start: {last} (log: {self.log_path(name)})")
+
+    def start_router(self) -> None:
+        host, port = self.endpoint.removeprefix("tcp/").rsplit(":", 1)
+        if port_open(host, int(port)):
+            raise StackError(f"cannot start the router: {self.endpoint} is already in use")
+        self._spawn("router", ["-m", "common.router", "--listen", self.endpoint])
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not port_open(host, int(port)):
+            if self.processes["router"].poll() is not None:
+                raise self._failed("router")
+            if time.monotonic() > deadline:
+                raise StackError(f"router did not listen on {self.endpoint} in {READY_TIMEOUT_S} s")
+            time.sleep(0.05)
+
+    def start_service(self, name: str, *flags: str) -> None:
+        """Start ``python -m services.<name>`` and wait for its liveliness token."""
+        self._spawn(
+            name,
+            [
+                "-m",
+                f"services.{name}",
+                "--connect",
+                self.endpoint,
+                "--namespace",
+                self.namespace,
+                *flags,
+            ],
+        )
+        self.wait_alive([name])
+
+    def session(self) -> zenoh.Session:
+        """A client session on this stack's router."""
+        return open_session(
+            SessionOptions(namespace=self.namespace, connect=(self.endpoint,)), wait=False
+        )
+
+    def wait_alive(self, names: Sequence[str]) -> None:
+        keys = Keys(self.namespace)
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        with contextlib.closing(self.session()) as session:
+            while True:
+                alive = {
+                    str(reply.ok.key_expr).rsplit("/", 1)[-1]
+                    for reply in session.liveliness().get(keys.all_alive, timeout=1.0)
+                    if reply.ok is not None
+                }
+                if set(names) <= alive:
+                    return
+                for name in names:
+                    if self.processes[name].poll() is not None:
+                        raise self._failed(name)
+                if time.monotonic() > deadline:
+                    raise StackError(f"{', '.join(names)} not alive after {READY_TIMEOUT_S} s")
+                time.sleep(0.05)
+
+    def stop(self, grace_s: float = 5.0) -> None:
+        """SIGTERM every process (services first, router last), SIGKILL what does not exit."""
+        for name in reversed(list(self.processes)):
+            process = self.processes[name]
+            if process.poll() is None:
+                process.terminate()
+                try:
+                    process.wait(grace_s)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
+        self.processes.clear()

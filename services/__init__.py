@@ -1,0 +1,1 @@
+"""The PICO services, each runnable as ``python -m services.<name>``."""

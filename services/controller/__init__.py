@@ -1,0 +1,1 @@
+"""The PICO controller service (not implemented yet)."""

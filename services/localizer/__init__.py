@@ -1,0 +1,1 @@
+"""The PICO localizer service (not implemented yet)."""

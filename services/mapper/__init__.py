@@ -1,0 +1,1 @@
+"""The PICO mapper service (not implemented yet)."""

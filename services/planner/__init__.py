@@ -1,0 +1,1 @@
+"""The PICO planner service (not implemented yet)."""

@@ -1,0 +1,1 @@
+"""The PICO simulator: holonomic base, laser, drifting odometry, doors and walking movers."""

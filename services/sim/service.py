@@ -1,0 +1,257 @@
+"""The simulator's Zenoh shell: publishes each tick, takes commands, answers control requests."""
+
+from __future__ import annotations
+
+import argparse
+import threading
+import time
+from typing import Any, Literal
+
+import zenoh
+from pydantic import Field, ValidationError
+
+from common.config import StrictModel, first_error
+from common.messages import (
+    Event,
+    MessageError,
+    Odometry,
+    OpenDoor,
+    Pose,
+    Scan,
+    Twist,
+    encode,
+    pack,
+    unpack_map,
+)
+from common.service import Service
+from common.session import SessionOptions
+from common.world import World, WorldError, load_world
+from services.sim.core import (
+    ANGLE_INCREMENT,
+    ANGLE_MAX,
+    ANGLE_MIN,
+    DT,
+    RANGE_MAX,
+    RANGE_MIN,
+    SimCore,
+    SimEvent,
+    Tick,
+)
+from worlds import DEFAULT_WORLD
+
+WAIT_SLICE_S = 0.02
+MAX_LAG_S = 0.25
+
+
+class SimConfig(StrictModel):
+    lockstep_timeout_s: float = Field(1.0, gt=0, description="wall seconds to wait for a Twist")
+
+
+class ControlRequest(StrictModel):
+    cmd: Literal["reset", "pause", "resume", "step", "set_world"]
+    n: int = Field(1, ge=1, le=100_000)
+    world: str | None = None
+    seed: int | None = None
+
+
+class SimService(Service):
+    name = "sim"
+    description = "PICO simulator: holonomic base, laser, drifting odometry, doors and movers."
+    Config = SimConfig
+
+    def __init__(
+        self,
+        options: SessionOptions,
+        config: SimConfig | None = None,
+        *,
+        world: World,
+        clock: Literal["realtime", "lockstep"] = "realtime",
+        speed: float = 1.0,
+        seed: int | None = None,
+    ) -> None:
+        if speed <= 0:
+            raise ValueError(f"--speed must be positive, got {speed}")
+        super().__init__(options, config)
+        self.sim_config: SimConfig = self.config  # type: ignore[assignment]
+        self.core = SimCore(world, seed)
+        self.clock = clock
+        self.speed = speed
+        self.paused = False
+        self.lockstep_timeouts = 0
+        self.commands_applied = 0
+        self._core_lock = threading.Lock()
+        self.commands = self.subscribe(self.keys.cmd_vel, Twist)
+        self.door_requests = self.subscribe(self.keys.open_door, OpenDoor)
+        self.put_scan = self.publisher(self.keys.scan)
+        self.put_odom = self.publisher(self.keys.odom)
+        self.put_truth = self.publisher(self.keys.truth)
+        self.control = self.requests(self.keys.sim_control)
+        self._seen_command = 0
+        self._seen_door = 0
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--world", default=DEFAULT_WORLD, help="world file or shipped name (default: hospital)"
+        )
+        parser.add_argument("--clock", choices=["realtime", "lockstep"], default="realtime")
+        parser.add_argument(
+            "--speed", type=float, default=1.0, help="realtime speed factor (default 1.0)"
+        )
+        parser.add_argument(
+            "--seed", type=int, default=None, help="noise seed (default: the world's)"
+        )
+
+    @classmethod
+    def from_args(
+        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
+    ) -> Service:
+        world = load_world(args.world)
+        return cls(options, config, world=world, clock=args.clock, speed=args.speed, seed=args.seed)  # type: ignore[arg-type]
+
+    # --- publishing ---------------------------------------------------------------------
+    def _publish(self, tick: Tick) -> None:
+        self.put_odom(
+            Odometry(seq=tick.seq, stamp=tick.stamp, x=tick.odom[0], y=tick.odom[1], a=tick.odom[2])
+        )
+        self.put_truth(Pose(stamp=tick.stamp, x=tick.truth[0], y=tick.truth[1], a=tick.truth[2]))
+        for event in tick.events:
+            message = Event(stamp=tick.stamp, kind=event.kind, text=event.text, data=event.data)
+            self.session.put(self.keys.event(event.kind), encode(message))
+        self.put_scan(
+            Scan(
+                seq=tick.seq,
+                stamp=tick.stamp,
+                angle_min=ANGLE_MIN,
+                angle_max=ANGLE_MAX,
+                angle_increment=ANGLE_INCREMENT,
+                range_min=RANGE_MIN,
+                range_max=RANGE_MAX,
+                ranges=tick.ranges,
+            )
+        )
+
+    def _advance(self) -> Tick:
+        """Apply what arrived since the last tick, step once, publish."""
+        with self._core_lock:
+            self._seen_command, twist = self.commands.take(self._seen_command)
+            if twist is not None:
+                self.core.set_command(twist.vx, twist.vy, twist.va)
+                self.commands_applied += 1
+            self._seen_door, door_request = self.door_requests.take(self._seen_door)
+            opened = self.core.open_doors_near_robot() if door_request is not None else []
+            tick = self.core.step()
+        for index in opened:
+            tick.events.append(SimEvent("door", f"door {index} is opening", {"door": index}))
+        self._publish(tick)
+        return tick
+
+    def _restart(self) -> Tick:
+        with self._core_lock:
+            tick = self.core.observe()
+        self._publish(tick)
+        return tick
+
+    # --- control ------------------------------------------------------------------------
+    def _serve_control(self) -> bool:
+        """Answer waiting control requests; True if the tick sequence restarted."""
+        restarted = False
+        while (query := self.control.try_recv()) is not None:
+            reply, restart = self._control(query)
+            restarted |= restart
+            query.reply(query.key_expr, pack(reply))
+        return restarted
+
+    def _control(self, query: zenoh.Query) -> tuple[dict[str, Any], bool]:
+        try:
+            request = ControlRequest.model_validate(
+                unpack_map(query.payload.to_bytes() if query.payload else b"\x80")
+            )
+        except (MessageError, ValidationError) as exc:
+            reason = str(exc) if isinstance(exc, MessageError) else ": ".join(first_error(exc))
+            self.reject(self.keys.sim_control, reason)
+            return {"ok": False, "error": reason}, False
+        restart = False
+        if request.cmd == "pause":
+            self.paused = True
+        elif request.cmd == "resume":
+            self.paused = False
+        elif request.cmd == "step":
+            for _ in range(request.n):
+                self._advance()
+        elif request.cmd in ("reset", "set_world"):
+            if request.cmd == "set_world":
+                if request.world is None:
+                    return {"ok": False, "error": "set_world needs 'world'"}, False
+                try:
+                    world = load_world(request.world)
+                except WorldError as exc:
+                    return {"ok": False, "error": str(exc)}, False
+                with self._core_lock:
+                    self.core = SimCore(world, request.seed)
+            else:
+                with self._core_lock:
+                    if request.seed is not None:
+                        self.core.seed = request.seed
+                    self.core.reset()
+            self._restart()
+            restart = True
+        return {
+            "ok": True,
+            "seq": self.core.seq,
+            "paused": self.paused,
+            "world": self.core.world.name,
+        }, restart
+
+    # --- loop -----------------------------------------------------------------------------
+    def _wait_for_answer(self, seq: int) -> bool:
+        """Lockstep: wait for a Twist answering scan ``seq``; False on timeout or restart."""
+        deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
+        while not self.stopping.is_set():
+            if self.commands.wait_for(lambda twist: twist.seq >= seq, WAIT_SLICE_S) is not None:
+                return True
+            if self._serve_control() or self.paused:
+                return False
+            if time.monotonic() >= deadline:
+                self.lockstep_timeouts += 1
+                self.log.warning(
+                    "lockstep",
+                    f"no Twist answering scan {seq} within {self.sim_config.lockstep_timeout_s} s",
+                )
+                return True
+        return False
+
+    def run(self) -> None:
+        self._restart()
+        next_time = time.monotonic()
+        while not self.stopping.is_set():
+            if self._serve_control():
+                next_time = time.monotonic()
+            if self.paused:
+                self.stopping.wait(WAIT_SLICE_S)
+                continue
+            if self.clock == "lockstep":
+                if not self._wait_for_answer(self.core.seq):
+                    continue
+            else:
+                next_time += DT / self.speed
+                delay = next_time - time.monotonic()
+                if delay > 0:
+                    self.stopping.wait(delay)
+                elif delay < -MAX_LAG_S:
+                    next_time = time.monotonic()
+            if not self.stopping.is_set() and not self.paused:
+                self._advance()
+
+    def state(self) -> dict[str, Any]:
+        with self._core_lock:
+            core = self.core.state()
+        return {
+            **super().state(),
+            **core,
+            "clock": self.clock,
+            "speed": self.speed,
+            "paused": self.paused,
+            "lockstep_timeouts": self.lockstep_timeouts,
+            "commands_applied": self.commands_applied,
+        }

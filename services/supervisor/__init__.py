@@ -1,0 +1,1 @@
+"""The PICO supervisor service (not implemented yet)."""

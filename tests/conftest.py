@@ -1,0 +1,54 @@
+"""Shared fixtures: free loopback ports, an in-process Zenoh router, small hand-made worlds."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import pytest
+import zenoh
+
+from common.router import open_router
+from common.session import SessionOptions, open_session
+from common.world import World, world_from_dict
+from pico.stack import free_port
+
+
+@pytest.fixture
+def endpoint() -> str:
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+@pytest.fixture
+def router(endpoint: str) -> Iterator[str]:
+    """A real Zenoh router in this process; yields its endpoint."""
+    session = open_router([endpoint])
+    yield endpoint
+    session.close()
+
+
+@pytest.fixture
+def client(router: str) -> Iterator[zenoh.Session]:
+    session = open_session(SessionOptions(connect=(router,)), wait=False)
+    yield session
+    session.close()
+
+
+def square_room(side: float = 4.0, **sim: Any) -> World:
+    """A closed square room centred on the origin, the robot at its centre facing +x."""
+    h = side / 2
+    points = [{"x": -h, "y": -h}, {"x": h, "y": -h}, {"x": h, "y": h}, {"x": -h, "y": h}]
+    sim.setdefault("start", {"x": 0.0, "y": 0.0, "a": 0.0})
+    return world_from_dict(
+        {"points": points, "walls": [[0, 1], [1, 2], [2, 3], [3, 0]], "sim": sim}, "square_room"
+    )
+
+
+def wait_until(condition: Callable[[], bool], timeout: float = 10.0, what: str = "condition") -> None:
+    """Poll ``condition`` until it holds; fail the test after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.01)
