@@ -62,7 +62,8 @@ def box_polygon(x: float, y: float, a: float, length: float, width: float) -> Fl
     hl, hw = length / 2.0, width / 2.0
     local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
     c, s = math.cos(a), math.sin(a)
-    return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+    corners: FloatArray = local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+    return corners
 
 
 def to_frame(segments: FloatArray, pose: tuple[float, float, float]) -> FloatArray:

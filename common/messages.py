@@ -73,13 +73,14 @@ def _array_validator(dtype: str, shape: tuple[int | None, ...]) -> Any:
     return validate
 
 
-def WireArray(dtype: str, *shape: int | None) -> Any:
-    """An ndarray field of fixed dtype and shape (None = any length) on the wire."""
-    return Annotated[
-        np.ndarray,
-        BeforeValidator(_array_validator(dtype, shape)),
-        PlainSerializer(array_to_wire),
-    ]
+def _wire_array(dtype: str, *shape: int | None) -> tuple[BeforeValidator, PlainSerializer]:
+    return BeforeValidator(_array_validator(dtype, shape)), PlainSerializer(array_to_wire)
+
+
+RangesArray = Annotated[np.ndarray, *_wire_array("<f4", None)]
+CovarianceArray = Annotated[np.ndarray, *_wire_array("<f8", 3, 3)]
+PointsArray = Annotated[np.ndarray, *_wire_array("<f8", None, 2)]
+OccupancyArray = Annotated[np.ndarray, *_wire_array("|u1", None, None)]
 
 
 class Message(BaseModel):
@@ -98,7 +99,7 @@ class Scan(Message):
     angle_increment: float
     range_min: float
     range_max: float
-    ranges: WireArray("<f4", None)
+    ranges: RangesArray
 
 
 class Odometry(Message):
@@ -121,7 +122,7 @@ class PoseEstimate(Message):
     x: float
     y: float
     a: float
-    cov: WireArray("<f8", 3, 3)
+    cov: CovarianceArray
     status: Literal["initializing", "tracking", "lost"]
 
 
@@ -132,7 +133,7 @@ class Grid(Message):
     origin_y: float
     width: int
     height: int
-    occupancy: WireArray("|u1", None, None)
+    occupancy: OccupancyArray
 
     @model_validator(mode="after")
     def _shape_matches(self) -> Grid:
@@ -162,7 +163,7 @@ class Goal(Message):
 class Path(Message):
     stamp: float
     goal_id: int
-    points: WireArray("<f8", None, 2)
+    points: PointsArray
     fine: bool
     compression: int
 

@@ -286,7 +286,7 @@ class Placeholder(Service):
 
 def placeholder_main(name: str) -> int:
     """``python -m services.<name>`` for a service that is not implemented yet."""
-    cls = type(
+    cls: type[Placeholder] = type(
         f"{name.title()}Placeholder",
         (Placeholder,),
         {"name": name, "description": f"PICO {name} (not implemented yet: idles)"},

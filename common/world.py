@@ -143,7 +143,7 @@ class Cabinet:
         offset = np.array([pose[0] - tx, pose[1] - ty])
         half = self.front_length / 2
         inside = abs(offset @ n) <= half and abs(offset @ along) <= half
-        return inside and abs(wrap_angle(pose[2] - ta)) <= CABINET_YAW_TOLERANCE
+        return bool(inside and abs(wrap_angle(pose[2] - ta)) <= CABINET_YAW_TOLERANCE)
 
 
 @dataclass(frozen=True)
@@ -188,7 +188,7 @@ def _segments(points: FloatArray, pairs: list[Segment], source: str, where: str)
                     f"{where}[{j}][{k}]",
                     f"point index {index} out of range ({len(points)} points)",
                 )
-        if np.allclose(points[a], points[b]):
+        if np.linalg.norm(points[a] - points[b]) < 1e-9:
             raise _fail(source, f"{where}[{j}]", f"segment {a}-{b} has zero length")
     if not pairs:
         return np.zeros((0, 4))

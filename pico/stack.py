@@ -33,6 +33,15 @@ def port_open(host: str, port: int) -> bool:
         return sock.connect_ex((host, port)) == 0
 
 
+def alive_services(session: zenoh.Session, keys: Keys) -> set[str]:
+    """Names of the services whose liveliness tokens are up right now."""
+    return {
+        str(reply.ok.key_expr).rsplit("/", 1)[-1]
+        for reply in session.liveliness().get(keys.all_alive, timeout=1.0)
+        if reply.ok is not None
+    }
+
+
 class StackError(RuntimeError):
     """A process of the stack did not start."""
 
@@ -114,12 +123,7 @@ class Stack:
         deadline = time.monotonic() + READY_TIMEOUT_S
         with contextlib.closing(self.session()) as session:
             while True:
-                alive = {
-                    str(reply.ok.key_expr).rsplit("/", 1)[-1]
-                    for reply in session.liveliness().get(keys.all_alive, timeout=1.0)
-                    if reply.ok is not None
-                }
-                if set(names) <= alive:
+                if set(names) <= alive_services(session, keys):
                     return
                 for name in names:
                     if self.processes[name].poll() is not None:

@@ -12,8 +12,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from common.geometry import point_in_polygon, point_segment_distance, polygon_segments
+
 FINISH_DEPTH = 3.0
 MIN_EXIT_MARGIN = 0.3
+START_MARGIN = 0.45
 
 
 def _side_pieces(
@@ -90,7 +93,8 @@ def _interior_angles(c: np.ndarray) -> np.ndarray:
     cos = np.einsum("ij,ij->i", prev, nxt) / (
         np.linalg.norm(prev, axis=1) * np.linalg.norm(nxt, axis=1)
     )
-    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    angles: np.ndarray = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    return angles
 
 
 def random_escape_room(seed: int) -> dict[str, Any]:
@@ -101,7 +105,10 @@ def random_escape_room(seed: int) -> dict[str, Any]:
     rect = np.array([[0, 0], [width, 0], [width, height], [0, height]])
     while True:
         corners = rect + rng.uniform(-1, 1, size=(4, 2)) * 0.015 * min(width, height)
-        if np.all(np.abs(_interior_angles(corners) - 90.0) <= 2.0):
+        sides = np.linalg.norm(np.roll(corners, -1, axis=0) - corners, axis=1)
+        if np.all(np.abs(_interior_angles(corners) - 90.0) <= 2.0) and np.all(
+            (sides >= 3.0) & (sides <= 10.0)
+        ):
             break
     rotation = rng.uniform(-math.pi, math.pi)
     rot = np.array(
@@ -118,13 +125,14 @@ def random_escape_room(seed: int) -> dict[str, Any]:
         exit_start = side_length - exit_width
     else:
         exit_start = float(rng.uniform(MIN_EXIT_MARGIN, side_length - exit_width - MIN_EXIT_MARGIN))
-    centre = corners.mean(axis=0)
-    # start inside the room: shrink the quadrilateral towards its centre, keep 0.45 m off the walls
-    margin = 0.45 / (min(width, height) / 2)
-    s, t = rng.uniform(-1, 1, size=2) * (1 - margin)
-    u = (corners[1] - corners[0]) / 2
-    v = (corners[3] - corners[0]) / 2
-    start_xy = centre + s * u + t * v
+    # start anywhere inside the room with its centre at least START_MARGIN off every wall
+    outline = polygon_segments(corners)
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    while True:
+        start_xy = rng.uniform(lo, hi)
+        inside = point_in_polygon((float(start_xy[0]), float(start_xy[1])), corners)
+        if inside and point_segment_distance(start_xy, outline).min() >= START_MARGIN:
+            break
     start = (
         round(float(start_xy[0]), 4),
         round(float(start_xy[1]), 4),

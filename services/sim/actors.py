@@ -55,7 +55,8 @@ class Door:
         length = np.linalg.norm(b - a, axis=1)
         keep = self.slid < length
         frac = np.minimum(self.slid / length, 1.0)[:, None]
-        return np.hstack([a + (b - a) * frac, b])[keep]
+        remaining: FloatArray = np.hstack([a + (b - a) * frac, b])[keep]
+        return remaining
 
 
 @dataclass

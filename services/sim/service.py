@@ -68,6 +68,7 @@ class SimService(Service):
         clock: Literal["realtime", "lockstep"] = "realtime",
         speed: float = 1.0,
         seed: int | None = None,
+        paused: bool = False,
     ) -> None:
         if speed <= 0:
             raise ValueError(f"--speed must be positive, got {speed}")
@@ -76,7 +77,7 @@ class SimService(Service):
         self.core = SimCore(world, seed)
         self.clock = clock
         self.speed = speed
-        self.paused = False
+        self.paused = paused
         self.lockstep_timeouts = 0
         self.commands_applied = 0
         self._core_lock = threading.Lock()
@@ -101,13 +102,24 @@ class SimService(Service):
         parser.add_argument(
             "--seed", type=int, default=None, help="noise seed (default: the world's)"
         )
+        parser.add_argument(
+            "--paused", action="store_true", help="wait for a 'resume' on <ns>/sim/control first"
+        )
 
     @classmethod
     def from_args(
         cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
     ) -> Service:
         world = load_world(args.world)
-        return cls(options, config, world=world, clock=args.clock, speed=args.speed, seed=args.seed)  # type: ignore[arg-type]
+        return cls(
+            options,
+            config,  # type: ignore[arg-type]
+            world=world,
+            clock=args.clock,
+            speed=args.speed,
+            seed=args.seed,
+            paused=args.paused,
+        )
 
     # --- publishing ---------------------------------------------------------------------
     def _publish(self, tick: Tick) -> None:
@@ -222,13 +234,17 @@ class SimService(Service):
         return False
 
     def run(self) -> None:
-        self._restart()
+        started = False
         next_time = time.monotonic()
         while not self.stopping.is_set():
             if self._serve_control():
-                next_time = time.monotonic()
+                started, next_time = True, time.monotonic()
             if self.paused:
                 self.stopping.wait(WAIT_SLICE_S)
+                continue
+            if not started:  # tick 0 goes out when the simulation first runs
+                self._restart()
+                started, next_time = True, time.monotonic()
                 continue
             if self.clock == "lockstep":
                 if not self._wait_for_answer(self.core.seq):

@@ -31,8 +31,14 @@ f32 = hnp.arrays(np.float32, 1000, elements=st.floats(0, 10, width=32))
 @given(seq=st.integers(0, 2**40), stamp=finite, ranges=f32)
 def test_scan_round_trip(seq, stamp, ranges):
     scan = Scan(
-        seq=seq, stamp=stamp, angle_min=-2.0, angle_max=2.0, angle_increment=4 / 999,
-        range_min=0.01, range_max=10.0, ranges=ranges,
+        seq=seq,
+        stamp=stamp,
+        angle_min=-2.0,
+        angle_max=2.0,
+        angle_increment=4 / 999,
+        range_min=0.01,
+        range_max=10.0,
+        ranges=ranges,
     )
     back = decode(encode(scan), Scan)
     assert back.seq == seq and back.stamp == stamp
@@ -47,7 +53,9 @@ def test_arrays_travel_as_dtype_shape_data_maps():
     assert raw["points"] == {"dtype": "<f8", "shape": [3, 2], "data": bytes(48)}
 
 
-@given(x=finite, y=finite, a=finite, stamp=finite, cov=hnp.arrays(np.float64, (3, 3), elements=finite))
+@given(
+    x=finite, y=finite, a=finite, stamp=finite, cov=hnp.arrays(np.float64, (3, 3), elements=finite)
+)
 def test_pose_messages_round_trip(x, y, a, stamp, cov):
     for message in (
         Pose(stamp=stamp, x=x, y=y, a=a),
@@ -62,21 +70,33 @@ def test_pose_messages_round_trip(x, y, a, stamp, cov):
 
 @given(
     occupancy=hnp.arrays(
-        np.uint8, hnp.array_shapes(min_dims=2, max_dims=2, max_side=20),
+        np.uint8,
+        hnp.array_shapes(min_dims=2, max_dims=2, max_side=20),
         elements=st.sampled_from([0, 37, 100, 255]),
     )
 )
 def test_grid_round_trip(occupancy):
     height, width = occupancy.shape
-    grid = Grid(stamp=1.0, resolution=0.05, origin_x=-1.0, origin_y=2.0, width=width, height=height,
-                occupancy=occupancy)
+    grid = Grid(
+        stamp=1.0,
+        resolution=0.05,
+        origin_x=-1.0,
+        origin_y=2.0,
+        width=width,
+        height=height,
+        occupancy=occupancy,
+    )
     back = decode(encode(grid), Grid)
     np.testing.assert_array_equal(back.occupancy, occupancy)
 
 
-@given(text=st.text(), data=st.dictionaries(st.text(), st.integers(-(2**63), 2**64 - 1) | st.text()))
+@given(
+    text=st.text(), data=st.dictionaries(st.text(), st.integers(-(2**63), 2**64 - 1) | st.text())
+)
 def test_free_text_messages_round_trip(text, data):
-    assert decode(encode(Event(stamp=1.0, kind="collision", text=text, data=data)), Event).data == data
+    assert (
+        decode(encode(Event(stamp=1.0, kind="collision", text=text, data=data)), Event).data == data
+    )
     assert decode(encode(Speak(text=text, stamp=2.0)), Speak).text == text
 
 
@@ -109,10 +129,18 @@ def test_bad_twist_payloads_are_refused_with_one_line(payload, expected):
 
 
 def _scan_with(ranges):
-    return msgpack.packb({
-        "seq": 0, "stamp": 0.0, "angle_min": -2.0, "angle_max": 2.0, "angle_increment": 0.004,
-        "range_min": 0.01, "range_max": 10.0, "ranges": ranges,
-    })
+    return msgpack.packb(
+        {
+            "seq": 0,
+            "stamp": 0.0,
+            "angle_min": -2.0,
+            "angle_max": 2.0,
+            "angle_increment": 0.004,
+            "range_min": 0.01,
+            "range_max": 10.0,
+            "ranges": ranges,
+        }
+    )
 
 
 @pytest.mark.parametrize(
@@ -133,12 +161,26 @@ def test_bad_arrays_are_refused(ranges, expected):
 
 
 def test_grid_shape_and_values_are_checked():
-    bad = Grid.model_construct(stamp=0.0, resolution=0.1, origin_x=0.0, origin_y=0.0, width=3, height=2,
-                               occupancy=np.full((2, 3), 101, np.uint8))
-    with pytest.raises(MessageError, match="0..100 or 255"):
+    bad = Grid.model_construct(
+        stamp=0.0,
+        resolution=0.1,
+        origin_x=0.0,
+        origin_y=0.0,
+        width=3,
+        height=2,
+        occupancy=np.full((2, 3), 101, np.uint8),
+    )
+    with pytest.raises(MessageError, match=r"0\.\.100 or 255"):
         decode(encode(bad), Grid)
-    wrong = Grid.model_construct(stamp=0.0, resolution=0.1, origin_x=0.0, origin_y=0.0, width=2, height=2,
-                                 occupancy=np.zeros((2, 3), np.uint8))
+    wrong = Grid.model_construct(
+        stamp=0.0,
+        resolution=0.1,
+        origin_x=0.0,
+        origin_y=0.0,
+        width=2,
+        height=2,
+        occupancy=np.zeros((2, 3), np.uint8),
+    )
     with pytest.raises(MessageError, match=r"\[height, width\]"):
         decode(encode(wrong), Grid)
 

@@ -1,0 +1,144 @@
+"""The simulator service over real Zenoh, in this process: router, sim and a test client."""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+
+import msgpack
+import numpy as np
+import pytest
+
+from common.keys import Keys
+from common.messages import Event, Scan, Twist, decode, encode, pack, unpack_map
+from common.session import SessionOptions
+from common.world import world_from_dict
+from services.sim.service import SimService
+from tests.conftest import square_room, wait_until
+
+KEYS = Keys()
+
+
+@pytest.fixture
+def start_sim(router):
+    started = []
+
+    def start(world, **kwargs):
+        sim = SimService(SessionOptions(connect=(router,)), world=world, paused=True, **kwargs)
+        thread = threading.Thread(target=sim.run, daemon=True)
+        thread.start()
+        started.append((sim, thread))
+        return sim
+
+    yield start
+    for sim, thread in started:
+        sim.stop()
+        thread.join(5)
+        sim.close()
+
+
+def control(client, **request):
+    replies = list(client.get(KEYS.sim_control, payload=pack(request), timeout=5.0))
+    assert len(replies) == 1 and replies[0].ok is not None
+    return unpack_map(replies[0].ok.payload.to_bytes())
+
+
+def sim_state(client):
+    (reply,) = list(client.get(KEYS.state("sim"), timeout=5.0))
+    return unpack_map(reply.ok.payload.to_bytes())
+
+
+def collect_scans(client):
+    scans: queue.Queue[Scan] = queue.Queue()
+    sub = client.declare_subscriber(
+        KEYS.scan, lambda s: scans.put(decode(s.payload.to_bytes(), Scan))
+    )
+    return scans, sub
+
+
+def test_lockstep_waits_for_each_answer_and_survives_malformed_commands(client, start_sim):
+    sim = start_sim(square_room(4.0), clock="lockstep")
+    scans, _sub = collect_scans(client)
+    cmd = client.declare_publisher(KEYS.cmd_vel)
+    assert control(client, cmd="resume")["ok"]
+    garbage = [b"\x00\xff", msgpack.packb({"seq": 1}), msgpack.packb([1, 2, 3])]
+    got = []
+    for k in range(60):
+        scan = scans.get(timeout=5.0)
+        got.append(scan)
+        if k % 20 == 10:
+            for payload in garbage:
+                cmd.put(payload)
+        cmd.put(encode(Twist(stamp=scan.stamp, seq=scan.seq, vx=0.3, vy=0.0, va=0.0)))
+    assert [s.seq for s in got] == list(range(60))
+    np.testing.assert_allclose(np.diff([s.stamp for s in got]), 1 / 30, atol=1e-12)
+    wait_until(lambda: sim.core.seq == 60, what="tick 60")
+    state = sim_state(client)
+    assert state["rejected"] == {KEYS.cmd_vel: 3 * len(garbage)}
+    assert state["lockstep_timeouts"] == 0
+    assert state["truth"][0] == pytest.approx(0.3 * 60 / 30)
+
+
+def test_realtime_ticks_at_30_hz_times_speed(client, start_sim):
+    start_sim(square_room(4.0), clock="realtime", speed=4.0)
+    scans, _sub = collect_scans(client)
+    control(client, cmd="resume")
+    first = scans.get(timeout=5.0)
+    t0 = time.monotonic()
+    time.sleep(1.0)
+    count = scans.qsize()
+    assert 80 <= count / (time.monotonic() - t0) <= 130  # 120 Hz nominal on a busy 2-core box
+    assert first.seq in (0, 1)
+
+
+def test_pause_step_reset_and_bad_requests(client, start_sim, tmp_path):
+    sim = start_sim(square_room(4.0), clock="realtime", speed=1.0)
+    assert control(client, cmd="resume")["ok"]
+    wait_until(lambda: sim.core.seq > 3, what="ticks")
+    paused = control(client, cmd="pause")
+    time.sleep(0.2)
+    assert sim.core.seq == paused["seq"]
+    assert control(client, cmd="step", n=5)["seq"] == paused["seq"] + 5
+    assert control(client, cmd="reset")["seq"] == 0
+    bad = control(client, cmd="jump")
+    assert not bad["ok"] and "cmd" in bad["error"]
+    missing = tmp_path / "missing.json"
+    reply = control(client, cmd="set_world", world=str(missing))
+    assert not reply["ok"] and str(missing) in reply["error"]
+    assert sim_state(client)["rejected"] == {KEYS.sim_control: 1}
+    other = tmp_path / "room.json"
+    other.write_text(json.dumps(square_room(6.0).raw))
+    assert control(client, cmd="set_world", world=str(other))["world"] == "room"
+
+
+def test_open_door_over_zenoh_opens_the_door_within_reach(client, start_sim):
+    points = [
+        {"x": -3.0, "y": -3.0},
+        {"x": 3.0, "y": -3.0},
+        {"x": 3.0, "y": 3.0},
+        {"x": -3.0, "y": 3.0},
+        {"x": 0.8, "y": -0.5},
+        {"x": 0.8, "y": 0.5},
+    ]
+    world = world_from_dict(
+        {
+            "points": points,
+            "walls": [[0, 1], [1, 2], [2, 3], [3, 0]],
+            "doors": [[[4, 5]]],
+            "sim": {"start": {"x": 0.0, "y": 0.0, "a": 0.0}, "doors_closed": [0]},
+        }
+    )
+    sim = start_sim(world, clock="realtime", speed=2.0)
+    events: queue.Queue[Event] = queue.Queue()
+    _sub = client.declare_subscriber(
+        KEYS.event("door"), lambda s: events.put(decode(s.payload.to_bytes(), Event))
+    )
+    control(client, cmd="resume")
+    assert sim_state(client)["doors"] == ["closed"]
+    client.put(KEYS.open_door, msgpack.packb({}))
+    event = events.get(timeout=5.0)
+    assert event.data == {"door": 0}
+    assert sim_state(client)["doors"] == ["opening"]
+    wait_until(lambda: sim.core.doors[0].state == "open", timeout=10.0, what="door open")

@@ -1,0 +1,139 @@
+"""The deployment shape: a router and the services as separate processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import queue
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+
+from common.keys import Keys
+from common.messages import Pose, Scan, Twist, decode, encode, pack, unpack_map
+from pico.stack import Stack, alive_services, port_open
+from tests.conftest import square_room, wait_until
+from tests.sim.test_raycast import BEAM_ANGLES, square_range
+
+KEYS = Keys()
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_sim_process_in_lockstep_for_60_ticks(endpoint, tmp_path):
+    world = tmp_path / "room4.json"
+    world.write_text(json.dumps(square_room(4.0).raw))
+    with Stack(endpoint, log_dir=tmp_path) as stack:
+        stack.start_router()
+        stack.start_service("sim", "--world", str(world), "--clock", "lockstep", "--paused")
+        session = stack.session()
+        scans: queue.Queue[Scan] = queue.Queue()
+        truths: dict[float, Pose] = {}
+        session.declare_subscriber(
+            KEYS.scan, lambda s: scans.put(decode(s.payload.to_bytes(), Scan))
+        )
+        session.declare_subscriber(
+            KEYS.truth,
+            lambda s: truths.__setitem__((p := decode(s.payload.to_bytes(), Pose)).stamp, p),
+        )
+        cmd = session.declare_publisher(KEYS.cmd_vel)
+        (reply,) = session.get(KEYS.sim_control, payload=pack({"cmd": "resume"}), timeout=5.0)
+        assert unpack_map(reply.ok.payload.to_bytes())["ok"]
+        malformed = [
+            b"not msgpack",
+            msgpack.packb({"stamp": 0.0}),
+            msgpack.packb({"stamp": 0.0, "seq": 0, "vx": float("nan"), "vy": 0.0, "va": 0.0}),
+        ]
+        seen = []
+        for k in range(61):
+            scan = scans.get(timeout=10.0)
+            seen.append(scan)
+            if k in (5, 30):
+                for payload in malformed:
+                    cmd.put(payload)
+            if k < 60:
+                cmd.put(encode(Twist(stamp=scan.stamp, seq=scan.seq, vx=0.3, vy=0.0, va=0.3)))
+        assert [s.seq for s in seen] == list(range(61))
+        np.testing.assert_allclose(np.diff([s.stamp for s in seen]), 1 / 30, atol=1e-12)
+        # scan 0: the robot at the centre of the 4 x 4 m room, facing +x
+        expected0 = [square_range(a, 2.0) for a in BEAM_ANGLES]
+        np.testing.assert_allclose(seen[0].ranges, expected0, atol=0.0101)
+        # after 60 ticks of (0.3 m/s, 0.3 rad/s): an arc of 0.6 m turning 0.6 rad
+        wait_until(lambda: seen[-1].stamp in truths, what="truth of the last tick")
+        last = truths[seen[-1].stamp]
+        radius = 0.3 / 0.3
+        assert (last.x, last.y, last.a) == pytest.approx(
+            (radius * math.sin(0.6), radius * (1 - math.cos(0.6)), 0.6), abs=1e-9
+        )
+        expected = [square_range(last.a + a, 2.0, last.x, last.y) for a in BEAM_ANGLES]
+        np.testing.assert_allclose(seen[-1].ranges, expected, atol=0.0101)
+        (reply,) = session.get(KEYS.state("sim"), timeout=5.0)
+        state = unpack_map(reply.ok.payload.to_bytes())
+        assert state["rejected"] == {KEYS.cmd_vel: 2 * len(malformed)}
+        assert state["lockstep_timeouts"] == 0
+        assert stack.processes["sim"].poll() is None
+        session.close()
+
+
+def test_bad_world_exits_2_with_one_line_naming_the_file(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"points": [{"x": 0, "y": 0}], "walls": [[0, 7]]}')
+    result = subprocess.run(
+        [sys.executable, "-m", "services.sim", "--world", str(bad), "--connect", "tcp/127.0.0.1:1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(bad) in lines[0] and "walls[0][1]" in lines[0]
+
+
+def test_procfile_starts_every_service(endpoint):
+    # the procfile says "python", as a user with the project's venv activated would run it
+    path = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"
+    env = {**os.environ, "PICO_ENDPOINT": endpoint, "PATH": path}
+    procfile = str(ROOT / "deploy/procfile")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "honcho", "start", "-f", procfile, "-d", str(ROOT)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    services = {"sim", "localizer", "mapper", "planner", "controller", "supervisor"}
+    host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
+    try:
+        wait_until(lambda: port_open(host, int(port)), timeout=30, what="the router")
+        session = Stack(endpoint).session()
+        alive: set[str] = set()
+
+        def all_up() -> bool:
+            nonlocal alive
+            assert process.poll() is None, "honcho stopped early"
+            alive = alive_services(session, KEYS)
+            return services <= alive
+
+        wait_until(all_up, timeout=60, what="every service's liveliness token")
+        session.close()
+    finally:
+        os.killpg(process.pid, signal.SIGTERM)
+        output = process.communicate(timeout=30)[0].decode(errors="replace")
+    assert "Traceback" not in output and "ERROR" not in output, output
+
+
+def test_pico_demo_drives_a_square_without_touching_anything():
+    result = subprocess.run(
+        [sys.executable, "-m", "pico.cli", "demo", "--speed", "6", "--laps", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "corner 4" in result.stdout and "collisions 0" in result.stdout
+    assert "scan rate" in result.stdout
