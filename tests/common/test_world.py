@@ -10,7 +10,14 @@ import pytest
 import worlds
 from common.world import Cabinet, WorldError, load_world, world_from_dict
 
-COURSE_MAP = Path(__file__).resolve().parents[3] / "shared/maps/hospital-2019-course.json"
+# a byte-for-byte copy of ../shared/maps/hospital-2019-course.json, so that a clone tests alone
+COURSE_MAP = Path(__file__).resolve().parents[1] / "data/hospital-2019-course.json"
+SHARED_COURSE_MAP = Path(__file__).resolve().parents[3] / "shared/maps/hospital-2019-course.json"
+
+
+@pytest.mark.skipif(not SHARED_COURSE_MAP.exists(), reason="no ../shared next to this checkout")
+def test_course_map_copy_is_identical_to_the_shared_one():
+    assert COURSE_MAP.read_bytes() == SHARED_COURSE_MAP.read_bytes()
 
 
 # ---------------------------------------------------------------------------------------------
