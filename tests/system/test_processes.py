@@ -137,3 +137,35 @@ def test_pico_demo_drives_a_square_without_touching_anything():
     assert result.returncode == 0, result.stdout + result.stderr
     assert "corner 4" in result.stdout and "collisions 0" in result.stdout
     assert "scan rate" in result.stdout
+
+
+def test_sigterm_stops_a_service_cleanly(endpoint, tmp_path):
+    with Stack(endpoint, log_dir=tmp_path) as stack:
+        stack.start_router()
+        stack.start_service("sim", "--clock", "realtime")
+        sim = stack.processes["sim"]
+        sim.send_signal(signal.SIGTERM)
+        assert sim.wait(10) == 0
+        assert "Traceback" not in stack.log_path("sim").read_text()
+
+
+def test_unknown_config_key_exits_2_with_a_suggestion(tmp_path):
+    config = tmp_path / "stack.json"
+    config.write_text(json.dumps({"sim": {"lockstep_timeout": 2.0}}))
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "services.sim",
+            "--config",
+            str(config),
+            "--connect",
+            "tcp/127.0.0.1:1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    (line,) = result.stderr.strip().splitlines()
+    assert str(config) in line and "did you mean 'lockstep_timeout_s'" in line

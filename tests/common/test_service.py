@@ -1,0 +1,90 @@
+"""The service shell, with a real in-process router: state, liveliness, rejections, shutdown."""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import msgpack
+import pytest
+
+from common.keys import Keys
+from common.messages import Twist, encode, unpack_map
+from common.service import Latest, RateLimitedLog, Service
+from common.session import SessionOptions
+from pico.stack import alive_services
+from tests.conftest import wait_until
+
+
+class Echo(Service):
+    name = "echo"
+
+    def __init__(self, options: SessionOptions) -> None:
+        super().__init__(options)
+        self.twists = self.subscribe(self.keys.cmd_vel, Twist)
+
+    def state(self):
+        latest = self.twists.get()
+        return {**super().state(), "last_seq": None if latest is None else latest.seq}
+
+
+def test_state_liveliness_and_rejections_over_zenoh(router, client):
+    keys = Keys("ward3/pico2")
+    service = Echo(SessionOptions(namespace="ward3/pico2", connect=(router,)))
+    thread = threading.Thread(target=service.run)
+    thread.start()
+    try:
+        wait_until(lambda: "echo" in alive_services(client, keys), what="the liveliness token")
+        client.put(keys.cmd_vel, b"\x93\x01")
+        client.put(keys.cmd_vel, msgpack.packb({"seq": 1}))
+        client.put(keys.cmd_vel, encode(Twist(stamp=0.5, seq=15, vx=0.0, vy=0.0, va=0.0)))
+        client.put("pico/cmd_vel", encode(Twist(stamp=0.5, seq=99, vx=0.0, vy=0.0, va=0.0)))
+        wait_until(lambda: service.twists.count == 1, what="the valid Twist")
+        (reply,) = client.get(keys.state("echo"), timeout=5.0)
+        state = unpack_map(reply.ok.payload.to_bytes())
+        assert state["rejected"] == {"ward3/pico2/cmd_vel": 2}
+        assert state["last_seq"] == 15  # the other namespace's message never arrived
+    finally:
+        service.stop()
+        thread.join(5)
+        service.close()
+    assert not thread.is_alive()
+    wait_until(lambda: "echo" not in alive_services(client, keys), what="the token to go")
+
+
+def test_latest_keeps_the_newest_and_waits_for_an_accepted_value():
+    holder: Latest[int] = Latest()  # type: ignore[type-var]
+    assert holder.take(0) == (0, None)
+    holder.put(1)
+    holder.put(2)
+    assert holder.take(0) == (2, 2)
+    assert holder.take(2) == (2, None)
+    assert holder.wait_for(lambda v: v >= 5, timeout=0.05) is None
+    threading.Timer(0.05, holder.put, args=(7,)).start()
+    assert holder.wait_for(lambda v: v >= 5, timeout=5.0) == 7
+
+
+def test_rate_limited_log_says_each_kind_once_per_interval(caplog):
+    log = RateLimitedLog(logging.getLogger("pico.test"), interval=60.0)
+    with caplog.at_level(logging.WARNING, logger="pico.test"):
+        for _ in range(5):
+            log.warning("a", "first kind")
+        log.warning("b", "second kind")
+    assert [r.getMessage() for r in caplog.records] == ["first kind", "second kind"]
+    log.interval = 0.0
+    with caplog.at_level(logging.WARNING, logger="pico.test"):
+        log.warning("a", "first kind again")
+    assert caplog.records[-1].getMessage() == "first kind again (+4 more like it)"
+
+
+def test_keys_follow_the_namespace_and_refuse_wildcards():
+    keys = Keys("ward3/pico2")
+    assert (keys.scan, keys.state("sim"), keys.alive("sim")) == (
+        "ward3/pico2/scan",
+        "ward3/pico2/sim/state",
+        "ward3/pico2/alive/sim",
+    )
+    assert Keys().event("collision") == "pico/event/collision"
+    for bad in ("", "pico/*", "a//b", "/pico", "pico/"):
+        with pytest.raises(ValueError, match="namespace"):
+            Keys(bad)
