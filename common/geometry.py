@@ -155,3 +155,21 @@ def point_in_polygon(point: tuple[float, float], polygon: FloatArray) -> bool:
         if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
             inside = not inside
     return inside
+
+
+def segment_distances(first: FloatArray, second: FloatArray) -> FloatArray:
+    """Distance between every segment of ``first`` ``(A, 4)`` and of ``second`` ``(B, 4)``:
+    ``(A, B)``, zero where they cross or touch."""
+    p, r = first[:, None, 0:2], first[:, None, 2:4] - first[:, None, 0:2]
+    q, s = second[None, :, 0:2], second[None, :, 2:4] - second[None, :, 0:2]
+    qp = q - p
+    denom = r[..., 0] * s[..., 1] - r[..., 1] * s[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qp[..., 0] * s[..., 1] - qp[..., 1] * s[..., 0]) / denom
+        u = (qp[..., 0] * r[..., 1] - qp[..., 1] * r[..., 0]) / denom
+    crossing = (denom != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    ends = np.minimum(
+        np.minimum(point_segment_distance(first[:, 0:2], second), point_segment_distance(first[:, 2:4], second)),
+        np.minimum(point_segment_distance(second[:, 0:2], first), point_segment_distance(second[:, 2:4], first)).T,
+    )
+    return np.asarray(np.where(crossing, 0.0, ends))

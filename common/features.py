@@ -1,0 +1,227 @@
+"""Laser features: points, split-and-merge segments, orthogonal line fits, corners and edges.
+
+Pure functions on numpy arrays in the robot frame (metres, radians), shared by the escape-room
+exit detection and the localizer. The seed fitted ``y = a x + b``, which cannot represent walls
+parallel to the robot's y axis; here every line is a total-least-squares fit (the principal axis
+of the points), which handles every orientation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class FeatureParams:
+    """Thresholds of the feature extraction (metres unless said otherwise)."""
+
+    split_threshold: float = 0.04  # farthest point off the chord before a range is split
+    jump: float = 0.15  # a gap this wide between neighbouring points breaks a segment ...
+    jump_per_metre: float = 0.05  # ... or this times the range, for walls seen at a grazing angle
+    min_points: int = 6  # segments with fewer points are dropped
+    corner_distance: float = 0.12  # neighbouring segment ends this close meet in a corner
+    merge_angle: float = math.radians(4.0)  # neighbours this collinear are merged
+
+
+@dataclass(frozen=True)
+class Line:
+    """A fitted line: a point on it and a unit direction."""
+
+    point: FloatArray
+    direction: FloatArray
+
+    @property
+    def normal(self) -> FloatArray:
+        return np.array([-self.direction[1], self.direction[0]])
+
+    def distance(self, points: FloatArray) -> FloatArray:
+        """Unsigned distance of ``(N, 2)`` points to the line."""
+        return np.asarray(np.abs((points - self.point) @ self.normal))
+
+    def project(self, points: FloatArray) -> FloatArray:
+        """Orthogonal projection of ``(N, 2)`` points onto the line."""
+        t = (points - self.point) @ self.direction
+        return np.asarray(self.point + t[:, None] * self.direction)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Consecutive laser points on one straight wall; ``start``/``end`` lie on the fitted line."""
+
+    first: int  # index into the point array of the first point
+    last: int  # index of the last point (inclusive)
+    line: Line
+    start: FloatArray
+    end: FloatArray
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.end - self.start))
+
+    @property
+    def count(self) -> int:
+        return self.last - self.first + 1
+
+
+@dataclass(frozen=True)
+class Corner:
+    point: FloatArray
+    kind: Literal["convex", "concave"]
+    segments: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class Edge:
+    """A segment end that meets no neighbour: a jump or a gap in the scan, or the scan's end."""
+
+    point: FloatArray
+    segment: int
+    side: Literal["start", "end"]
+
+
+def scan_points(
+    ranges: NDArray[np.floating], angle_min: float, angle_increment: float, range_min: float, range_max: float
+) -> tuple[FloatArray, IntArray]:
+    """Valid beams as Cartesian points ``(N, 2)`` in the robot frame, and their beam indices."""
+    r = np.asarray(ranges, dtype=float)
+    beams = np.flatnonzero((r >= range_min) & (r <= range_max))
+    angles = angle_min + beams * angle_increment
+    points = np.column_stack([r[beams] * np.cos(angles), r[beams] * np.sin(angles)])
+    return points, beams.astype(np.int64)
+
+
+def fit_line(points: FloatArray) -> Line:
+    """Total-least-squares line through ``(N >= 2, 2)`` points (the principal axis)."""
+    centre = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
+    return Line(centre, vt[0] / np.linalg.norm(vt[0]))
+
+
+def _make_segment(points: FloatArray, first: int, last: int) -> Segment:
+    line = fit_line(points[first : last + 1])
+    ends = line.project(points[[first, last]])
+    return Segment(first, last, line, ends[0], ends[1])
+
+
+def _runs(points: FloatArray, beams: IntArray, params: FeatureParams) -> list[tuple[int, int]]:
+    """Index ranges of points without a jump or a missing beam between neighbours."""
+    if len(points) == 0:
+        return []
+    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    reach = np.minimum(np.hypot(points[:-1, 0], points[:-1, 1]), np.hypot(points[1:, 0], points[1:, 1]))
+    jump = np.maximum(params.jump, params.jump_per_metre * reach)
+    breaks = np.flatnonzero((step > jump) | (np.diff(beams) > 1))
+    starts = np.concatenate([[0], breaks + 1])
+    ends = np.concatenate([breaks, [len(points) - 1]])
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def _split(points: FloatArray, first: int, last: int, threshold: float) -> list[tuple[int, int]]:
+    """The seed's iterative end-point fit: split at the farthest point off the chord."""
+    out: list[tuple[int, int]] = []
+    stack = [(first, last)]
+    while stack:
+        i, j = stack.pop()
+        if j - i < 2:
+            out.append((i, j))
+            continue
+        a, b = points[i], points[j]
+        chord = b - a
+        length = float(np.hypot(*chord))
+        inner = points[i + 1 : j] - a
+        if length < 1e-9:
+            distance = np.hypot(inner[:, 0], inner[:, 1])
+        else:
+            distance = np.abs(chord[0] * inner[:, 1] - chord[1] * inner[:, 0]) / length
+        k = int(np.argmax(distance))
+        if distance[k] <= threshold:
+            out.append((i, j))
+        else:
+            split = i + 1 + k
+            stack.append((split, j))
+            stack.append((i, split))
+    return sorted(out)
+
+
+def split_and_merge(points: FloatArray, beams: IntArray, params: FeatureParams = FeatureParams()) -> list[Segment]:
+    """Segments of straight walls in beam order.
+
+    Breaks at jumps and gaps between neighbouring beams, splits each run recursively at the point
+    farthest from the chord while that is above ``split_threshold``, merges neighbours of one run
+    whose fitted lines are collinear, and drops segments of fewer than ``min_points`` points.
+    """
+    segments: list[Segment] = []
+    for run_first, run_last in _runs(points, beams, params):
+        pieces = _split(points, run_first, run_last, params.split_threshold)
+        merged: list[tuple[int, int]] = []
+        for first, last in pieces:
+            if merged and _collinear(points, merged[-1], (first, last), params):
+                merged[-1] = (merged[-1][0], last)
+            else:
+                merged.append((first, last))
+        segments += [
+            _make_segment(points, first, last)
+            for first, last in merged
+            if last - first + 1 >= params.min_points
+        ]
+    return segments
+
+
+def _collinear(points: FloatArray, a: tuple[int, int], b: tuple[int, int], params: FeatureParams) -> bool:
+    if a[1] - a[0] < 1 or b[1] - b[0] < 1:
+        return False
+    joined = fit_line(points[a[0] : b[1] + 1])
+    la, lb = fit_line(points[a[0] : a[1] + 1]), fit_line(points[b[0] : b[1] + 1])
+    angle = math.acos(min(1.0, abs(float(la.direction @ lb.direction))))
+    return angle <= params.merge_angle and float(joined.distance(points[a[0] : b[1] + 1]).max()) <= params.split_threshold
+
+
+def intersect(a: Line, b: Line) -> FloatArray | None:
+    """Intersection of two lines, or None when they are (nearly) parallel."""
+    cross = a.direction[0] * b.direction[1] - a.direction[1] * b.direction[0]
+    if abs(cross) < 1e-6:
+        return None
+    d = b.point - a.point
+    t = (d[0] * b.direction[1] - d[1] * b.direction[0]) / cross
+    return np.asarray(a.point + t * a.direction)
+
+
+def corner_kind(corner: FloatArray, before: FloatArray, after: FloatArray) -> Literal["convex", "concave"]:
+    """Concave: the corner lies beyond the chord of its two walls, seen from the robot (a room
+    corner seen from inside). Convex: it sticks out towards the robot (an entrance's jamb)."""
+    chord = after - before
+    side_corner = chord[0] * (corner[1] - before[1]) - chord[1] * (corner[0] - before[0])
+    side_robot = chord[0] * (0.0 - before[1]) - chord[1] * (0.0 - before[0])
+    return "convex" if side_corner * side_robot > 0 else "concave"
+
+
+def corners_and_edges(
+    segments: list[Segment], params: FeatureParams = FeatureParams()
+) -> tuple[list[Corner], list[Edge]]:
+    """Corners where neighbouring segments meet, edges at every other segment end."""
+    corners: list[Corner] = []
+    edges: list[Edge] = []
+    meets_next = [False] * len(segments)
+    for j in range(len(segments) - 1):
+        a, b = segments[j], segments[j + 1]
+        if float(np.linalg.norm(b.start - a.end)) > params.corner_distance:
+            continue
+        point = intersect(a.line, b.line)
+        if point is None or float(np.linalg.norm(point - a.end)) > 3 * params.corner_distance:
+            continue
+        meets_next[j] = True
+        corners.append(Corner(point, corner_kind(point, a.start, b.end), (j, j + 1)))
+    for j, segment in enumerate(segments):
+        if j == 0 or not meets_next[j - 1]:
+            edges.append(Edge(segment.start, j, "start"))
+        if not meets_next[j]:
+            edges.append(Edge(segment.end, j, "end"))
+    return corners, edges

@@ -1,0 +1,99 @@
+"""Judging a run from the simulator's truth: the finish line and the lower bound of the report.
+
+Nothing here is seen by the robot stack.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+
+from common.geometry import (
+    FOOTPRINT_HALF_LENGTH,
+    FOOTPRINT_HALF_WIDTH,
+    FloatArray,
+    box_polygon,
+    point_segment_distance,
+    segment_distances,
+)
+from common.world import World
+
+REFERENCE_SPEED = 0.5  # m/s, the contract's lower_bound_s divides path length by this
+CORNER_POINTS = 8
+
+
+def finish_line(world: World) -> tuple[FloatArray, FloatArray]:
+    """The finish line's first point and its unit normal pointing away from the start."""
+    if world.sim.finish is None or world.sim.start is None:
+        raise ValueError(f"{world.source}: an escape world needs sim.finish and sim.start")
+    a, b = np.array(world.sim.finish[0]), np.array(world.sim.finish[1])
+    d = (b - a) / np.linalg.norm(b - a)
+    n = np.array([d[1], -d[0]])
+    if float((np.array([world.sim.start.x, world.sim.start.y]) - a) @ n) > 0:
+        n = -n
+    return a, n
+
+
+def past_finish(world: World, pose: tuple[float, float, float]) -> bool:
+    """True when the whole footprint is beyond the finish line."""
+    a, n = finish_line(world)
+    corners = box_polygon(*pose, 2 * FOOTPRINT_HALF_LENGTH, 2 * FOOTPRINT_HALF_WIDTH)
+    return bool(np.all((corners - a) @ n > 0))
+
+
+def _clear(p: FloatArray, targets: FloatArray, walls: FloatArray, radius: float) -> np.ndarray:
+    """Which of the straight moves from p to each target keep a disc of ``radius`` off all walls."""
+    moves = np.hstack([np.broadcast_to(p, targets.shape), targets])
+    return np.asarray(segment_distances(moves, walls).min(axis=1) >= radius - 1e-9)
+
+
+def shortest_path(start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float) -> float:
+    """Length (m) of the shortest path for a disc of ``radius`` from ``start`` to the segment
+    ``goal``, on a visibility graph through points around every wall end; inf if none."""
+    ends = np.unique(walls.reshape(-1, 2).round(6), axis=0)
+    ring = radius / math.cos(math.pi / CORNER_POINTS) * 1.01
+    angles = np.arange(CORNER_POINTS) * 2 * math.pi / CORNER_POINTS
+    around = (ends[:, None, :] + ring * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(-1, 2)
+    nodes = np.vstack([start, around[point_segment_distance(around, walls).min(axis=1) >= radius]])
+    a, b = goal
+    best = math.inf
+    dist = np.full(len(nodes), math.inf)
+    dist[0] = 0.0
+    queue: list[tuple[float, int]] = [(0.0, 0)]
+    done = np.zeros(len(nodes), dtype=bool)
+    while queue:
+        d, i = heapq.heappop(queue)
+        if done[i] or d >= best:
+            continue
+        done[i] = True
+        p = nodes[i]
+        t = float(np.clip((p - a) @ (b - a) / float((b - a) @ (b - a)), 0.0, 1.0))
+        foot = a + t * (b - a)
+        if _clear(p, foot[None, :], walls, radius)[0]:
+            best = min(best, d + float(np.linalg.norm(foot - p)))
+        todo = np.flatnonzero(~done)
+        steps = np.linalg.norm(nodes[todo] - p, axis=1)
+        better = d + steps < dist[todo]
+        todo, steps = todo[better], steps[better]
+        reachable = _clear(p, nodes[todo], walls, radius)
+        for j, step in zip(todo[reachable], steps[reachable], strict=True):
+            dist[j] = d + step
+            heapq.heappush(queue, (d + step, int(j)))
+    return best
+
+
+def escape_lower_bound(world: World) -> float:
+    """Seconds at 0.5 m/s along the shortest path that takes the footprint past the finish line.
+
+    The footprint is relaxed to a disc of its smallest half-extent (0.1 m), which fits wherever
+    the footprint does, and the goal is the finish line moved 0.1 m on: a path for the real
+    footprint can only be longer, so this is a true lower bound.
+    """
+    a, n = finish_line(world)
+    b = np.array(world.sim.finish[1]) if world.sim.finish is not None else a
+    radius = min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
+    start = np.array([world.sim.start.x, world.sim.start.y]) if world.sim.start is not None else a
+    length = shortest_path(start, (a + n * radius, b + n * radius), world.walls, radius)
+    return length / REFERENCE_SPEED

@@ -1,0 +1,142 @@
+"""The seed's potential-field motion, on one scan at a time (pure numpy, robot frame).
+
+- attractive vector: unit vector towards the goal;
+- repulsive vector: every laser point within ``influence`` of the footprint pushes away from it
+  with weight ``1/d - 1/influence``; the weighted *mean* of the push directions is used, so its
+  length is 1 when everything near is on one side and near 0 between two walls (the seed
+  normalised the sum to length 1, which in a corridor amplifies noise into a random push), and it
+  fades in over ``influence``..``d_min_t`` so that a wall 0.5 m away does not steer as hard as
+  one 0.1 m away;
+- the seed's Dmin weighting: when the footprint's nearest point ``d_min`` is closer than
+  ``d_min_t``, attractive * (d_min / d_min_t) and repulsive * (d_min_t / d_min) are averaged,
+  otherwise they are added;
+- magnitude capped at 1, then scaled by the speed caps; heading turned towards the (low-pass
+  filtered) attractive vector; the filter's bandwidth drops when the goal switches rapidly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.features import FloatArray
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, relative, wrap_angle
+
+MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2
+
+
+@dataclass(frozen=True)
+class FieldParams:
+    influence: float = 0.5  # m from the footprint within which points repel
+    d_min_t: float = 0.25  # the seed's Dmint
+    heading_gain: float = 2.5  # rad/s per rad of heading error
+    fast_alpha: float = 0.6  # low-pass weight of a new attractive vector, normally
+    slow_alpha: float = 0.15  # ... and while the goal switches rapidly
+    switch_window: float = 1.0  # s: goals that jump this often are "switching rapidly"
+    switch_count: int = 3
+    switch_jump: float = 0.3  # m: a new goal this far from the last one is a switch
+    goal_tolerance: float = 0.05  # m: closer than this the goal counts as reached
+    slow_down: float = 0.15  # m: the attractive vector shrinks linearly within this of the goal
+    strip_margin: float = 0.03  # m beyond the footprint's swept strip that still counts as in the way
+
+
+@dataclass(frozen=True)
+class Fields:
+    attractive: FloatArray
+    repulsive: FloatArray
+    velocity: FloatArray
+    d_min: float
+
+
+def repulsive_field(points: FloatArray, heading: FloatArray, params: FieldParams) -> tuple[FloatArray, float]:
+    """The repulsive vector (length <= 1) for travel along the unit vector ``heading``, and the
+    distance from the footprint to the nearest point in its way.
+
+    A point beside the strip the footprint sweeps along ``heading`` pushes only sideways: the
+    walls next to a doorway keep the robot centred in it instead of holding it back (the seed's
+    field stalls in front of a 0.5 m exit), and only what is in the way slows the robot down.
+    """
+    if len(points) == 0:
+        return np.zeros(2), math.inf
+    half = np.array([FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH])
+    offset = points - np.clip(points, -half, half)
+    distance = np.hypot(offset[:, 0], offset[:, 1])
+    side = np.array([-heading[1], heading[0]])
+    strip = FOOTPRINT_HALF_LENGTH * abs(heading[1]) + FOOTPRINT_HALF_WIDTH * abs(heading[0])
+    lateral = points @ side
+    in_way = (np.abs(lateral) <= strip + params.strip_margin) & (points @ heading > 0)
+    d_min = float(distance[in_way].min()) if in_way.any() else math.inf
+    near = distance < params.influence
+    if not near.any():
+        return np.zeros(2), d_min
+    d = np.maximum(distance[near], 1e-3)
+    weight = 1.0 / d - 1.0 / params.influence
+    push = -offset[near] / d[:, None]
+    beside = ~in_way[near]
+    push[beside] = (push[beside] @ side)[:, None] * side
+    mean = (weight[:, None] * push).sum(axis=0) / weight.sum()
+    closest = float(d.min())
+    fade = float(np.clip((params.influence - closest) / (params.influence - params.d_min_t), 0.0, 1.0))
+    return np.asarray(mean * fade), d_min
+
+
+def combine(attractive: FloatArray, repulsive: FloatArray, d_min: float, params: FieldParams) -> FloatArray:
+    """The seed's Dmin weighting, then the magnitude capped at 1."""
+    if d_min < params.d_min_t:
+        ratio = max(d_min, 1e-3) / params.d_min_t
+        v = (attractive * ratio + repulsive / ratio) / 2
+    else:
+        v = attractive + repulsive
+    norm = float(np.hypot(*v))
+    return np.asarray(v / norm if norm > 1.0 else v)
+
+
+@dataclass
+class PotentialField:
+    """Potential-field controller with its filter state; ``step`` runs once per scan."""
+
+    params: FieldParams = FieldParams()
+    filtered: FloatArray | None = None
+    last_goal: tuple[float, float] | None = None
+    switches: list[float] = field(default_factory=list)
+
+    def _alpha(self, stamp: float, goal: tuple[float, float]) -> float:
+        if self.last_goal is not None and math.dist(goal, self.last_goal) > self.params.switch_jump:
+            self.switches.append(stamp)
+        self.last_goal = goal
+        self.switches = [t for t in self.switches if stamp - t <= self.params.switch_window]
+        return self.params.slow_alpha if len(self.switches) >= self.params.switch_count else self.params.fast_alpha
+
+    def step(
+        self,
+        stamp: float,
+        pose: tuple[float, float, float],
+        goal: tuple[float, float, float] | None,
+        points: FloatArray,
+    ) -> tuple[tuple[float, float, float], Fields]:
+        """Command ``(vx, vy, va)`` from the odometry ``pose``, an odometry-frame ``goal`` and the
+        scan ``points`` (robot frame). No goal: stand still."""
+        if goal is None:
+            return (0.0, 0.0, 0.0), Fields(np.zeros(2), np.zeros(2), np.zeros(2), math.inf)
+        gx, gy, ga = relative(pose, goal)
+        distance = math.hypot(gx, gy)
+        alpha = self._alpha(stamp, (goal[0], goal[1]))
+        if distance < self.params.goal_tolerance:
+            self.filtered = None
+            va = float(np.clip(self.params.heading_gain * ga, -MAX_VA, MAX_VA))
+            return (0.0, 0.0, va), Fields(np.zeros(2), np.zeros(2), np.zeros(2), math.inf)
+        attractive = np.array([gx, gy]) / distance
+        self.filtered = attractive if self.filtered is None else self.filtered + alpha * (attractive - self.filtered)
+        travel = self.filtered / max(float(np.hypot(*self.filtered)), 1e-9)
+        repulsive, d_min = repulsive_field(points, travel, self.params)
+        scale = min(1.0, distance / self.params.slow_down)
+        v = combine(self.filtered * scale, repulsive, d_min, self.params)
+        heading_error = math.atan2(self.filtered[1], self.filtered[0])
+        va = float(np.clip(self.params.heading_gain * wrap_angle(heading_error), -MAX_VA, MAX_VA))
+        vx, vy = float(v[0]) * MAX_VX, float(v[1]) * MAX_VY
+        return (vx, vy, va), Fields(attractive, repulsive, np.array([vx, vy]), d_min)
+
+
+CONTROLLERS = {"potential_field": PotentialField}

@@ -1,0 +1,267 @@
+"""Escape room: find the exit from one scan, choose targets, and the mission's state machine.
+
+Pure functions (robot or odometry frame, metres, radians); the supervisor service only feeds them.
+
+Exit detection improves on the seed's two cases with one rule that covers both: every jump or
+gap between neighbouring segments is a candidate; its nearer end ``p`` is a jamb of the entrance,
+on the room wall ``S`` that ends there. The other jamb ``q`` lies further along ``S``'s line:
+either where a collinear piece of the same wall starts again (both walls beside the corridor
+seen: the seed's case 1), or where the line of the wall across the break meets it (one corridor
+wall and the entrance seen: case 2; also an exit flush with a side wall). Gaps narrower than
+``min_width`` (block walls, a corridor narrower than the robot) are not exits, and an "edge"
+where the laser's range simply ends is not a jamb.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from numpy.typing import NDArray
+
+from common.features import FeatureParams, FloatArray, Segment, intersect, split_and_merge
+from common.geometry import wrap_angle
+
+State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
+
+
+@dataclass(frozen=True)
+class ExitParams:
+    min_width: float = 0.42  # narrower than the robot (0.40 m) plus fit noise: not an exit
+    max_width: float = 2.5
+    collinear_angle: float = math.radians(8.0)
+    collinear_offset: float = 0.08
+    perpendicular_angle: float = math.radians(60.0)
+    meet_tolerance: float = 0.3  # how far beyond a wall's seen end its line may meet the jamb line
+    max_jamb_range: float = 9.5  # an edge this far away is where the laser's range ends
+    break_distance: float = 0.12  # segment ends further apart than this are a jump or a gap
+    corridor_reach: float = 0.3  # a corridor wall is seen at least this far out of the room
+    min_overlap: float = 0.3  # two corridor walls side by side along at least this length
+
+
+@dataclass(frozen=True)
+class Mouth:
+    """The entrance of a corridor: its two jambs and the unit normal pointing out of the room."""
+
+    near: FloatArray
+    far: FloatArray
+    normal: FloatArray
+
+    @property
+    def mid(self) -> FloatArray:
+        return (self.near + self.far) / 2
+
+    @property
+    def width(self) -> float:
+        return float(np.linalg.norm(self.far - self.near))
+
+    @property
+    def tangent(self) -> FloatArray:
+        return (self.far - self.near) / self.width
+
+    def transformed(self, pose: tuple[float, float, float]) -> Mouth:
+        """This mouth, given in the frame of ``pose``, expressed in the frame ``pose`` is in."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        rot = np.array([[c, -s], [s, c]])
+        shift = np.array(pose[:2])
+        return Mouth(rot @ self.near + shift, rot @ self.far + shift, rot @ self.normal)
+
+
+def _other_jamb(
+    segments: list[Segment], s: int, p: FloatArray, outward: FloatArray, across: int, params: ExitParams
+) -> float | None:
+    """Distance from jamb ``p`` along ``outward`` to where the wall resumes, if it does."""
+    wall = segments[s]
+    away = wall.line.normal if float(wall.line.normal @ p) > 0 else -wall.line.normal
+    best: float | None = None
+    cos_collinear = math.cos(params.collinear_angle)
+    for t, other in enumerate(segments):
+        if t == s:
+            continue
+        ends = np.vstack([other.start, other.end])
+        along = (ends - p) @ outward
+        if abs(float(other.line.direction @ wall.line.direction)) >= cos_collinear and float(
+            wall.line.distance(ends).max()
+        ) <= params.collinear_offset:
+            if along.min() > 0.02:
+                best = float(along.min()) if best is None else min(best, float(along.min()))
+        elif t == across and abs(float(other.line.direction @ wall.line.direction)) <= math.cos(
+            params.perpendicular_angle
+        ):
+            meet = intersect(wall.line, other.line)
+            if meet is None:
+                continue
+            distance = float((meet - p) @ outward)
+            extent = (ends - other.line.point) @ other.line.direction
+            at = float((meet - other.line.point) @ other.line.direction)
+            seen = extent.min() - params.meet_tolerance <= at <= extent.max() + params.meet_tolerance
+            # a corridor wall reaches out of the room, beyond the jamb's wall (a side wall does not)
+            beyond = float(np.max((ends - p) @ away)) > params.corridor_reach
+            if distance > 0.02 and seen and beyond:
+                best = distance if best is None else min(best, distance)
+    return best
+
+
+def _corridors(segments: list[Segment], params: ExitParams) -> list[Mouth]:
+    """Two parallel walls side by side, as far apart as a corridor is wide: the seed's case 1
+    seen from in front of or inside the corridor. The mouth is where the later wall starts."""
+    found: list[Mouth] = []
+    cos_parallel = math.cos(params.collinear_angle)
+    for i, a in enumerate(segments):
+        for b in segments[i + 1 :]:
+            if abs(float(a.line.direction @ b.line.direction)) < cos_parallel:
+                continue
+            u = a.line.direction
+            ends_a = np.vstack([a.start, a.end]) @ u
+            ends_b = np.vstack([b.start, b.end]) @ u
+            if float(ends_a.sum() + ends_b.sum()) < 0:  # u points along the corridor, away from us
+                u, ends_a, ends_b = -u, -ends_a, -ends_b
+            overlap = min(ends_a.max(), ends_b.max()) - max(ends_a.min(), ends_b.min())
+            if overlap < params.min_overlap:
+                continue
+            n = a.line.normal
+            offset_a, offset_b = float(a.line.point @ n), float(b.line.point @ n)
+            width = abs(offset_b - offset_a)
+            if not params.min_width <= width <= params.max_width or offset_a * offset_b > 0 and (
+                min(abs(offset_a), abs(offset_b)) > 0.0 and ends_a.max() < 0.3 and ends_b.max() < 0.3
+            ):
+                continue
+            entrance = max(float(ends_a.min()), float(ends_b.min()))
+            near = u * entrance + n * offset_a
+            far = u * entrance + n * offset_b
+            found.append(Mouth(near, far, u))
+    return found
+
+
+def find_exits(segments: list[Segment], params: ExitParams = ExitParams()) -> list[Mouth]:
+    """Corridor entrances seen in one scan (robot frame), nearest first."""
+    mouths: list[Mouth] = _corridors(segments, params)
+    for j in range(len(segments) - 1):
+        a, b = segments[j], segments[j + 1]
+        if float(np.linalg.norm(b.start - a.end)) <= params.break_distance:
+            continue
+        for s, p, other_end, across in ((j, a.end, a.start, j + 1), (j + 1, b.start, b.end, j)):
+            if float(np.linalg.norm(p)) > params.max_jamb_range:
+                continue
+            outward = (p - other_end) / max(float(np.linalg.norm(p - other_end)), 1e-9)
+            width = _other_jamb(segments, s, p, outward, across, params)
+            if width is None or not params.min_width <= width <= params.max_width:
+                continue
+            normal = segments[s].line.normal
+            if float(normal @ p) < 0:  # point away from the robot, out of the room
+                normal = -normal
+            mouth = Mouth(p.copy(), p + outward * width, normal)
+            if not any(float(np.linalg.norm(m.mid - mouth.mid)) < 0.2 for m in mouths):
+                mouths.append(mouth)
+    return sorted(mouths, key=lambda m: float(np.linalg.norm(m.mid)))
+
+
+@dataclass(frozen=True)
+class EscapeParams:
+    deep: float = 4.0  # the final target this far into the corridor (the finish is at 3 m)
+    approach: float = 0.35  # the entry point this far in front of the mouth
+    side_margin: float = 0.3  # keep the robot's centre this far from a jamb when it crosses
+    in_mouth: float = -0.15  # depth (m along the normal) from which the robot counts as entering
+    scan_turn: float = 2.4  # rad turned on the spot to see behind (the laser covers 4 of 2 pi)
+    update_until: float = -0.6  # refine the mouth from new scans until this close to it
+    at_entry: float = 0.2  # this close to the entry point counts as lined up
+    same_mouth: float = 0.5  # a detection this close to the known mouth refines it
+
+
+def escape_target(
+    position: FloatArray, mouth: Mouth, params: EscapeParams = EscapeParams()
+) -> tuple[FloatArray, bool]:
+    """Where to drive now, and whether that is into the corridor: first to an entry point in
+    front of the mouth (lined up so the footprint clears both jambs), then deep into it."""
+    offset = position - mouth.mid
+    lateral = float(offset @ mouth.tangent)
+    depth = float(offset @ mouth.normal)
+    allow = max(0.0, mouth.width / 2 - params.side_margin)
+    entry = mouth.mid + mouth.tangent * float(np.clip(lateral, -allow, allow)) - mouth.normal * params.approach
+    lined_up = abs(lateral) <= allow + 0.05 or float(np.linalg.norm(position - entry)) < params.at_entry
+    if depth > params.in_mouth or lined_up:
+        return np.asarray(mouth.mid + mouth.normal * params.deep), True
+    return np.asarray(entry), False
+
+
+@dataclass(frozen=True)
+class Target:
+    """What the supervisor asks of the controller, in the odometry frame."""
+
+    x: float
+    y: float
+    a: float
+
+
+@dataclass
+class EscapeFSM:
+    """The seed's INITIALIZING -> (EXPLORING) -> EXECUTING -> REACHED, on odometry-frame inputs."""
+
+    params: EscapeParams = EscapeParams()
+    state: State = "INITIALIZING"
+    mouth: Mouth | None = None
+    turn_goal: float | None = None
+    entering: bool = False
+    transitions: list[tuple[float, State, State]] = field(default_factory=list)
+
+    def _go(self, stamp: float, state: State) -> None:
+        self.transitions.append((stamp, self.state, state))
+        self.state = state
+
+    def update(
+        self, stamp: float, pose: tuple[float, float, float], mouths: list[Mouth], centroid: FloatArray | None
+    ) -> Target:
+        """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points."""
+        position = np.array(pose[:2])
+        if self.state in ("INITIALIZING", "EXPLORING") and mouths:
+            self.mouth = mouths[0]
+            self._go(stamp, "EXECUTING")
+        if self.state == "EXECUTING" and self.mouth is not None:
+            depth = float((position - self.mouth.mid) @ self.mouth.normal)
+            if depth < self.params.update_until:
+                near = [m for m in mouths if float(np.linalg.norm(m.mid - self.mouth.mid)) < self.params.same_mouth]
+                if near:
+                    self.mouth = near[0]
+            if depth >= self.params.deep - 0.3:
+                self._go(stamp, "REACHED")
+            else:
+                if self.entering:
+                    goal = self.mouth.mid + self.mouth.normal * self.params.deep
+                else:
+                    goal, self.entering = escape_target(position, self.mouth, self.params)
+                heading = math.atan2(*(goal - position)[::-1])
+                return Target(float(goal[0]), float(goal[1]), heading)
+        if self.state == "REACHED":
+            return Target(pose[0], pose[1], pose[2])
+        if self.state == "INITIALIZING":
+            if self.turn_goal is None:
+                self.turn_goal = wrap_angle(pose[2] + self.params.scan_turn)
+            if abs(wrap_angle(pose[2] - self.turn_goal)) < 0.1:
+                self._go(stamp, "EXPLORING")
+            else:
+                return Target(pose[0], pose[1], self.turn_goal)
+        # EXPLORING: head for the middle of what is seen, which opens up the view of the room
+        if centroid is None or float(np.linalg.norm(centroid - position)) < 0.3:
+            self.turn_goal = wrap_angle(pose[2] + self.params.scan_turn)
+            return Target(pose[0], pose[1], self.turn_goal)
+        return Target(float(centroid[0]), float(centroid[1]), math.atan2(*(centroid - position)[::-1]))
+
+
+def perceive(
+    points: FloatArray,
+    beams: NDArray[np.int64],
+    pose: tuple[float, float, float],
+    features: FeatureParams = FeatureParams(),
+    exits: ExitParams = ExitParams(),
+) -> tuple[list[Mouth], FloatArray | None]:
+    """Exits seen in one scan and the centroid of its points, both in the frame ``pose`` is in."""
+    segments = split_and_merge(points, beams, features)
+    mouths = [m.transformed(pose) for m in find_exits(segments, exits)]
+    if len(points) == 0:
+        return mouths, None
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    centroid = np.array([[c, -s], [s, c]]) @ points.mean(axis=0) + np.array(pose[:2])
+    return mouths, centroid
