@@ -167,23 +167,30 @@ class EscapeParams:
     in_mouth: float = -0.15  # depth (m along the normal) from which the robot counts as entering
     scan_turn: float = 2.4  # rad turned on the spot to see behind (the laser covers 4 of 2 pi)
     update_until: float = -0.6  # refine the mouth from new scans until this close to it
-    at_entry: float = 0.2  # this close to the entry point counts as lined up
+    line_up: float = 0.05  # lateral slack (m) beyond which the robot is not lined up
+    lookahead: float = 1.0  # the carrot on the centre line, this far ahead of the robot
     same_mouth: float = 0.5  # a detection this close to the known mouth refines it
 
 
 def escape_target(
-    position: FloatArray, mouth: Mouth, params: EscapeParams = EscapeParams()
+    position: FloatArray, mouth: Mouth, entering: bool, params: EscapeParams = EscapeParams()
 ) -> tuple[FloatArray, bool]:
-    """Where to drive now, and whether that is into the corridor: first to an entry point in
-    front of the mouth (lined up so the footprint clears both jambs), then deep into it."""
+    """Where to drive now, and whether the robot is entering the corridor.
+
+    Until it is lined up with the mouth (the footprint clears both jambs) it drives to an entry
+    point in front of it; then it follows a carrot on the corridor's centre line ``lookahead``
+    ahead of it, which pulls it back to the middle, out to ``deep`` metres in. It falls back to
+    the entry point if it has drifted well off the line before reaching the mouth.
+    """
     offset = position - mouth.mid
     lateral = float(offset @ mouth.tangent)
     depth = float(offset @ mouth.normal)
     allow = max(0.0, mouth.width / 2 - params.side_margin)
+    slack = params.line_up * (3.0 if entering else 1.0)
+    if depth > params.in_mouth or abs(lateral) <= allow + slack:
+        ahead = min(params.deep, max(depth, -params.approach) + params.lookahead)
+        return np.asarray(mouth.mid + mouth.normal * ahead), True
     entry = mouth.mid + mouth.tangent * float(np.clip(lateral, -allow, allow)) - mouth.normal * params.approach
-    lined_up = abs(lateral) <= allow + 0.05 or float(np.linalg.norm(position - entry)) < params.at_entry
-    if depth > params.in_mouth or lined_up:
-        return np.asarray(mouth.mid + mouth.normal * params.deep), True
     return np.asarray(entry), False
 
 
@@ -228,10 +235,7 @@ class EscapeFSM:
             if depth >= self.params.deep - 0.3:
                 self._go(stamp, "REACHED")
             else:
-                if self.entering:
-                    goal = self.mouth.mid + self.mouth.normal * self.params.deep
-                else:
-                    goal, self.entering = escape_target(position, self.mouth, self.params)
+                goal, self.entering = escape_target(position, self.mouth, self.entering, self.params)
                 heading = math.atan2(*(goal - position)[::-1])
                 return Target(float(goal[0]), float(goal[1]), heading)
         if self.state == "REACHED":
