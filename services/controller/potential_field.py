@@ -29,7 +29,8 @@ MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2
 
 @dataclass(frozen=True)
 class FieldParams:
-    influence: float = 0.5  # m from the footprint within which points repel
+    influence: float = 0.5  # m from the footprint within which points in the way repel ...
+    side_influence: float = 0.15  # ... and points beside the swept strip
     d_min_t: float = 0.25  # the seed's Dmint
     heading_gain: float = 2.5  # rad/s per rad of heading error
     fast_alpha: float = 0.6  # low-pass weight of a new attractive vector, normally
@@ -50,9 +51,11 @@ class Fields:
     d_min: float
 
 
-def repulsive_field(points: FloatArray, heading: FloatArray, params: FieldParams) -> tuple[FloatArray, float]:
-    """The repulsive vector (length <= 1) for travel along the unit vector ``heading``, and the
-    distance from the footprint to the nearest point in its way.
+def repulsive_field(
+    points: FloatArray, heading: FloatArray, params: FieldParams, reach: float = math.inf
+) -> tuple[FloatArray, float]:
+    """The repulsive vector (length <= 1) for travel along the unit vector ``heading`` to a goal
+    ``reach`` metres away, and the distance from the footprint to the nearest point in its way.
 
     A point beside the strip the footprint sweeps along ``heading`` pushes only sideways: the
     walls next to a doorway keep the robot centred in it instead of holding it back (the seed's
@@ -66,13 +69,15 @@ def repulsive_field(points: FloatArray, heading: FloatArray, params: FieldParams
     side = np.array([-heading[1], heading[0]])
     strip = FOOTPRINT_HALF_LENGTH * abs(heading[1]) + FOOTPRINT_HALF_WIDTH * abs(heading[0])
     lateral = points @ side
-    in_way = (np.abs(lateral) <= strip + params.strip_margin) & (points @ heading > 0)
+    ahead = points @ heading
+    in_way = (np.abs(lateral) <= strip + params.strip_margin) & (ahead > 0) & (ahead < reach + strip)
     d_min = float(distance[in_way].min()) if in_way.any() else math.inf
-    near = distance < params.influence
+    radius = np.where(in_way, params.influence, params.side_influence)
+    near = distance < radius
     if not near.any():
         return np.zeros(2), d_min
     d = np.maximum(distance[near], 1e-3)
-    weight = 1.0 / d - 1.0 / params.influence
+    weight = 1.0 / d - 1.0 / radius[near]
     push = -offset[near] / d[:, None]
     beside = ~in_way[near]
     push[beside] = (push[beside] @ side)[:, None] * side
@@ -130,7 +135,7 @@ class PotentialField:
         attractive = np.array([gx, gy]) / distance
         self.filtered = attractive if self.filtered is None else self.filtered + alpha * (attractive - self.filtered)
         travel = self.filtered / max(float(np.hypot(*self.filtered)), 1e-9)
-        repulsive, d_min = repulsive_field(points, travel, self.params)
+        repulsive, d_min = repulsive_field(points, travel, self.params, distance)
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(self.filtered * scale, repulsive, d_min, self.params)
         heading_error = math.atan2(self.filtered[1], self.filtered[0])
