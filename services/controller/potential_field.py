@@ -81,6 +81,10 @@ def repulsive_field(
     push = -offset[near] / d[:, None]
     beside = ~in_way[near]
     push[beside] = (push[beside] @ side)[:, None] * side
+    # what is in the way also pushes towards the side it is not on, so the robot slides round it
+    # instead of stopping where attraction and repulsion cancel
+    dodge = push[~beside] - np.sign(lateral[near][~beside])[:, None] * side
+    push[~beside] = dodge / np.maximum(np.hypot(dodge[:, 0], dodge[:, 1]), 1e-9)[:, None]
     mean = (weight[:, None] * push).sum(axis=0) / weight.sum()
     closest = float(d.min())
     fade = float(np.clip((params.influence - closest) / (params.influence - params.d_min_t), 0.0, 1.0))

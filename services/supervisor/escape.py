@@ -62,12 +62,19 @@ class Mouth:
     def tangent(self) -> FloatArray:
         return (self.far - self.near) / self.width
 
-    def transformed(self, pose: tuple[float, float, float]) -> Mouth:
+    def from_frame(self, pose: tuple[float, float, float]) -> Mouth:
         """This mouth, given in the frame of ``pose``, expressed in the frame ``pose`` is in."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         rot = np.array([[c, -s], [s, c]])
         shift = np.array(pose[:2])
         return Mouth(rot @ self.near + shift, rot @ self.far + shift, rot @ self.normal)
+
+    def into_frame(self, pose: tuple[float, float, float]) -> Mouth:
+        """The inverse of ``from_frame``: this mouth seen from ``pose``."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        rot = np.array([[c, s], [-s, c]])
+        shift = np.array(pose[:2])
+        return Mouth(rot @ (self.near - shift), rot @ (self.far - shift), rot @ self.normal)
 
 
 def _other_jamb(
@@ -169,6 +176,7 @@ class EscapeParams:
     update_until: float = -0.6  # refine the mouth from new scans until this close to it
     line_up: float = 0.05  # lateral slack (m) beyond which the robot is not lined up
     lookahead: float = 1.0  # the carrot on the centre line, this far ahead of the robot
+    blocked_scans: int = 5  # a mouth seen closed in this many scans running was a mistake
     same_mouth: float = 0.5  # a detection this close to the known mouth refines it
 
 
@@ -212,6 +220,8 @@ class EscapeFSM:
     mouth: Mouth | None = None
     turn_goal: float | None = None
     entering: bool = False
+    blocked_scans: int = 0
+    rejected: list[FloatArray] = field(default_factory=list)
     transitions: list[tuple[float, State, State]] = field(default_factory=list)
 
     def _go(self, stamp: float, state: State) -> None:
@@ -219,10 +229,23 @@ class EscapeFSM:
         self.state = state
 
     def update(
-        self, stamp: float, pose: tuple[float, float, float], mouths: list[Mouth], centroid: FloatArray | None
+        self,
+        stamp: float,
+        pose: tuple[float, float, float],
+        mouths: list[Mouth],
+        centroid: FloatArray | None,
+        blocked: bool = False,
     ) -> Target:
-        """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points."""
+        """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points, and
+        whether the scan shows a wall across the mouth the robot is heading for."""
         position = np.array(pose[:2])
+        mouths = [m for m in mouths if not any(float(np.linalg.norm(m.mid - r)) < self.params.same_mouth for r in self.rejected)]
+        if self.state == "EXECUTING" and self.mouth is not None:
+            self.blocked_scans = self.blocked_scans + 1 if blocked else 0
+            if self.blocked_scans >= self.params.blocked_scans:
+                self.rejected.append(self.mouth.mid)
+                self.mouth, self.entering, self.blocked_scans = None, False, 0
+                self._go(stamp, "EXPLORING")
         if self.state in ("INITIALIZING", "EXPLORING") and mouths:
             self.mouth = mouths[0]
             self._go(stamp, "EXECUTING")
@@ -263,9 +286,22 @@ def perceive(
 ) -> tuple[list[Mouth], FloatArray | None]:
     """Exits seen in one scan and the centroid of its points, both in the frame ``pose`` is in."""
     segments = split_and_merge(points, beams, features)
-    mouths = [m.transformed(pose) for m in find_exits(segments, exits)]
+    mouths = [m.from_frame(pose) for m in find_exits(segments, exits)]
     if len(points) == 0:
         return mouths, None
     c, s = math.cos(pose[2]), math.sin(pose[2])
     centroid = np.array([[c, -s], [s, c]]) @ points.mean(axis=0) + np.array(pose[:2])
     return mouths, centroid
+
+
+def mouth_blocked(points: FloatArray, mouth: Mouth, within: float = 4.0) -> bool:
+    """Whether the scan (robot frame) shows a wall between the robot and the middle of ``mouth``
+    (robot frame) when that is in view: then it is no corridor entrance after all."""
+    distance = float(np.linalg.norm(mouth.mid))
+    bearing = math.atan2(mouth.mid[1], mouth.mid[0])
+    if distance > within or abs(bearing) > 1.9 or len(points) == 0:
+        return False
+    angles = np.arctan2(points[:, 1], points[:, 0])
+    ranges = np.hypot(points[:, 0], points[:, 1])
+    towards = np.abs(angles - bearing) < 0.03
+    return bool(np.any(ranges[towards] < distance - 0.15))
