@@ -30,7 +30,7 @@ MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2
 @dataclass(frozen=True)
 class FieldParams:
     influence: float = 0.5  # m from the footprint within which points in the way repel ...
-    side_influence: float = 0.15  # ... and points beside the swept strip
+    side_influence: float = 0.07  # ... and points beside the swept strip
     d_min_t: float = 0.25  # the seed's Dmint
     heading_gain: float = 2.5  # rad/s per rad of heading error
     fast_alpha: float = 0.6  # low-pass weight of a new attractive vector, normally
