@@ -15,12 +15,13 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from common.config import StrictModel
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
-@dataclass(frozen=True)
-class FeatureParams:
+class FeatureParams(StrictModel):
     """Thresholds of the feature extraction (metres unless said otherwise)."""
 
     split_threshold: float = 0.04  # farthest point off the chord before a range is split
@@ -88,7 +89,11 @@ class Edge:
 
 
 def scan_points(
-    ranges: NDArray[np.floating], angle_min: float, angle_increment: float, range_min: float, range_max: float
+    ranges: NDArray[np.floating],
+    angle_min: float,
+    angle_increment: float,
+    range_min: float,
+    range_max: float,
 ) -> tuple[FloatArray, IntArray]:
     """Valid beams as Cartesian points ``(N, 2)`` in the robot frame, and their beam indices."""
     r = np.asarray(ranges, dtype=float)
@@ -116,7 +121,9 @@ def _runs(points: FloatArray, beams: IntArray, params: FeatureParams) -> list[tu
     if len(points) == 0:
         return []
     step = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    reach = np.minimum(np.hypot(points[:-1, 0], points[:-1, 1]), np.hypot(points[1:, 0], points[1:, 1]))
+    reach = np.minimum(
+        np.hypot(points[:-1, 0], points[:-1, 1]), np.hypot(points[1:, 0], points[1:, 1])
+    )
     jump = np.maximum(params.jump, params.jump_per_metre * reach)
     breaks = np.flatnonzero((step > jump) | (np.diff(beams) > 1))
     starts = np.concatenate([[0], breaks + 1])
@@ -151,7 +158,9 @@ def _split(points: FloatArray, first: int, last: int, threshold: float) -> list[
     return sorted(out)
 
 
-def split_and_merge(points: FloatArray, beams: IntArray, params: FeatureParams = FeatureParams()) -> list[Segment]:
+def split_and_merge(
+    points: FloatArray, beams: IntArray, params: FeatureParams = FeatureParams()
+) -> list[Segment]:
     """Segments of straight walls in beam order.
 
     Breaks at jumps and gaps between neighbouring beams, splits each run recursively at the point
@@ -175,13 +184,18 @@ def split_and_merge(points: FloatArray, beams: IntArray, params: FeatureParams =
     return segments
 
 
-def _collinear(points: FloatArray, a: tuple[int, int], b: tuple[int, int], params: FeatureParams) -> bool:
+def _collinear(
+    points: FloatArray, a: tuple[int, int], b: tuple[int, int], params: FeatureParams
+) -> bool:
     if a[1] - a[0] < 1 or b[1] - b[0] < 1:
         return False
     joined = fit_line(points[a[0] : b[1] + 1])
     la, lb = fit_line(points[a[0] : a[1] + 1]), fit_line(points[b[0] : b[1] + 1])
     angle = math.acos(min(1.0, abs(float(la.direction @ lb.direction))))
-    return angle <= params.merge_angle and float(joined.distance(points[a[0] : b[1] + 1]).max()) <= params.split_threshold
+    return (
+        angle <= params.merge_angle
+        and float(joined.distance(points[a[0] : b[1] + 1]).max()) <= params.split_threshold
+    )
 
 
 def intersect(a: Line, b: Line) -> FloatArray | None:
@@ -194,7 +208,9 @@ def intersect(a: Line, b: Line) -> FloatArray | None:
     return np.asarray(a.point + t * a.direction)
 
 
-def corner_kind(corner: FloatArray, before: FloatArray, after: FloatArray) -> Literal["convex", "concave"]:
+def corner_kind(
+    corner: FloatArray, before: FloatArray, after: FloatArray
+) -> Literal["convex", "concave"]:
     """Concave: the corner lies beyond the chord of its two walls, seen from the robot (a room
     corner seen from inside). Convex: it sticks out towards the robot (an entrance's jamb)."""
     chord = after - before

@@ -169,7 +169,13 @@ def segment_distances(first: FloatArray, second: FloatArray) -> FloatArray:
         u = (qp[..., 0] * r[..., 1] - qp[..., 1] * r[..., 0]) / denom
     crossing = (denom != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
     ends = np.minimum(
-        np.minimum(point_segment_distance(first[:, 0:2], second), point_segment_distance(first[:, 2:4], second)),
-        np.minimum(point_segment_distance(second[:, 0:2], first), point_segment_distance(second[:, 2:4], first)).T,
+        np.minimum(
+            point_segment_distance(first[:, 0:2], second),
+            point_segment_distance(first[:, 2:4], second),
+        ),
+        np.minimum(
+            point_segment_distance(second[:, 0:2], first),
+            point_segment_distance(second[:, 2:4], first),
+        ).T,
     )
     return np.asarray(np.where(crossing, 0.0, ends))

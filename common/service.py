@@ -26,7 +26,7 @@ from pydantic import BaseModel, ValidationError
 
 from common.config import StrictModel, did_you_mean, first_error
 from common.keys import Keys
-from common.messages import MessageError, decode, encode, pack
+from common.messages import MessageError, Odometry, decode, encode, pack
 from common.session import SessionOptions, add_session_arguments, open_session, session_options
 
 SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
@@ -87,6 +87,31 @@ class Latest(Generic[M]):
                 lambda: self._value is not None and accept(self._value), timeout
             )
             return self._value if ok else None
+
+
+class RecentOdometry:
+    """The last few odometry readings by tick, so a scan can be paired with the reading of its
+    own tick (the simulator publishes both per tick, odometry first)."""
+
+    def __init__(self, keep: int = 64) -> None:
+        self._by_seq: dict[int, Odometry] = {}
+        self._keep = keep
+        self._cond = threading.Condition()
+
+    def put(self, odom: Odometry) -> None:
+        with self._cond:
+            self._by_seq[odom.seq] = odom
+            if len(self._by_seq) > self._keep:
+                del self._by_seq[min(self._by_seq)]
+            self._cond.notify_all()
+
+    def for_tick(self, seq: int, timeout: float) -> Odometry | None:
+        """The reading of tick ``seq``, waiting up to ``timeout`` s; else the newest one."""
+        with self._cond:
+            self._cond.wait_for(lambda: seq in self._by_seq, timeout)
+            if seq in self._by_seq:
+                return self._by_seq[seq]
+            return self._by_seq[max(self._by_seq)] if self._by_seq else None
 
 
 class EmptyConfig(StrictModel):
@@ -151,6 +176,10 @@ class Service:
             pub.put(encode(message))
 
         return put
+
+    def publish_debug(self, topic: str, data: dict[str, Any]) -> None:
+        """Free-form data for the viewer on ``<ns>/debug/<service>/<topic>``."""
+        self.session.put(self.keys.debug(self.name, topic), pack(data))
 
     def requests(self, key: str) -> zenoh.Queryable[Any]:
         """A queryable whose queries wait in a FIFO for the service loop to answer."""

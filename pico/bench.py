@@ -1,4 +1,4 @@
-"""``pico bench sim``: ray-cast time per scan and lockstep ticks per second of the simulator."""
+"""Benchmarks: ``pico bench sim`` (ray cast, tick rate) and ``pico bench escape`` (the mission)."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import json
 import os
 import platform
 import statistics
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -174,3 +175,61 @@ def run_sim_bench(world_name: str, repeats: int, report: Path | None) -> int:
         f"{ticks:.0f} ticks/s: {verdict}"
     )
     return 0
+
+
+SEED_ROOMS = ["escape_large_parallel_exit", "escape_small_exit", "escape_block_walls"]
+
+
+def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0) -> int:
+    """The seed's three rooms plus ``rooms`` generated ones, each a real lockstep ``pico run``."""
+    from pico.run import run_mission
+    from worlds.escape import random_escape_room
+
+    workdir = Path(tempfile.mkdtemp(prefix="pico-bench-escape-"))
+    worlds = list(SEED_ROOMS)
+    for k in range(seed, seed + rooms):
+        path = workdir / f"escape_random_{k}.json"
+        path.write_text(json.dumps(random_escape_room(k)))
+        worlds.append(str(path))
+    print(f"pico bench escape: {len(worlds)} rooms in lockstep, {os.cpu_count()} cores", flush=True)
+    columns = ("room", "ok", "time_s", "bound_s", "ratio", "coll", "clear_m")
+    widths = (-28, 3, 7, 7, 6, 4, 7)
+    header = " ".join(
+        f"{name:{'<' if w < 0 else '>'}{abs(w)}}" for name, w in zip(columns, widths, strict=True)
+    )
+    print(header)
+    results = []
+    for world in worlds:
+        result = run_mission(world, mission="escape", lockstep=True, timeout=timeout, quiet=True)
+        bound = result["lower_bound_s"]
+        ratio = result["sim_time_s"] / bound if result["success"] and bound else float("inf")
+        result["ratio"] = ratio
+        results.append(result)
+        print(
+            f"{result['world']:<28} {'yes' if result['success'] else 'NO':>3} "
+            f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions']:>4} "
+            f"{result['min_clearance_m']:7.3f}",
+            flush=True,
+        )
+    ratios = sorted(r["ratio"] for r in results)
+    worst = sorted(results, key=lambda r: -r["ratio"])[:3]
+    summary = {
+        "rooms": len(results),
+        "succeeded": sum(r["success"] for r in results),
+        "collisions": sum(r["collisions"] or 0 for r in results),
+        "median_ratio": statistics.median(ratios),
+        "max_ratio": ratios[-1],
+        "worst": [{"world": r["world"], "ratio": r["ratio"], "reason": r["reason"]} for r in worst],
+        "min_clearance_m": min(r["min_clearance_m"] for r in results),
+    }
+    print(
+        f"summary: {summary['succeeded']}/{summary['rooms']} escaped, "
+        f"{summary['collisions']} collisions, time/lower bound "
+        f"median {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f} "
+        f"({worst[0]['world']}), min clearance {summary['min_clearance_m']:.3f} m"
+    )
+    report.write_text(
+        json.dumps({"summary": summary, "runs": results}, indent=2, default=str) + "\n"
+    )
+    print(f"report written to {report}")
+    return 0 if summary["succeeded"] == summary["rooms"] and summary["collisions"] == 0 else 1

@@ -20,9 +20,17 @@ def _demo(args: argparse.Namespace) -> int:
     return run_demo(args.world, args.speed, args.side, args.laps, args.endpoint, args.timeout)
 
 
-def _bench(args: argparse.Namespace) -> int:
-    from pico.bench import run_sim_bench
+def _run(args: argparse.Namespace) -> int:
+    from pico.run import main_run
 
+    return main_run(args)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from pico.bench import run_escape_bench, run_sim_bench
+
+    if args.suite == "escape":
+        return run_escape_bench(args.rooms, args.seed, args.report or Path("bench-escape.json"))
     return run_sim_bench(args.world, args.repeats, args.report)
 
 
@@ -92,11 +100,39 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--timeout", type=float, default=120.0, help="give up after S sim seconds")
     demo.set_defaults(func=_demo)
 
-    bench = sub.add_parser("bench", help="benchmarks (suite: sim)")
-    bench.add_argument("suite", choices=["sim"], help="which benchmark")
+    run = sub.add_parser("run", help="run one mission end to end, every service its own process")
+    run.add_argument("world", nargs="?", default=DEFAULT_WORLD, help="world file or shipped name")
+    run.add_argument(
+        "--mission",
+        choices=["escape", "hospital"],
+        help="default: escape if the world has a finish line",
+    )
+    run.add_argument("--cabinets", type=int, nargs="+", help="hospital: cabinet ids in order")
+    pace = run.add_mutually_exclusive_group()
+    pace.add_argument(
+        "--lockstep", action="store_true", help="sim waits for every answer (default)"
+    )
+    pace.add_argument(
+        "--speed", type=float, help="realtime at this speed factor instead of lockstep"
+    )
+    run.add_argument("--timeout", type=float, default=120.0, help="give up after S sim seconds")
+    run.add_argument("--report", type=Path, help="write the run report (JSON) here")
+    run.add_argument("--trace", type=Path, help="write one CSV row per tick here")
+    run.add_argument("--seed", type=int, help="simulator noise seed")
+    run.add_argument("--endpoint", help="where the run's router listens (default: a free port)")
+    run.set_defaults(func=_run)
+
+    bench = sub.add_parser("bench", help="benchmarks: sim (micro-benchmark), escape (the mission)")
+    bench.add_argument("suite", choices=["sim", "escape"], help="which benchmark")
+    bench.add_argument("--rooms", type=int, default=50, help="escape: generated rooms (default 50)")
+    bench.add_argument(
+        "--seed", type=int, default=0, help="escape: seed of the first generated room"
+    )
     bench.add_argument("--world", default=DEFAULT_WORLD, help="world for the sim benchmark")
     bench.add_argument("--repeats", type=int, default=7, help="runs per figure; medians are quoted")
-    bench.add_argument("--report", type=Path, help="also write the figures as JSON")
+    bench.add_argument(
+        "--report", type=Path, help="write the figures as JSON (escape default: bench-escape.json)"
+    )
     bench.set_defaults(func=_bench)
 
     world = sub.add_parser("world", help="check or generate world files")
@@ -121,7 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "speed", 1.0) <= 0:
+    speed = getattr(args, "speed", 1.0)
+    if speed is not None and speed <= 0:
         print("pico: --speed must be positive", file=sys.stderr)
         return 2
     try:

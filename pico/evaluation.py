@@ -49,13 +49,17 @@ def _clear(p: FloatArray, targets: FloatArray, walls: FloatArray, radius: float)
     return np.asarray(segment_distances(moves, walls).min(axis=1) >= radius - 1e-9)
 
 
-def shortest_path(start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float) -> float:
+def shortest_path(
+    start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float
+) -> float:
     """Length (m) of the shortest path for a disc of ``radius`` from ``start`` to the segment
     ``goal``, on a visibility graph through points around every wall end; inf if none."""
     ends = np.unique(walls.reshape(-1, 2).round(6), axis=0)
     ring = radius / math.cos(math.pi / CORNER_POINTS) * 1.01
     angles = np.arange(CORNER_POINTS) * 2 * math.pi / CORNER_POINTS
-    around = (ends[:, None, :] + ring * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(-1, 2)
+    around = (ends[:, None, :] + ring * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(
+        -1, 2
+    )
     nodes = np.vstack([start, around[point_segment_distance(around, walls).min(axis=1) >= radius]])
     a, b = goal
     best = math.inf
@@ -69,7 +73,7 @@ def shortest_path(start: FloatArray, goal: tuple[FloatArray, FloatArray], walls:
             continue
         done[i] = True
         p = nodes[i]
-        t = float(np.clip((p - a) @ (b - a) / float((b - a) @ (b - a)), 0.0, 1.0))
+        t = float(np.clip((p - a) @ (b - a) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0))
         foot = a + t * (b - a)
         if _clear(p, foot[None, :], walls, radius)[0]:
             best = min(best, d + float(np.linalg.norm(foot - p)))

@@ -1,1 +1,1 @@
-"""The PICO controller service (not implemented yet)."""
+"""The PICO controller: turns the goal and each scan into a velocity command."""

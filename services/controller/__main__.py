@@ -1,7 +1,7 @@
-"""``python -m services.controller``: not implemented yet; idles so that the procfile starts."""
+"""``python -m services.controller``: answers every scan with a Twist towards the goal."""
 
 import sys
 
-from common.service import placeholder_main
+from services.controller.service import ControllerService
 
-sys.exit(placeholder_main("controller"))
+sys.exit(ControllerService.main())

@@ -21,14 +21,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.config import StrictModel
 from common.features import FloatArray
 from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, relative, wrap_angle
 
 MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2
 
 
-@dataclass(frozen=True)
-class FieldParams:
+class FieldParams(StrictModel):
     influence: float = 0.5  # m from the footprint within which points in the way repel ...
     side_influence: float = 0.07  # ... and points beside the swept strip
     d_min_t: float = 0.25  # the seed's Dmint
@@ -40,7 +40,9 @@ class FieldParams:
     switch_jump: float = 0.3  # m: a new goal this far from the last one is a switch
     goal_tolerance: float = 0.05  # m: closer than this the goal counts as reached
     slow_down: float = 0.15  # m: the attractive vector shrinks linearly within this of the goal
-    strip_margin: float = 0.03  # m beyond the footprint's swept strip that still counts as in the way
+    strip_margin: float = (
+        0.03  # m beyond the footprint's swept strip that still counts as in the way
+    )
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,9 @@ def repulsive_field(
     strip = FOOTPRINT_HALF_LENGTH * abs(heading[1]) + FOOTPRINT_HALF_WIDTH * abs(heading[0])
     lateral = points @ side
     ahead = points @ heading
-    in_way = (np.abs(lateral) <= strip + params.strip_margin) & (ahead > 0) & (ahead < reach + strip)
+    in_way = (
+        (np.abs(lateral) <= strip + params.strip_margin) & (ahead > 0) & (ahead < reach + strip)
+    )
     d_min = float(distance[in_way].min()) if in_way.any() else math.inf
     radius = np.where(in_way, params.influence, params.side_influence)
     near = distance < radius
@@ -87,11 +91,15 @@ def repulsive_field(
     push[~beside] = dodge / np.maximum(np.hypot(dodge[:, 0], dodge[:, 1]), 1e-9)[:, None]
     mean = (weight[:, None] * push).sum(axis=0) / weight.sum()
     closest = float(d.min())
-    fade = float(np.clip((params.influence - closest) / (params.influence - params.d_min_t), 0.0, 1.0))
+    fade = float(
+        np.clip((params.influence - closest) / (params.influence - params.d_min_t), 0.0, 1.0)
+    )
     return np.asarray(mean * fade), d_min
 
 
-def combine(attractive: FloatArray, repulsive: FloatArray, d_min: float, params: FieldParams) -> FloatArray:
+def combine(
+    attractive: FloatArray, repulsive: FloatArray, d_min: float, params: FieldParams
+) -> FloatArray:
     """The seed's Dmin weighting, then the magnitude capped at 1."""
     if d_min < params.d_min_t:
         ratio = max(d_min, 1e-3) / params.d_min_t
@@ -106,7 +114,7 @@ def combine(attractive: FloatArray, repulsive: FloatArray, d_min: float, params:
 class PotentialField:
     """Potential-field controller with its filter state; ``step`` runs once per scan."""
 
-    params: FieldParams = FieldParams()
+    params: FieldParams = field(default_factory=FieldParams)
     filtered: FloatArray | None = None
     last_goal: tuple[float, float] | None = None
     switches: list[float] = field(default_factory=list)
@@ -116,7 +124,11 @@ class PotentialField:
             self.switches.append(stamp)
         self.last_goal = goal
         self.switches = [t for t in self.switches if stamp - t <= self.params.switch_window]
-        return self.params.slow_alpha if len(self.switches) >= self.params.switch_count else self.params.fast_alpha
+        return (
+            self.params.slow_alpha
+            if len(self.switches) >= self.params.switch_count
+            else self.params.fast_alpha
+        )
 
     def step(
         self,
@@ -137,7 +149,11 @@ class PotentialField:
             va = float(np.clip(self.params.heading_gain * ga, -MAX_VA, MAX_VA))
             return (0.0, 0.0, va), Fields(np.zeros(2), np.zeros(2), np.zeros(2), math.inf)
         attractive = np.array([gx, gy]) / distance
-        self.filtered = attractive if self.filtered is None else self.filtered + alpha * (attractive - self.filtered)
+        self.filtered = (
+            attractive
+            if self.filtered is None
+            else self.filtered + alpha * (attractive - self.filtered)
+        )
         travel = self.filtered / max(float(np.hypot(*self.filtered)), 1e-9)
         repulsive, d_min = repulsive_field(points, travel, self.params, distance)
         scale = min(1.0, distance / self.params.slow_down)

@@ -7,6 +7,7 @@ import threading
 import time
 from typing import Any, Literal
 
+import numpy as np
 import zenoh
 from pydantic import Field, ValidationError
 
@@ -40,6 +41,7 @@ from services.sim.core import (
 from worlds import DEFAULT_WORLD
 
 WAIT_SLICE_S = 0.02
+MAX_LATENCY_SAMPLES = 1_000_000
 MAX_LAG_S = 0.25
 
 
@@ -81,7 +83,10 @@ class SimService(Service):
         self.lockstep_timeouts = 0
         self.commands_applied = 0
         self._core_lock = threading.Lock()
-        self.commands = self.subscribe(self.keys.cmd_vel, Twist)
+        self._scan_sent: dict[int, float] = {}
+        self._latency_lock = threading.Lock()
+        self.latencies_ms: list[float] = []
+        self.commands = self.subscribe(self.keys.cmd_vel, Twist, on_message=self._measure_latency)
         self.door_requests = self.subscribe(self.keys.open_door, OpenDoor)
         self.put_scan = self.publisher(self.keys.scan)
         self.put_odom = self.publisher(self.keys.odom)
@@ -121,6 +126,13 @@ class SimService(Service):
             paused=args.paused,
         )
 
+    def _measure_latency(self, twist: Twist) -> None:
+        """Wall time from publishing scan k to receiving the Twist that answers it."""
+        with self._latency_lock:
+            sent = self._scan_sent.pop(twist.seq, None)
+        if sent is not None and len(self.latencies_ms) < MAX_LATENCY_SAMPLES:
+            self.latencies_ms.append((time.perf_counter() - sent) * 1e3)
+
     # --- publishing ---------------------------------------------------------------------
     def _publish(self, tick: Tick) -> None:
         self.put_odom(
@@ -130,6 +142,10 @@ class SimService(Service):
         for event in tick.events:
             message = Event(stamp=tick.stamp, kind=event.kind, text=event.text, data=event.data)
             self.session.put(self.keys.event(event.kind), encode(message))
+        with self._latency_lock:
+            self._scan_sent[tick.seq] = time.perf_counter()
+            if len(self._scan_sent) > 64:
+                del self._scan_sent[min(self._scan_sent)]
         self.put_scan(
             Scan(
                 seq=tick.seq,
@@ -270,4 +286,12 @@ class SimService(Service):
             "paused": self.paused,
             "lockstep_timeouts": self.lockstep_timeouts,
             "commands_applied": self.commands_applied,
+            "latency_ms": _percentiles(self.latencies_ms),
         }
+
+
+def _percentiles(samples: list[float]) -> dict[str, float | int | None]:
+    if not samples:
+        return {"p50": None, "p99": None, "count": 0}
+    p50, p99 = np.percentile(samples, [50, 99])
+    return {"p50": float(p50), "p99": float(p99), "count": len(samples)}

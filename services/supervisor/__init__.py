@@ -1,1 +1,1 @@
-"""The PICO supervisor service (not implemented yet)."""
+"""The PICO supervisor: the mission's state machine, which sets the controller's goals."""

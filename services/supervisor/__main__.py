@@ -1,7 +1,7 @@
-"""``python -m services.supervisor``: not implemented yet; idles so that the procfile starts."""
+"""``python -m services.supervisor --mission escape``: the mission's state machine."""
 
 import sys
 
-from common.service import placeholder_main
+from services.supervisor.service import SupervisorService
 
-sys.exit(placeholder_main("supervisor"))
+sys.exit(SupervisorService.main())

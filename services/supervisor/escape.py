@@ -19,17 +19,16 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-
 from numpy.typing import NDArray
 
+from common.config import StrictModel
 from common.features import FeatureParams, FloatArray, Segment, intersect, split_and_merge
 from common.geometry import wrap_angle
 
 State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
 
 
-@dataclass(frozen=True)
-class ExitParams:
+class ExitParams(StrictModel):
     min_width: float = 0.42  # narrower than the robot (0.40 m) plus fit noise: not an exit
     max_width: float = 2.5
     collinear_angle: float = math.radians(8.0)
@@ -78,7 +77,12 @@ class Mouth:
 
 
 def _other_jamb(
-    segments: list[Segment], s: int, p: FloatArray, outward: FloatArray, across: int, params: ExitParams
+    segments: list[Segment],
+    s: int,
+    p: FloatArray,
+    outward: FloatArray,
+    across: int,
+    params: ExitParams,
 ) -> float | None:
     """Distance from jamb ``p`` along ``outward`` to where the wall resumes, if it does."""
     wall = segments[s]
@@ -90,9 +94,10 @@ def _other_jamb(
             continue
         ends = np.vstack([other.start, other.end])
         along = (ends - p) @ outward
-        if abs(float(other.line.direction @ wall.line.direction)) >= cos_collinear and float(
-            wall.line.distance(ends).max()
-        ) <= params.collinear_offset:
+        if (
+            abs(float(other.line.direction @ wall.line.direction)) >= cos_collinear
+            and float(wall.line.distance(ends).max()) <= params.collinear_offset
+        ):
             if along.min() > 0.02:
                 best = float(along.min()) if best is None else min(best, float(along.min()))
         elif t == across and abs(float(other.line.direction @ wall.line.direction)) <= math.cos(
@@ -104,7 +109,9 @@ def _other_jamb(
             distance = float((meet - p) @ outward)
             extent = (ends - other.line.point) @ other.line.direction
             at = float((meet - other.line.point) @ other.line.direction)
-            seen = extent.min() - params.meet_tolerance <= at <= extent.max() + params.meet_tolerance
+            seen = (
+                extent.min() - params.meet_tolerance <= at <= extent.max() + params.meet_tolerance
+            )
             # a corridor wall reaches out of the room, beyond the jamb's wall (a side wall does not)
             beyond = float(np.max((ends - p) @ away)) > params.corridor_reach
             if distance > 0.02 and seen and beyond:
@@ -132,8 +139,13 @@ def _corridors(segments: list[Segment], params: ExitParams) -> list[Mouth]:
             n = a.line.normal
             offset_a, offset_b = float(a.line.point @ n), float(b.line.point @ n)
             width = abs(offset_b - offset_a)
-            if not params.min_width <= width <= params.max_width or offset_a * offset_b > 0 and (
-                min(abs(offset_a), abs(offset_b)) > 0.0 and ends_a.max() < 0.3 and ends_b.max() < 0.3
+            if not params.min_width <= width <= params.max_width or (
+                offset_a * offset_b > 0
+                and (
+                    min(abs(offset_a), abs(offset_b)) > 0.0
+                    and ends_a.max() < 0.3
+                    and ends_b.max() < 0.3
+                )
             ):
                 continue
             entrance = max(float(ends_a.min()), float(ends_b.min()))
@@ -166,8 +178,7 @@ def find_exits(segments: list[Segment], params: ExitParams = ExitParams()) -> li
     return sorted(mouths, key=lambda m: float(np.linalg.norm(m.mid)))
 
 
-@dataclass(frozen=True)
-class EscapeParams:
+class EscapeParams(StrictModel):
     deep: float = 4.0  # the final target this far into the corridor (the finish is at 3 m)
     approach: float = 0.35  # the entry point this far in front of the mouth
     side_margin: float = 0.3  # keep the robot's centre this far from a jamb when it crosses
@@ -198,7 +209,11 @@ def escape_target(
     if depth > params.in_mouth or abs(lateral) <= allow + slack:
         ahead = min(params.deep, max(depth, -params.approach) + params.lookahead)
         return np.asarray(mouth.mid + mouth.normal * ahead), True
-    entry = mouth.mid + mouth.tangent * float(np.clip(lateral, -allow, allow)) - mouth.normal * params.approach
+    entry = (
+        mouth.mid
+        + mouth.tangent * float(np.clip(lateral, -allow, allow))
+        - mouth.normal * params.approach
+    )
     return np.asarray(entry), False
 
 
@@ -215,7 +230,7 @@ class Target:
 class EscapeFSM:
     """The seed's INITIALIZING -> (EXPLORING) -> EXECUTING -> REACHED, on odometry-frame inputs."""
 
-    params: EscapeParams = EscapeParams()
+    params: EscapeParams = field(default_factory=EscapeParams)
     state: State = "INITIALIZING"
     mouth: Mouth | None = None
     turn_goal: float | None = None
@@ -223,6 +238,11 @@ class EscapeFSM:
     blocked_scans: int = 0
     rejected: list[FloatArray] = field(default_factory=list)
     transitions: list[tuple[float, State, State]] = field(default_factory=list)
+
+    def _rejected(self, mouth: Mouth) -> bool:
+        return any(
+            float(np.linalg.norm(mouth.mid - r)) < self.params.same_mouth for r in self.rejected
+        )
 
     def _go(self, stamp: float, state: State) -> None:
         self.transitions.append((stamp, self.state, state))
@@ -239,26 +259,32 @@ class EscapeFSM:
         """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points, and
         whether the scan shows a wall across the mouth the robot is heading for."""
         position = np.array(pose[:2])
-        mouths = [m for m in mouths if not any(float(np.linalg.norm(m.mid - r)) < self.params.same_mouth for r in self.rejected)]
         if self.state == "EXECUTING" and self.mouth is not None:
             self.blocked_scans = self.blocked_scans + 1 if blocked else 0
             if self.blocked_scans >= self.params.blocked_scans:
                 self.rejected.append(self.mouth.mid)
                 self.mouth, self.entering, self.blocked_scans = None, False, 0
                 self._go(stamp, "EXPLORING")
+        mouths = [m for m in mouths if not self._rejected(m)]
         if self.state in ("INITIALIZING", "EXPLORING") and mouths:
             self.mouth = mouths[0]
             self._go(stamp, "EXECUTING")
         if self.state == "EXECUTING" and self.mouth is not None:
             depth = float((position - self.mouth.mid) @ self.mouth.normal)
             if depth < self.params.update_until:
-                near = [m for m in mouths if float(np.linalg.norm(m.mid - self.mouth.mid)) < self.params.same_mouth]
+                near = [
+                    m
+                    for m in mouths
+                    if float(np.linalg.norm(m.mid - self.mouth.mid)) < self.params.same_mouth
+                ]
                 if near:
                     self.mouth = near[0]
             if depth >= self.params.deep - 0.3:
                 self._go(stamp, "REACHED")
             else:
-                goal, self.entering = escape_target(position, self.mouth, self.entering, self.params)
+                goal, self.entering = escape_target(
+                    position, self.mouth, self.entering, self.params
+                )
                 heading = math.atan2(*(goal - position)[::-1])
                 return Target(float(goal[0]), float(goal[1]), heading)
         if self.state == "REACHED":
@@ -274,7 +300,9 @@ class EscapeFSM:
         if centroid is None or float(np.linalg.norm(centroid - position)) < 0.3:
             self.turn_goal = wrap_angle(pose[2] + self.params.scan_turn)
             return Target(pose[0], pose[1], self.turn_goal)
-        return Target(float(centroid[0]), float(centroid[1]), math.atan2(*(centroid - position)[::-1]))
+        return Target(
+            float(centroid[0]), float(centroid[1]), math.atan2(*(centroid - position)[::-1])
+        )
 
 
 def perceive(

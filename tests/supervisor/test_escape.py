@@ -1,0 +1,169 @@
+import math
+
+import numpy as np
+import pytest
+
+from common.features import scan_points, split_and_merge
+from common.geometry import relative
+from common.world import load_world, world_from_dict
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
+from services.sim.raycast import cast
+from services.supervisor.escape import (
+    EscapeFSM,
+    EscapeParams,
+    Mouth,
+    escape_target,
+    find_exits,
+    mouth_blocked,
+    perceive,
+)
+from worlds.escape import escape_room
+
+
+def segments_seen(world, pose):
+    ranges = cast(pose, world.walls, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    ranges = np.where(ranges <= 10.0, ranges, 0.0)
+    points, beams = scan_points(ranges, ANGLE_MIN, ANGLE_INCREMENT, 0.01, 10.0)
+    return split_and_merge(points, beams)
+
+
+def room(exit_side=2, exit_start=1.5, width=1.0, blocks=False, rotation=0.0, side=4.0):
+    c, s = math.cos(rotation), math.sin(rotation)
+    corners = np.array([[0, 0], [side, 0], [side, side], [0, side]]) @ np.array([[c, s], [-s, c]])
+    start = (corners.mean(axis=0) @ np.eye(2)).tolist()
+    data = escape_room(
+        "t", corners, exit_side, exit_start, width, 4.0, (start[0], start[1], 0.0), blocks, seed=1
+    )
+    return world_from_dict(data)
+
+
+def true_mouth(world, pose):
+    """The mouth in the robot frame, from the finish line (3 m into the corridor) and the start."""
+    a, b = np.array(world.sim.finish[0]), np.array(world.sim.finish[1])
+    d = (b - a) / np.linalg.norm(b - a)
+    n = np.array([d[1], -d[0]])
+    if float((np.array(pose[:2]) - a) @ n) > 0:
+        n = -n
+    mid = (a + b) / 2 - 3.0 * n
+    return np.array(relative(pose, (mid[0], mid[1], 0.0))[:2]), float(np.linalg.norm(b - a))
+
+
+@pytest.mark.parametrize(
+    ("pose", "what"),
+    [
+        ((2.0, 1.5, math.pi / 2), "in front: both walls beside the corridor seen"),
+        ((0.6, 2.0, 0.6), "at an angle: one corridor wall and the entrance seen"),
+        ((3.5, 3.2, 2.8), "close beside the entrance"),
+    ],
+)
+def test_exit_found_where_the_world_has_it(pose, what):
+    world = room()
+    mouths = find_exits(segments_seen(world, pose))
+    mid, width = true_mouth(world, pose)
+    assert mouths, what
+    assert np.linalg.norm(mouths[0].mid - mid) < 0.1, what
+    assert mouths[0].width == pytest.approx(width, abs=0.06)
+    # the normal points out of the room, away from the robot
+    assert float(mouths[0].normal @ mouths[0].mid) > 0
+
+
+@pytest.mark.parametrize("rotation", [0.0, math.pi / 2, 1.1, -2.5])
+def test_rotated_rooms_with_walls_parallel_to_the_laser_y_axis(rotation):
+    world = room(rotation=rotation)
+    pose = (world.sim.start.x, world.sim.start.y, rotation + math.pi / 2)
+    mouths = find_exits(segments_seen(world, pose))
+    mid, _ = true_mouth(world, pose)
+    assert mouths and np.linalg.norm(mouths[0].mid - mid) < 0.1
+
+
+def test_exit_flush_with_a_side_wall_is_found():
+    world = room(exit_side=2, exit_start=0.0, width=0.8)  # the corridor continues the wall x = 4
+    pose = (2.0, 1.0, 0.9)
+    mouths = find_exits(segments_seen(world, pose))
+    mid, width = true_mouth(world, pose)
+    assert mouths and np.linalg.norm(mouths[0].mid - mid) < 0.15
+    assert mouths[0].width == pytest.approx(width, abs=0.08)
+
+
+def test_gaps_between_blocks_and_a_corridor_narrower_than_the_robot_are_not_exits():
+    blocks = room(exit_start=1.5, width=1.0, blocks=True)
+    pose = (2.0, 1.5, math.pi / 2)
+    mouths = find_exits(segments_seen(blocks, pose))
+    mid, _ = true_mouth(blocks, pose)
+    assert len(mouths) == 1 and np.linalg.norm(mouths[0].mid - mid) < 0.1
+    narrow = room(width=0.35)
+    assert find_exits(segments_seen(narrow, (2.0, 2.0, math.pi / 2))) == []
+
+
+def test_a_closed_room_has_no_exit():
+    walls = np.array([[0, 0, 4, 0], [4, 0, 4, 4], [4, 4, 0, 4], [0, 4, 0, 0]], dtype=float)
+    ranges = cast((2.0, 2.0, 0.3), walls, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    points, beams = scan_points(ranges, ANGLE_MIN, ANGLE_INCREMENT, 0.01, 10.0)
+    assert find_exits(split_and_merge(points, beams)) == []
+
+
+def straight_mouth(width=1.0):
+    return Mouth(np.array([-width / 2, 0.0]), np.array([width / 2, 0.0]), np.array([0.0, 1.0]))
+
+
+def test_escape_target_lines_up_in_front_then_follows_the_centre_line():
+    mouth = straight_mouth(1.0)  # allows 0.2 m off the centre line (0.5 - 0.3)
+    params = EscapeParams()
+    goal, entering = escape_target(np.array([1.5, -2.0]), mouth, False, params)
+    assert not entering
+    np.testing.assert_allclose(goal, [0.2, -params.approach])  # entry point, clamped to 0.2
+    goal, entering = escape_target(np.array([0.2, -1.0]), mouth, False, params)
+    assert entering
+    np.testing.assert_allclose(goal, [0.0, -params.approach + params.lookahead])
+    goal, _ = escape_target(np.array([0.0, 3.5]), mouth, True, params)
+    np.testing.assert_allclose(goal, [0.0, params.deep])
+
+
+def test_fsm_turns_to_look_then_explores_then_executes_then_reaches():
+    fsm = EscapeFSM()
+    target = fsm.update(0.0, (0.0, 0.0, 0.0), [], None)
+    assert fsm.state == "INITIALIZING" and target.a == pytest.approx(fsm.params.scan_turn)
+    fsm.update(1.0, (0.0, 0.0, fsm.params.scan_turn), [], np.array([2.0, 0.0]))
+    assert fsm.state == "EXPLORING"
+    target = fsm.update(1.1, (0.0, 0.0, fsm.params.scan_turn), [], np.array([2.0, 0.0]))
+    assert (target.x, target.y) == (2.0, 0.0)
+    mouth = Mouth(np.array([3.0, -0.5]), np.array([3.0, 0.5]), np.array([1.0, 0.0]))
+    target = fsm.update(1.2, (0.0, 0.0, 0.0), [mouth], None)
+    assert fsm.state == "EXECUTING"
+    assert target.x == pytest.approx(3.0 - fsm.params.approach) or target.x > 3.0
+    fsm.update(9.0, (3.0 + fsm.params.deep, 0.0, 0.0), [], None)
+    assert fsm.state == "REACHED"
+    assert [s for _, _, s in fsm.transitions] == ["EXPLORING", "EXECUTING", "REACHED"]
+
+
+def test_fsm_drops_a_mouth_that_turns_out_closed():
+    fsm = EscapeFSM()
+    mouth = Mouth(np.array([3.0, -0.5]), np.array([3.0, 0.5]), np.array([1.0, 0.0]))
+    fsm.update(0.0, (0.0, 0.0, 0.0), [mouth], None)
+    for k in range(fsm.params.blocked_scans):
+        fsm.update(0.1 * (k + 1), (0.0, 0.0, 0.0), [mouth], np.array([1.0, 0.0]), blocked=True)
+    assert fsm.state == "EXPLORING" and fsm.mouth is None
+    fsm.update(1.0, (0.0, 0.0, 0.0), [mouth], np.array([1.0, 0.0]))
+    assert fsm.state == "EXPLORING"  # the same mouth is not taken again
+
+
+def test_mouth_blocked_when_a_wall_stands_in_it():
+    mouth = Mouth(np.array([2.0, -0.5]), np.array([2.0, 0.5]), np.array([1.0, 0.0]))
+    wall = np.column_stack([np.full(50, 1.5), np.linspace(-1, 1, 50)])
+    assert mouth_blocked(wall, mouth)
+    assert not mouth_blocked(wall + np.array([3.0, 0.0]), mouth)
+    assert not mouth_blocked(wall, Mouth(-mouth.near, -mouth.far, -mouth.normal))  # behind: unseen
+
+
+def test_perceive_gives_the_mouth_in_the_odometry_frame():
+    world = load_world("escape_small_exit")
+    core = SimCore(world)
+    tick = core.observe()
+    points, beams = scan_points(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, 0.01, 10.0)
+    odom_pose = (5.0, -1.0, 1.0)  # any odometry frame: the mouth must come out in it
+    mouths, centroid = perceive(points, beams, odom_pose)
+    mid_robot, _ = true_mouth(world, core.truth)
+    c, s = math.cos(1.0), math.sin(1.0)
+    expected = np.array([[c, -s], [s, c]]) @ mid_robot + np.array([5.0, -1.0])
+    assert mouths and np.linalg.norm(mouths[0].mid - expected) < 0.1
+    assert centroid is not None

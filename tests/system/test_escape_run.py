@@ -1,0 +1,51 @@
+"""``pico run`` on a seed room: router, sim, controller and supervisor as separate processes."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from common.geometry import box_polygon
+from common.world import load_world
+from pico.run import TRACE_HEADER
+
+
+def test_pico_run_escapes_in_lockstep_and_writes_report_and_trace(tmp_path):
+    report, trace = tmp_path / "report.json", tmp_path / "trace.csv"
+    result = subprocess.run(
+        [sys.executable, "-m", "pico.cli", "run", "escape_small_exit", "--mission", "escape",
+         "--lockstep", "--timeout", "60", "--report", str(report), "--trace", str(trace)],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    data = json.loads(report.read_text())
+    assert data["success"] and data["reason"] == "finished" and data["collisions"] == 0
+    for key in ("sim_time_s", "wall_time_s", "min_clearance_m", "path_length_m", "lower_bound_s",
+                "escape", "realtime_factor", "latency_ms"):  # fmt: skip
+        assert key in data
+    assert data["escape"]["finish_t"] == data["sim_time_s"]
+    with trace.open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == TRACE_HEADER
+    assert len(rows) - 1 == round(data["sim_time_s"] * 30) + 1
+    # check the finish with our own geometry: the last truth's footprint is past the line y = 7
+    world = load_world("escape_small_exit")
+    last = [float(v) for v in rows[-1][1:4]]
+    assert np.all(box_polygon(*last, 0.2, 0.4)[:, 1] > world.sim.finish[0][1])
+    assert rows[-2][13] in ("EXECUTING", "REACHED")
+
+
+def test_pico_run_refuses_a_bad_world_with_one_line(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"points": [], "walls": [], "sim": {"finsh": [[0, 0], [1, 0]]}}')
+    result = subprocess.run(
+        [sys.executable, "-m", "pico.cli", "run", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    (line,) = result.stderr.strip().splitlines()
+    assert str(bad) in line and "did you mean 'finish'" in line
