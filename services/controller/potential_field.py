@@ -38,8 +38,9 @@ class FieldParams(StrictModel):
     switch_window: float = 1.0  # s: goals that jump this often are "switching rapidly"
     switch_count: int = 3
     switch_jump: float = 0.3  # m: a new goal this far from the last one is a switch
-    goal_tolerance: float = 0.05  # m: closer than this the goal counts as reached
+    goal_tolerance: float = 0.02  # m: closer than this the goal counts as reached
     slow_down: float = 0.15  # m: the attractive vector shrinks linearly within this of the goal
+    horizon: float = 0.4  # m: only what is this close ahead is in the way
     strip_margin: float = (
         0.03  # m beyond the footprint's swept strip that still counts as in the way
     )
@@ -155,7 +156,8 @@ class PotentialField:
             else self.filtered + alpha * (attractive - self.filtered)
         )
         travel = self.filtered / max(float(np.hypot(*self.filtered)), 1e-9)
-        repulsive, d_min = repulsive_field(points, travel, self.params, distance)
+        horizon = min(distance, self.params.horizon)
+        repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(self.filtered * scale, repulsive, d_min, self.params)
         heading_error = math.atan2(self.filtered[1], self.filtered[0])

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from common.config import StrictModel
 from common.features import FeatureParams, FloatArray, Segment, intersect, split_and_merge
-from common.geometry import wrap_angle
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, wrap_angle
 
 State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
 
@@ -182,39 +182,58 @@ class EscapeParams(StrictModel):
     deep: float = 4.0  # the final target this far into the corridor (the finish is at 3 m)
     approach: float = 0.35  # the entry point this far in front of the mouth
     side_margin: float = 0.3  # keep the robot's centre this far from a jamb when it crosses
-    in_mouth: float = -0.15  # depth (m along the normal) from which the robot counts as entering
+    in_mouth: float = 0.1  # depth (m along the normal) beyond which the robot is in the corridor
     scan_turn: float = 2.4  # rad turned on the spot to see behind (the laser covers 4 of 2 pi)
     update_until: float = -0.6  # refine the mouth from new scans until this close to it
     line_up: float = 0.05  # lateral slack (m) beyond which the robot is not lined up
+    turn_room: float = 0.1  # m to spare on each side to turn inside a mouth
+    narrow_tilt: float = 0.3  # rad: heading error allowed when entering a narrow mouth
+    min_gap: float = 0.02  # m left between footprint and jamb when lined up in a narrow mouth
     lookahead: float = 1.0  # the carrot on the centre line, this far ahead of the robot
     blocked_scans: int = 5  # a mouth seen closed in this many scans running was a mistake
     same_mouth: float = 0.5  # a detection this close to the known mouth refines it
 
 
-def escape_target(
-    position: FloatArray, mouth: Mouth, entering: bool, params: EscapeParams = EscapeParams()
-) -> tuple[FloatArray, bool]:
-    """Where to drive now, and whether the robot is entering the corridor.
+def max_tilt(width: float, params: EscapeParams) -> float:
+    """Largest heading error (rad) allowed when entering a mouth ``width`` wide: any in a mouth
+    the footprint can turn in with room to spare, else the robot must face the corridor."""
+    half_diagonal = math.hypot(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
+    return math.pi if width / 2 >= half_diagonal + params.turn_room else params.narrow_tilt
 
-    Until it is lined up with the mouth (the footprint clears both jambs) it drives to an entry
-    point in front of it; then it follows a carrot on the corridor's centre line ``lookahead``
-    ahead of it, which pulls it back to the middle, out to ``deep`` metres in. It falls back to
-    the entry point if it has drifted well off the line before reaching the mouth.
+
+def escape_target(
+    pose: tuple[float, float, float],
+    mouth: Mouth,
+    entering: bool,
+    params: EscapeParams = EscapeParams(),
+) -> tuple[FloatArray, float, bool]:
+    """Where to drive now, the heading to hold there, and whether the robot is entering.
+
+    Until it is lined up with the mouth (centre and heading such that the footprint clears both
+    jambs) it drives to an entry point in front of it and turns to face the corridor; then it
+    follows a carrot on the corridor's centre line ``lookahead`` ahead of it, which pulls it
+    back to the middle, out to ``deep`` metres in. It falls back to the entry point if it has
+    drifted well off the line before reaching the mouth.
     """
+    position = np.array(pose[:2])
     offset = position - mouth.mid
     lateral = float(offset @ mouth.tangent)
     depth = float(offset @ mouth.normal)
+    facing = math.atan2(mouth.normal[1], mouth.normal[0])
     allow = max(0.0, mouth.width / 2 - params.side_margin)
-    slack = params.line_up * (3.0 if entering else 1.0)
-    if depth > params.in_mouth or abs(lateral) <= allow + slack:
+    # a mouth barely wider than the robot leaves less slack than line_up, and needs it aligned
+    fit = mouth.width / 2 - FOOTPRINT_HALF_WIDTH - params.min_gap
+    slack = max(0.01, min(params.line_up, fit)) * (3.0 if entering else 1.0)
+    aligned = abs(wrap_angle(pose[2] - facing)) <= max_tilt(mouth.width, params) or entering
+    if depth > params.in_mouth or (abs(lateral) <= allow + slack and aligned):
         ahead = min(params.deep, max(depth, -params.approach) + params.lookahead)
-        return np.asarray(mouth.mid + mouth.normal * ahead), True
+        return np.asarray(mouth.mid + mouth.normal * ahead), facing, True
     entry = (
         mouth.mid
         + mouth.tangent * float(np.clip(lateral, -allow, allow))
         - mouth.normal * params.approach
     )
-    return np.asarray(entry), False
+    return np.asarray(entry), facing, False
 
 
 @dataclass(frozen=True)
@@ -282,10 +301,9 @@ class EscapeFSM:
             if depth >= self.params.deep - 0.3:
                 self._go(stamp, "REACHED")
             else:
-                goal, self.entering = escape_target(
-                    position, self.mouth, self.entering, self.params
+                goal, heading, self.entering = escape_target(
+                    pose, self.mouth, self.entering, self.params
                 )
-                heading = math.atan2(*(goal - position)[::-1])
                 return Target(float(goal[0]), float(goal[1]), heading)
         if self.state == "REACHED":
             return Target(pose[0], pose[1], pose[2])

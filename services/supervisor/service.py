@@ -14,7 +14,7 @@ from common.session import SessionOptions
 from services.supervisor.escape import EscapeFSM, EscapeParams, ExitParams, mouth_blocked, perceive
 
 ODOM_WAIT_S = 0.05
-GOAL_CHANGE_M = 0.05
+GOAL_CHANGE_M = 0.01
 GOAL_CHANGE_RAD = 0.1
 
 

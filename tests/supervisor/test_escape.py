@@ -109,14 +109,26 @@ def straight_mouth(width=1.0):
 def test_escape_target_lines_up_in_front_then_follows_the_centre_line():
     mouth = straight_mouth(1.0)  # allows 0.2 m off the centre line (0.5 - 0.3)
     params = EscapeParams()
-    goal, entering = escape_target(np.array([1.5, -2.0]), mouth, False, params)
-    assert not entering
+    facing = math.pi / 2  # the corridor runs along +y
+    goal, heading, entering = escape_target((1.5, -2.0, 0.0), mouth, False, params)
+    assert not entering and heading == pytest.approx(facing)
     np.testing.assert_allclose(goal, [0.2, -params.approach])  # entry point, clamped to 0.2
-    goal, entering = escape_target(np.array([0.2, -1.0]), mouth, False, params)
-    assert entering
+    goal, _, entering = escape_target((0.2, -1.0, 0.0), mouth, False, params)
+    assert entering  # a 1 m mouth is wide enough to enter at any heading
     np.testing.assert_allclose(goal, [0.0, -params.approach + params.lookahead])
-    goal, _ = escape_target(np.array([0.0, 3.5]), mouth, True, params)
+    goal, _, _ = escape_target((0.0, 3.5, facing), mouth, True, params)
     np.testing.assert_allclose(goal, [0.0, params.deep])
+
+
+def test_a_narrow_mouth_is_entered_only_facing_it():
+    mouth = straight_mouth(0.5)
+    params = EscapeParams()
+    _, _, entering = escape_target((0.0, -0.5, 0.0), mouth, False, params)  # sideways: wait
+    assert not entering
+    _, _, entering = escape_target((0.0, -0.5, math.pi / 2 - 0.1), mouth, False, params)
+    assert entering
+    _, _, entering = escape_target((0.04, -0.5, math.pi / 2), mouth, False, params)
+    assert not entering  # 4 cm off the centre line leaves less than 2 cm beside a jamb
 
 
 def test_fsm_turns_to_look_then_explores_then_executes_then_reaches():
