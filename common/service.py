@@ -1,7 +1,8 @@
 """The service shell every PICO service runs in.
 
 It parses the common flags, reads the service's section of ``--config``, opens the Zenoh session,
-declares the liveliness token ``<ns>/alive/<service>`` and the queryable ``<ns>/<service>/state``,
+declares the queryable ``<ns>/<service>/state`` and, once the service is ready, the liveliness
+token ``<ns>/alive/<service>``,
 turns subscriptions into latest-value holders (Zenoh callbacks only decode, validate and store;
 the work happens in the service's own loop), counts and logs (rate-limited) rejected messages,
 and shuts down cleanly on SIGINT/SIGTERM.
@@ -136,7 +137,6 @@ class Service:
         self._reject_lock = threading.Lock()
         self._declared: list[Any] = []
         self.session = open_session(options)
-        self._declared.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
         self._declared.append(
             self.session.declare_queryable(self.keys.state(self.name), self._answer_state)
         )
@@ -206,6 +206,15 @@ class Service:
         query.reply(query.key_expr, payload)
 
     # --- life cycle -----------------------------------------------------------------------
+    def serve(self) -> None:
+        """Announce the service and run its loop until ``stop()``.
+
+        The liveliness token goes out only now, after every subscription and queryable of the
+        subclass: whoever sees the token can rely on all of them being in place.
+        """
+        self._declared.append(self.session.liveliness().declare_token(self.keys.alive(self.name)))
+        self.run()
+
     def run(self) -> None:
         """The service loop; must return soon after ``self.stopping`` is set."""
         self.stopping.wait()
@@ -269,7 +278,7 @@ class Service:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: service.stop())
         try:
-            service.run()
+            service.serve()
         finally:
             service.close()
         return 0

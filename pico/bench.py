@@ -116,7 +116,7 @@ def bench_zenoh_lockstep(world: World, ticks: int) -> float:
         publish.put(encode(Twist(stamp=scan.stamp, seq=scan.seq, vx=vx, vy=vy, va=va)))
 
     subscriber = client.declare_subscriber(sim.keys.scan, answer)
-    runner = threading.Thread(target=sim.run)
+    runner = threading.Thread(target=sim.serve)
     time.sleep(0.3)
     runner.start()
     done.wait(120)

@@ -57,14 +57,20 @@ def _world_generate(args: argparse.Namespace) -> int:
 
 
 def _state(args: argparse.Namespace) -> int:
+    import zenoh
+
     from common.keys import Keys
     from common.messages import MessageError, unpack_map
     from common.session import SessionOptions, open_session
 
     keys = Keys(args.namespace)
-    session = open_session(
-        SessionOptions(namespace=args.namespace, connect=(args.endpoint,)), wait=False
-    )
+    try:
+        session = open_session(
+            SessionOptions(namespace=args.namespace, connect=(args.endpoint,)), wait=False
+        )
+    except zenoh.ZError:
+        print(f"pico: no Zenoh router answers at {args.endpoint}", file=sys.stderr)
+        return 1
     try:
         replies = list(session.get(keys.all_states, timeout=args.timeout))
     finally:

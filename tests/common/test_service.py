@@ -31,7 +31,7 @@ class Echo(Service):
 def test_state_liveliness_and_rejections_over_zenoh(router, client):
     keys = Keys("ward3/pico2")
     service = Echo(SessionOptions(namespace="ward3/pico2", connect=(router,)))
-    thread = threading.Thread(target=service.run)
+    thread = threading.Thread(target=service.serve)
     thread.start()
     try:
         wait_until(lambda: "echo" in alive_services(client, keys), what="the liveliness token")

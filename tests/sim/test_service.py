@@ -15,6 +15,7 @@ from common.keys import Keys
 from common.messages import Event, Scan, Twist, decode, encode, pack, unpack_map
 from common.session import SessionOptions
 from common.world import world_from_dict
+from pico.stack import alive_services
 from services.sim.service import SimService
 from tests.conftest import square_room, wait_until
 
@@ -22,14 +23,16 @@ KEYS = Keys()
 
 
 @pytest.fixture
-def start_sim(router):
+def start_sim(router, client):
     started = []
 
     def start(world, **kwargs):
         sim = SimService(SessionOptions(connect=(router,)), world=world, paused=True, **kwargs)
-        thread = threading.Thread(target=sim.run, daemon=True)
+        thread = threading.Thread(target=sim.serve, daemon=True)
         thread.start()
         started.append((sim, thread))
+        # the token comes last: once it is seen, the control queryable is in place too
+        wait_until(lambda: "sim" in alive_services(client, KEYS), what="the simulator's token")
         return sim
 
     yield start
