@@ -27,9 +27,10 @@ from pydantic import BaseModel, ValidationError
 
 from common.config import StrictModel, did_you_mean, first_error
 from common.keys import Keys
-from common.messages import MessageError, Odometry, decode, encode, pack
+from common.messages import MessageError, Odometry, Scan, decode, encode, pack
 from common.session import SessionOptions, add_session_arguments, open_session, session_options
 
+ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
 SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
 M = TypeVar("M", bound=BaseModel)
 
@@ -313,6 +314,36 @@ def load_config(
         where, problem = first_error(exc)
         raise ConfigError(f"{path}: {service}{'.' + where if where else ''}: {problem}") from None
     return zenoh_section, config
+
+
+class ScanService(Service):
+    """A service that works once per scan, with the odometry reading of the same tick.
+
+    It always handles the newest scan: when it falls behind, it skips scans rather than queue.
+    """
+
+    def __init__(self, options: SessionOptions, config: StrictModel | None = None) -> None:
+        super().__init__(options, config)
+        self.odometry = RecentOdometry()
+        self.scans = self.subscribe(self.keys.scan, Scan)
+        self.subscribe(self.keys.odom, Odometry, on_message=self.odometry.put)
+
+    def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        """Handle one scan; ``odom`` is the reading of its tick (or the newest, or None)."""
+        raise NotImplementedError
+
+    def run(self) -> None:
+        last_seq = -1
+
+        def is_new(scan: Scan) -> bool:
+            return scan.seq != last_seq
+
+        while not self.stopping.is_set():
+            scan = self.scans.wait_for(is_new, timeout=0.1)
+            if scan is None:
+                continue
+            last_seq = scan.seq
+            self.on_scan(scan, self.odometry.for_tick(scan.seq, ODOM_WAIT_S))
 
 
 class Placeholder(Service):

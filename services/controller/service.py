@@ -8,11 +8,9 @@ from typing import Any, Literal
 from common.config import StrictModel
 from common.features import scan_points
 from common.messages import Goal, Odometry, Scan, Twist
-from common.service import RecentOdometry, Service
+from common.service import ScanService
 from common.session import SessionOptions
 from services.controller.potential_field import CONTROLLERS, FieldParams
-
-ODOM_WAIT_S = 0.05
 
 
 class ControllerConfig(StrictModel):
@@ -20,7 +18,7 @@ class ControllerConfig(StrictModel):
     field: FieldParams = FieldParams()
 
 
-class ControllerService(Service):
+class ControllerService(ScanService):
     name = "controller"
     description = "PICO controller: potential-field motion towards the supervisor's goal."
     Config = ControllerConfig
@@ -29,16 +27,12 @@ class ControllerService(Service):
         super().__init__(options, config)
         settings: ControllerConfig = self.config  # type: ignore[assignment]
         self.algorithm = CONTROLLERS[settings.algorithm](params=settings.field)
-        self.odometry = RecentOdometry()
-        self.scans = self.subscribe(self.keys.scan, Scan)
-        self.subscribe(self.keys.odom, Odometry, on_message=self.odometry.put)
         self.goals = self.subscribe(self.keys.goal, Goal)
         self.put_twist = self.publisher(self.keys.cmd_vel)
         self.answered = 0
         self.last: dict[str, Any] = {}
 
-    def _answer(self, scan: Scan) -> None:
-        odom = self.odometry.for_tick(scan.seq, ODOM_WAIT_S)
+    def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
         goal = self.goals.get()
         points, _ = scan_points(
             scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
@@ -68,15 +62,6 @@ class ControllerService(Service):
             "goal_id": None if goal is None else goal.id,
             "command": list(command),
         }
-
-    def run(self) -> None:
-        last_seq = -1
-        while not self.stopping.is_set():
-            scan = self.scans.wait_for(lambda s, seen=last_seq: s.seq != seen, timeout=0.1)
-            if scan is None:
-                continue
-            last_seq = scan.seq
-            self._answer(scan)
 
     def state(self) -> dict[str, Any]:
         return {**super().state(), "answered": self.answered, **self.last}

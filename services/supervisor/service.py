@@ -9,11 +9,10 @@ from typing import Any, Literal
 from common.config import StrictModel
 from common.features import FeatureParams, scan_points
 from common.messages import Event, Goal, Odometry, Scan, encode
-from common.service import RecentOdometry, Service
+from common.service import ScanService, Service
 from common.session import SessionOptions
 from services.supervisor.escape import EscapeFSM, EscapeParams, ExitParams, mouth_blocked, perceive
 
-ODOM_WAIT_S = 0.05
 GOAL_CHANGE_M = 0.01
 GOAL_CHANGE_RAD = 0.1
 
@@ -24,7 +23,7 @@ class SupervisorConfig(StrictModel):
     escape: EscapeParams = EscapeParams()
 
 
-class SupervisorService(Service):
+class SupervisorService(ScanService):
     name = "supervisor"
     description = "PICO supervisor: the mission's state machine (escape room)."
     Config = SupervisorConfig
@@ -40,9 +39,6 @@ class SupervisorService(Service):
         self.settings: SupervisorConfig = self.config  # type: ignore[assignment]
         self.mission = mission
         self.fsm = EscapeFSM(params=self.settings.escape)
-        self.odometry = RecentOdometry()
-        self.scans = self.subscribe(self.keys.scan, Scan)
-        self.subscribe(self.keys.odom, Odometry, on_message=self.odometry.put)
         self.put_goal = self.publisher(self.keys.goal)
         self.goal: Goal | None = None
         self.goal_id = 0
@@ -68,8 +64,7 @@ class SupervisorService(Service):
             or abs(math.remainder(a - self.goal.a, 2 * math.pi)) > GOAL_CHANGE_RAD
         )
 
-    def _step(self, scan: Scan) -> None:
-        odom = self.odometry.for_tick(scan.seq, ODOM_WAIT_S)
+    def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
         if odom is None:
             return
         pose = (odom.x, odom.y, odom.a)
@@ -107,15 +102,6 @@ class SupervisorService(Service):
             )
             self.put_goal(self.goal)
         self.publish_debug("fsm", {"stamp": scan.stamp, "seq": scan.seq, "state": self.fsm.state})
-
-    def run(self) -> None:
-        last_seq = -1
-        while not self.stopping.is_set():
-            scan = self.scans.wait_for(lambda s, seen=last_seq: s.seq != seen, timeout=0.1)
-            if scan is None:
-                continue
-            last_seq = scan.seq
-            self._step(scan)
 
     def state(self) -> dict[str, Any]:
         mouth = self.fsm.mouth
