@@ -42,7 +42,7 @@ class FieldParams(StrictModel):
     slow_down: float = 0.15  # m: the attractive vector shrinks linearly within this of the goal
     horizon: float = 0.4  # m: only what is this close ahead is in the way
     strip_margin: float = (
-        0.03  # m beyond the footprint's swept strip that still counts as in the way
+        0.01  # m beyond the footprint's swept strip that still counts as in the way
     )
 
 

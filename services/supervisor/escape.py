@@ -155,8 +155,24 @@ def _corridors(segments: list[Segment], params: ExitParams) -> list[Mouth]:
     return found
 
 
-def find_exits(segments: list[Segment], params: ExitParams = ExitParams()) -> list[Mouth]:
-    """Corridor entrances seen in one scan (robot frame), nearest first."""
+def sees_through(points: FloatArray, mouth: Mouth, beyond: float = 0.2) -> bool:
+    """Whether the laser looks through the middle of ``mouth`` (robot frame): the beams towards
+    it return nothing or something at least ``beyond`` further away."""
+    bearing = math.atan2(mouth.mid[1], mouth.mid[0])
+    angles = np.arctan2(points[:, 1], points[:, 0])
+    towards = np.abs(angles - bearing) < 0.01
+    if not towards.any():
+        return True
+    reach = float(np.hypot(points[towards, 0], points[towards, 1]).max())
+    return reach > float(np.linalg.norm(mouth.mid)) + beyond
+
+
+def find_exits(
+    segments: list[Segment], params: ExitParams = ExitParams(), points: FloatArray | None = None
+) -> list[Mouth]:
+    """Corridor entrances seen in one scan (robot frame), nearest first. With the scan's
+    ``points``, a mouth the laser does not look through (a wall seen edge-on with a hole in
+    its points, say) is dropped."""
     mouths: list[Mouth] = _corridors(segments, params)
     for j in range(len(segments) - 1):
         a, b = segments[j], segments[j + 1]
@@ -175,6 +191,8 @@ def find_exits(segments: list[Segment], params: ExitParams = ExitParams()) -> li
             mouth = Mouth(p.copy(), p + outward * width, normal)
             if not any(float(np.linalg.norm(m.mid - mouth.mid)) < 0.2 for m in mouths):
                 mouths.append(mouth)
+    if points is not None and len(points):
+        mouths = [m for m in mouths if sees_through(points, m)]
     return sorted(mouths, key=lambda m: float(np.linalg.norm(m.mid)))
 
 
@@ -192,6 +210,7 @@ class EscapeParams(StrictModel):
     lookahead: float = 1.0  # the carrot on the centre line, this far ahead of the robot
     blocked_scans: int = 5  # a mouth seen closed in this many scans running was a mistake
     same_mouth: float = 0.5  # a detection this close to the known mouth refines it
+    forget_after: float = 6.0  # s after which a mouth found closed may be tried again
 
 
 def max_tilt(width: float, params: EscapeParams) -> float:
@@ -255,12 +274,16 @@ class EscapeFSM:
     turn_goal: float | None = None
     entering: bool = False
     blocked_scans: int = 0
-    rejected: list[FloatArray] = field(default_factory=list)
+    rejected: list[tuple[float, FloatArray]] = field(default_factory=list)
     transitions: list[tuple[float, State, State]] = field(default_factory=list)
 
-    def _rejected(self, mouth: Mouth) -> bool:
+    def _rejected(self, stamp: float, mouth: Mouth) -> bool:
+        """Whether ``mouth`` was found closed lately (a rejection is forgotten after a while:
+        a closer look may find a better estimate of the same exit)."""
+        self.rejected = [(t, m) for t, m in self.rejected if stamp - t < self.params.forget_after]
         return any(
-            float(np.linalg.norm(mouth.mid - r)) < self.params.same_mouth for r in self.rejected
+            float(np.linalg.norm(mouth.mid - mid)) < self.params.same_mouth
+            for _, mid in self.rejected
         )
 
     def _go(self, stamp: float, state: State) -> None:
@@ -281,10 +304,10 @@ class EscapeFSM:
         if self.state == "EXECUTING" and self.mouth is not None:
             self.blocked_scans = self.blocked_scans + 1 if blocked else 0
             if self.blocked_scans >= self.params.blocked_scans:
-                self.rejected.append(self.mouth.mid)
+                self.rejected.append((stamp, self.mouth.mid))
                 self.mouth, self.entering, self.blocked_scans = None, False, 0
                 self._go(stamp, "EXPLORING")
-        mouths = [m for m in mouths if not self._rejected(m)]
+        mouths = [m for m in mouths if not self._rejected(stamp, m)]
         if self.state in ("INITIALIZING", "EXPLORING") and mouths:
             self.mouth = mouths[0]
             self._go(stamp, "EXECUTING")
@@ -332,11 +355,14 @@ def perceive(
 ) -> tuple[list[Mouth], FloatArray | None]:
     """Exits seen in one scan and the centroid of its points, both in the frame ``pose`` is in."""
     segments = split_and_merge(points, beams, features)
-    mouths = [m.from_frame(pose) for m in find_exits(segments, exits)]
+    mouths = [m.from_frame(pose) for m in find_exits(segments, exits, points)]
     if len(points) == 0:
         return mouths, None
+    # head for the far part of what is seen: what is far is what is seen worst
+    reach = np.hypot(points[:, 0], points[:, 1])
+    far = points[reach >= np.percentile(reach, 70)]
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    centroid = np.array([[c, -s], [s, c]]) @ points.mean(axis=0) + np.array(pose[:2])
+    centroid = np.array([[c, -s], [s, c]]) @ far.mean(axis=0) + np.array(pose[:2])
     return mouths, centroid
 
 

@@ -16,6 +16,7 @@ from services.supervisor.escape import (
     find_exits,
     mouth_blocked,
     perceive,
+    sees_through,
 )
 from worlds.escape import escape_room
 
@@ -179,3 +180,23 @@ def test_perceive_gives_the_mouth_in_the_odometry_frame():
     expected = np.array([[c, -s], [s, c]]) @ mid_robot + np.array([5.0, -1.0])
     assert mouths and np.linalg.norm(mouths[0].mid - expected) < 0.1
     assert centroid is not None
+
+
+def test_a_mouth_found_closed_may_be_tried_again_later():
+    fsm = EscapeFSM()
+    mouth = Mouth(np.array([3.0, -0.5]), np.array([3.0, 0.5]), np.array([1.0, 0.0]))
+    fsm.update(0.0, (0.0, 0.0, 0.0), [mouth], None)
+    for k in range(fsm.params.blocked_scans):
+        fsm.update(0.1 * (k + 1), (0.0, 0.0, 0.0), [mouth], np.array([1.0, 0.0]), blocked=True)
+    later = 0.5 + fsm.params.forget_after + 0.1
+    fsm.update(later, (0.0, 0.0, 0.0), [mouth], np.array([1.0, 0.0]))
+    assert fsm.state == "EXECUTING"
+
+
+def test_sees_through_a_real_opening_but_not_a_wall_seen_edge_on():
+    mouth = Mouth(np.array([2.0, -0.5]), np.array([2.0, 0.5]), np.array([1.0, 0.0]))
+    behind = np.column_stack([np.full(50, 5.0), np.linspace(-2, 2, 50)])
+    assert sees_through(behind, mouth)  # the corridor's far end, 3 m behind the mouth
+    assert sees_through(np.array([[0.0, 3.0]]), mouth)  # nothing returned that way
+    wall = np.column_stack([np.full(50, 2.05), np.linspace(-1, 1, 50)])
+    assert not sees_through(wall, mouth)
