@@ -16,6 +16,7 @@ FloatArray = NDArray[np.float64]
 
 FOOTPRINT_HALF_LENGTH = 0.10
 FOOTPRINT_HALF_WIDTH = 0.20
+MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2  # the contract's speed caps, m/s and rad/s
 
 
 def wrap_angle(angle: float) -> float:

@@ -102,6 +102,8 @@ class RecentOdometry:
 
     def put(self, odom: Odometry) -> None:
         with self._cond:
+            if self._by_seq and odom.seq < min(self._by_seq):  # the simulator was reset
+                self._by_seq.clear()
             self._by_seq[odom.seq] = odom
             if len(self._by_seq) > self._keep:
                 del self._by_seq[min(self._by_seq)]
@@ -135,6 +137,7 @@ class Service:
         self.log = RateLimitedLog(self.logger)
         self.stopping = threading.Event()
         self.rejected: dict[str, int] = {}
+        self.errors = 0
         self._reject_lock = threading.Lock()
         self._declared: list[Any] = []
         self.session = open_session(options)
@@ -197,6 +200,7 @@ class Service:
             "service": self.name,
             "rejected": rejected,
             "rejected_total": sum(rejected.values()),
+            "errors": self.errors,
         }
 
     def _answer_state(self, query: zenoh.Query) -> None:
@@ -343,7 +347,11 @@ class ScanService(Service):
             if scan is None:
                 continue
             last_seq = scan.seq
-            self.on_scan(scan, self.odometry.for_tick(scan.seq, ODOM_WAIT_S))
+            try:
+                self.on_scan(scan, self.odometry.for_tick(scan.seq, ODOM_WAIT_S))
+            except Exception as exc:  # one bad scan must not take the service down
+                self.errors += 1
+                self.log.warning("on_scan", f"scan {scan.seq} failed: {type(exc).__name__}: {exc}")
 
 
 class Placeholder(Service):

@@ -20,7 +20,7 @@ from common.messages import Scan, Twist, decode, encode
 from common.router import open_router
 from common.session import SessionOptions, open_session
 from common.world import World, load_world
-from pico.stack import free_port
+from pico.stack import StackError, free_port
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
 from services.sim.raycast import cast, cast_all_pairs
 from services.sim.service import SimService
@@ -200,15 +200,28 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
     print(header)
     results = []
     for world in worlds:
-        result = run_mission(world, mission="escape", lockstep=True, timeout=timeout, quiet=True)
+        try:
+            result = run_mission(
+                world, mission="escape", lockstep=True, timeout=timeout, quiet=True
+            )
+        except StackError as exc:  # one room that cannot start does not end the suite
+            result = {
+                "world": Path(world).stem,
+                "success": False,
+                "reason": str(exc),
+                "sim_time_s": 0.0,
+                "lower_bound_s": 0.0,
+                "collisions": None,
+                "min_clearance_m": None,
+            }
         bound = result["lower_bound_s"]
         ratio = result["sim_time_s"] / bound if result["success"] and bound else float("inf")
         result["ratio"] = ratio
         results.append(result)
         print(
             f"{result['world']:<28} {'yes' if result['success'] else 'NO':>3} "
-            f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions']:>4} "
-            f"{result['min_clearance_m']:7.3f}",
+            f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions'] or 0:>4} "
+            f"{result['min_clearance_m'] or 0.0:7.3f}",
             flush=True,
         )
     ratios = sorted(r["ratio"] for r in results)
@@ -220,7 +233,7 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         "median_ratio": statistics.median(ratios),
         "max_ratio": ratios[-1],
         "worst": [{"world": r["world"], "ratio": r["ratio"], "reason": r["reason"]} for r in worst],
-        "min_clearance_m": min(r["min_clearance_m"] for r in results),
+        "min_clearance_m": min(r["min_clearance_m"] or 0.0 for r in results),
     }
     print(
         f"summary: {summary['succeeded']}/{summary['rooms']} escaped, "

@@ -126,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--trace", type=Path, help="write one CSV row per tick here")
     run.add_argument("--seed", type=int, help="simulator noise seed")
     run.add_argument("--endpoint", help="where the run's router listens (default: a free port)")
+    run.add_argument("--snapshots", type=Path, help="keep what the viewer draws (needs the viewer)")
+    run.add_argument("--video", type=Path, help="record the viewer as MP4 (needs the viewer)")
     run.set_defaults(func=_run)
 
     bench = sub.add_parser("bench", help="benchmarks: sim (micro-benchmark), escape (the mission)")

@@ -24,21 +24,22 @@ REFERENCE_SPEED = 0.5  # m/s, the contract's lower_bound_s divides path length b
 CORNER_POINTS = 8
 
 
-def finish_line(world: World) -> tuple[FloatArray, FloatArray]:
-    """The finish line's first point and its unit normal pointing away from the start."""
+def finish_line(world: World) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The finish line's two ends, its unit normal pointing away from the start, and the start."""
     if world.sim.finish is None or world.sim.start is None:
         raise ValueError(f"{world.source}: an escape world needs sim.finish and sim.start")
     a, b = np.array(world.sim.finish[0]), np.array(world.sim.finish[1])
+    start = np.array([world.sim.start.x, world.sim.start.y])
     d = (b - a) / np.linalg.norm(b - a)
     n = np.array([d[1], -d[0]])
-    if float((np.array([world.sim.start.x, world.sim.start.y]) - a) @ n) > 0:
+    if float((start - a) @ n) > 0:
         n = -n
-    return a, n
+    return a, b, n, start
 
 
 def past_finish(world: World, pose: tuple[float, float, float]) -> bool:
     """True when the whole footprint is beyond the finish line."""
-    a, n = finish_line(world)
+    a, _, n, _ = finish_line(world)
     corners = box_polygon(*pose, 2 * FOOTPRINT_HALF_LENGTH, 2 * FOOTPRINT_HALF_WIDTH)
     return bool(np.all((corners - a) @ n > 0))
 
@@ -95,9 +96,7 @@ def escape_lower_bound(world: World) -> float:
     the footprint does, and the goal is the finish line moved 0.1 m on: a path for the real
     footprint can only be longer, so this is a true lower bound.
     """
-    a, n = finish_line(world)
-    b = np.array(world.sim.finish[1]) if world.sim.finish is not None else a
+    a, b, n, start = finish_line(world)
     radius = min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
-    start = np.array([world.sim.start.x, world.sim.start.y]) if world.sim.start is not None else a
     length = shortest_path(start, (a + n * radius, b + n * radius), world.walls, radius)
     return length / REFERENCE_SPEED

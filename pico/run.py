@@ -7,6 +7,7 @@ the whole footprint is past the finish line. Afterwards everything is stopped an
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -14,6 +15,7 @@ import queue
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,13 +24,15 @@ from common.keys import Keys
 from common.messages import MessageError, Odometry, Pose, Twist, decode, pack, unpack_map
 from common.world import World, load_world
 from pico.evaluation import escape_lower_bound, past_finish
-from pico.stack import Stack, free_port
+from pico.stack import Stack, StackError, free_port
+from services.sim.core import RATE_HZ
 
 TRACE_HEADER = [
     "stamp", "truth_x", "truth_y", "truth_a", "est_x", "est_y", "est_a",
     "odom_x", "odom_y", "odom_a", "vx", "vy", "va", "state",
 ]  # fmt: skip
 STALL_S = 15.0
+CHECK_S = 0.5
 PROGRESS_EVERY_S = 5.0
 
 
@@ -41,6 +45,7 @@ class Recording:
     twist: dict[int, Twist] = field(default_factory=dict)
     state: dict[int, str] = field(default_factory=dict)
     truths: list[Pose] = field(default_factory=list)
+    quiet_s: float = 0.0
 
 
 def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, Any]:
@@ -55,10 +60,16 @@ def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, An
 
 def _listen(session: Any, keys: Keys, rec: Recording) -> list[Any]:
     def on_truth(sample: Any) -> None:
-        rec.truth.put(decode(sample.payload.to_bytes(), Pose))
+        try:
+            rec.truth.put(decode(sample.payload.to_bytes(), Pose))
+        except MessageError:
+            return
 
     def on_odom(sample: Any) -> None:
-        odom = decode(sample.payload.to_bytes(), Odometry)
+        try:
+            odom = decode(sample.payload.to_bytes(), Odometry)
+        except MessageError:
+            return
         rec.odom[odom.seq] = odom
 
     def on_twist(sample: Any) -> None:
@@ -89,7 +100,7 @@ def _write_trace(path: Path, rec: Recording) -> None:
         writer.writerow(TRACE_HEADER)
         state = ""
         for truth in rec.truths:
-            seq = round(truth.stamp * 30)
+            seq = round(truth.stamp * RATE_HZ)
             odom, twist = rec.odom.get(seq), rec.twist.get(seq)
             state = rec.state.get(seq, state)  # the supervisor may skip a scan: its state holds
             writer.writerow(
@@ -102,10 +113,39 @@ def _write_trace(path: Path, rec: Recording) -> None:
             )  # fmt: skip
 
 
+def _follow(
+    world: World, stack: Stack, rec: Recording, timeout: float, say: Callable[[str], None]
+) -> tuple[bool, str, float | None]:
+    """Watch the truth until the finish, the timeout, a stall or a service dying."""
+    next_progress = PROGRESS_EVERY_S
+    while True:
+        dead = [name for name, process in stack.processes.items() if process.poll() is not None]
+        if dead:
+            return False, f"{', '.join(dead)} exited (log: {stack.log_path(dead[0])})", None
+        try:
+            truth = rec.truth.get(timeout=CHECK_S)
+        except queue.Empty:
+            rec.quiet_s += CHECK_S
+            if rec.quiet_s >= STALL_S:
+                return False, f"no simulator tick for {STALL_S} s of wall time", None
+            continue
+        rec.quiet_s = 0.0
+        rec.truths.append(truth)
+        if past_finish(world, (truth.x, truth.y, truth.a)):
+            return True, "finished", truth.stamp
+        if truth.stamp >= timeout:
+            return False, "timeout", None
+        if truth.stamp >= next_progress:
+            state = rec.state[max(rec.state)] if rec.state else "?"
+            say(f"  t={truth.stamp:6.1f} s  {state:<12} x={truth.x:6.2f} y={truth.y:6.2f}")
+            next_progress += PROGRESS_EVERY_S
+
+
 def run_mission(
     world_name: str,
     *,
     mission: str | None = None,
+    cabinets: list[int] | None = None,
     lockstep: bool = True,
     speed: float = 1.0,
     timeout: float = 120.0,
@@ -118,6 +158,8 @@ def run_mission(
     """Run one mission and return its report (also written to ``report`` if given)."""
     world: World = load_world(world_name)
     mission = mission or ("escape" if world.sim.finish is not None else "hospital")
+    if mission == "escape" and cabinets:
+        raise ValueError("--cabinets: the escape mission has no cabinets")
     if mission != "escape":
         raise ValueError(f"--mission {mission}: only 'escape' is implemented so far")
     if world.sim.finish is None:
@@ -126,7 +168,6 @@ def run_mission(
     keys = Keys()
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
     rec = Recording()
-    wall_start = time.monotonic()
     clock = ["--clock", "lockstep"] if lockstep else ["--clock", "realtime", "--speed", str(speed)]
     with Stack(endpoint, log_dir=Path(tempfile.mkdtemp(prefix="pico-run-"))) as stack:
         pace = "lockstep" if lockstep else f"realtime x{speed}"
@@ -138,32 +179,22 @@ def run_mission(
         stack.start_service("sim", *sim_flags)
         stack.start_service("controller")
         stack.start_service("supervisor", "--mission", mission)
-        session = stack.session()
-        subscriptions = _listen(session, keys, rec)
-        _query(session, keys.sim_control, pack({"cmd": "resume"}))
-        success, reason, finish_t, next_progress = False, "timeout", None, PROGRESS_EVERY_S
-        while True:
+        with contextlib.closing(stack.session()) as session:
+            subscriptions = _listen(session, keys, rec)
             try:
-                truth = rec.truth.get(timeout=STALL_S)
-            except queue.Empty:
-                reason = f"no simulator tick for {STALL_S} s of wall time"
-                break
-            rec.truths.append(truth)
-            if past_finish(world, (truth.x, truth.y, truth.a)):
-                success, reason, finish_t = True, "finished", truth.stamp
-                break
-            if truth.stamp >= timeout:
-                break
-            if truth.stamp >= next_progress:
-                state = rec.state[max(rec.state)] if rec.state else "?"
-                say(f"  t={truth.stamp:6.1f} s  {state:<12} x={truth.x:6.2f} y={truth.y:6.2f}")
-                next_progress += PROGRESS_EVERY_S
-        _query(session, keys.sim_control, pack({"cmd": "pause"}))
-        sim_state = _query(session, keys.state("sim"))
-        for subscription in subscriptions:
-            subscription.undeclare()
-        session.close()
-    wall = time.monotonic() - wall_start
+                wall_start = time.monotonic()
+                _query(session, keys.sim_control, pack({"cmd": "resume"}))
+                success, reason, finish_t = _follow(world, stack, rec, timeout, say)
+                _query(session, keys.sim_control, pack({"cmd": "pause"}))
+                wall = time.monotonic() - wall_start
+                sim_state = _query(session, keys.state("sim"))
+            finally:
+                for subscription in subscriptions:
+                    subscription.undeclare()
+        if not success:
+            say(f"pico run: the services' logs are in {stack.log_dir}")
+    if not sim_state:
+        success, reason = False, "the simulator did not report its state"
     sim_time = rec.truths[-1].stamp if rec.truths else 0.0
     result = {
         "world": world.name,
@@ -202,10 +233,16 @@ def run_mission(
 
 
 def main_run(args: Any) -> int:
+    if args.snapshots or args.video:
+        print(
+            "pico: --snapshots and --video need the viewer, which is not built yet", file=sys.stderr
+        )
+        return 2
     try:
         result = run_mission(
             args.world,
             mission=args.mission,
+            cabinets=args.cabinets,
             lockstep=args.speed is None,
             speed=args.speed or 1.0,
             timeout=args.timeout,
@@ -214,7 +251,7 @@ def main_run(args: Any) -> int:
             report=args.report,
             trace=args.trace,
         )
-    except ValueError as exc:
+    except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)
         return 2
     return 0 if result["success"] else 1

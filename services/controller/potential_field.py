@@ -20,30 +20,49 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from common.config import StrictModel
 from common.features import FloatArray
-from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, relative, wrap_angle
-
-MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2
+from common.geometry import (
+    FOOTPRINT_HALF_LENGTH,
+    FOOTPRINT_HALF_WIDTH,
+    MAX_VA,
+    MAX_VX,
+    MAX_VY,
+    relative,
+    wrap_angle,
+)
 
 
 class FieldParams(StrictModel):
-    influence: float = 0.5  # m from the footprint within which points in the way repel ...
-    side_influence: float = 0.07  # ... and points beside the swept strip
-    d_min_t: float = 0.25  # the seed's Dmint
+    influence: float = Field(
+        0.5, gt=0
+    )  # m from the footprint within which points in the way repel ...
+    side_influence: float = Field(0.07, gt=0)  # ... and points beside the swept strip
+    d_min_t: float = Field(0.25, gt=0)  # the seed's Dmint
     heading_gain: float = 2.5  # rad/s per rad of heading error
     fast_alpha: float = 0.6  # low-pass weight of a new attractive vector, normally
     slow_alpha: float = 0.15  # ... and while the goal switches rapidly
-    switch_window: float = 1.0  # s: goals that jump this often are "switching rapidly"
+    switch_window: float = Field(1.0, gt=0)  # s: goals that jump this often are "switching rapidly"
     switch_count: int = 3
-    switch_jump: float = 0.3  # m: a new goal this far from the last one is a switch
-    goal_tolerance: float = 0.02  # m: closer than this the goal counts as reached
-    slow_down: float = 0.15  # m: the attractive vector shrinks linearly within this of the goal
-    horizon: float = 0.4  # m: only what is this close ahead is in the way
+    switch_jump: float = Field(0.3, gt=0)  # m: a new goal this far from the last one is a switch
+    goal_tolerance: float = Field(0.02, gt=0)  # m: closer than this the goal counts as reached
+    slow_down: float = Field(
+        0.15, gt=0
+    )  # m: the attractive vector shrinks linearly within this of the goal
+    horizon: float = Field(0.4, gt=0)  # m: only what is this close ahead is in the way
     strip_margin: float = (
         0.01  # m beyond the footprint's swept strip that still counts as in the way
     )
+
+    @model_validator(mode="after")
+    def _influence_beyond_d_min_t(self) -> FieldParams:
+        if self.influence <= self.d_min_t:
+            raise ValueError(
+                f"influence ({self.influence}) must be larger than d_min_t ({self.d_min_t})"
+            )
+        return self
 
 
 @dataclass(frozen=True)

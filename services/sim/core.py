@@ -13,7 +13,16 @@ from typing import Any
 
 import numpy as np
 
-from common.geometry import FloatArray, compose, footprint_clearance, point_in_polygon, wrap_angle
+from common.geometry import (
+    MAX_VA,
+    MAX_VX,
+    MAX_VY,
+    FloatArray,
+    compose,
+    footprint_clearance,
+    point_in_polygon,
+    wrap_angle,
+)
 from common.world import World
 from services.sim.actors import Door, MoverState
 from services.sim.odometry import DriftingOdometry
@@ -25,7 +34,6 @@ BEAMS = 1000
 ANGLE_MIN, ANGLE_MAX = -2.0, 2.0
 ANGLE_INCREMENT = (ANGLE_MAX - ANGLE_MIN) / (BEAMS - 1)
 RANGE_MIN, RANGE_MAX = 0.01, 10.0
-MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2
 COMMAND_TIMEOUT_S = 0.5
 CONTACT_SEARCH_STEPS = 10
 

@@ -236,7 +236,7 @@ class SimService(Service):
         """Lockstep: wait for a Twist answering scan ``seq``; False on timeout or restart."""
         deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
         while not self.stopping.is_set():
-            if self.commands.wait_for(lambda twist: twist.seq >= seq, WAIT_SLICE_S) is not None:
+            if self.commands.wait_for(lambda twist: twist.seq == seq, WAIT_SLICE_S) is not None:
                 return True
             if self._serve_control() or self.paused:
                 return False

@@ -139,14 +139,8 @@ def _corridors(segments: list[Segment], params: ExitParams) -> list[Mouth]:
             n = a.line.normal
             offset_a, offset_b = float(a.line.point @ n), float(b.line.point @ n)
             width = abs(offset_b - offset_a)
-            if not params.min_width <= width <= params.max_width or (
-                offset_a * offset_b > 0
-                and (
-                    min(abs(offset_a), abs(offset_b)) > 0.0
-                    and ends_a.max() < 0.3
-                    and ends_b.max() < 0.3
-                )
-            ):
+            behind = offset_a * offset_b > 0 and ends_a.max() < 0.3 and ends_b.max() < 0.3
+            if behind or not params.min_width <= width <= params.max_width:
                 continue
             entrance = max(float(ends_a.min()), float(ends_b.min()))
             near = u * entrance + n * offset_a
