@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import difflib
+import json
+from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
@@ -29,6 +31,27 @@ class StrictModel(BaseModel):
                     raise ValueError(f"unknown key '{key}'{did_you_mean(key, known)}")
             return {k: v for k, v in data.items() if not (isinstance(k, str) and k.startswith("_"))}
         return data
+
+
+def read_text(path: Path, what: str, error: type[ValueError]) -> str:
+    """The text of ``path``, or ``error`` naming the file: "f.json: cannot read world file: ..."."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise error(f"{path}: cannot read {what} file: {exc.strerror}") from None
+
+
+def parse_json_object(text: str, source: str, what: str, error: type[ValueError]) -> dict[str, Any]:
+    """A JSON object from ``text``, or ``error`` naming ``source`` and the line and column."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise error(
+            f"{source}: not valid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
+        ) from None
+    if not isinstance(data, dict):
+        raise error(f"{source}: a {what} must be a JSON object")
+    return data
 
 
 def format_location(loc: tuple[int | str, ...]) -> str:

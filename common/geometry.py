@@ -100,7 +100,9 @@ def box_hits(local: FloatArray, half_length: float, half_width: float) -> NDArra
     on_x = (np.minimum(x1, x2) <= half_length) & (np.maximum(x1, x2) >= -half_length)
     on_y = (np.minimum(y1, y2) <= half_width) & (np.maximum(y1, y2) >= -half_width)
     nx, ny = y1 - y2, x2 - x1
-    on_normal = np.abs(nx * x1 + ny * y1) <= half_length * np.abs(nx) + half_width * np.abs(ny)
+    reach = half_length * np.abs(nx) + half_width * np.abs(ny)
+    # touching counts: allow for rounding when a segment ends exactly on the box's corner
+    on_normal = np.abs(nx * x1 + ny * y1) <= reach * (1 + 1e-12) + 1e-15
     return np.asarray(on_x & on_y & on_normal)
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import logging
 import signal
 import sys
@@ -25,7 +24,7 @@ from typing import Any, ClassVar, Generic, TypeVar
 import zenoh
 from pydantic import BaseModel, ValidationError
 
-from common.config import StrictModel, did_you_mean, first_error
+from common.config import StrictModel, did_you_mean, first_error, parse_json_object, read_text
 from common.keys import Keys
 from common.messages import MessageError, Odometry, Scan, decode, encode, pack
 from common.session import SessionOptions, add_session_arguments, open_session, session_options
@@ -295,16 +294,9 @@ def load_config(
     """The ``zenoh`` section and the validated section of ``service`` from a stack config file."""
     if path is None:
         return {}, model()
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config file: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(
-            f"{path}: not valid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
-        ) from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: a config file must be a JSON object")
+    data = parse_json_object(
+        read_text(path, "config", ConfigError), str(path), "config file", ConfigError
+    )
     known = ["zenoh", *SERVICE_NAMES]
     for key in data:
         if key not in known:

@@ -24,7 +24,7 @@ from pydantic import (
     ValidationError,
 )
 
-from common.config import StrictModel, first_error
+from common.config import StrictModel, first_error, parse_json_object, read_text
 from common.geometry import (
     FloatArray,
     box_polygon,
@@ -225,14 +225,7 @@ def _check_simple(segs: FloatArray, source: str, where: str) -> None:
 
 def parse_world(text: str, source: str) -> World:
     """Validate a world given as JSON text; ``source`` names it in error messages."""
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise WorldError(
-            f"{source}: not valid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
-        ) from None
-    if not isinstance(data, dict):
-        raise WorldError(f"{source}: a world must be a JSON object")
+    data = parse_json_object(text, source, "world", WorldError)
     try:
         raw = _RawWorld.model_validate_json(text)
     except ValidationError as exc:
@@ -306,11 +299,7 @@ def load_world(path: str | Path) -> World:
     from worlds import resolve
 
     file = resolve(path)
-    try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise WorldError(f"{file}: cannot read world file: {exc.strerror}") from None
-    return parse_world(text, str(file))
+    return parse_world(read_text(file, "world", WorldError), str(file))
 
 
 def world_from_dict(data: dict[str, Any], source: str = "<world>") -> World:

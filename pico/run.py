@@ -18,7 +18,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+from pydantic import BaseModel
 
 from common.keys import Keys
 from common.messages import MessageError, Odometry, Pose, Twist, decode, pack, unpack_map
@@ -27,6 +29,7 @@ from pico.evaluation import escape_lower_bound, past_finish
 from pico.stack import Stack, StackError, free_port
 from services.sim.core import RATE_HZ
 
+M = TypeVar("M", bound=BaseModel)
 TRACE_HEADER = [
     "stamp", "truth_x", "truth_y", "truth_a", "est_x", "est_y", "est_a",
     "odom_x", "odom_y", "odom_a", "vx", "vy", "va", "state",
@@ -58,27 +61,20 @@ def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, An
     return {}
 
 
+def _decoded(model: type[M], handle: Callable[[M], object]) -> Callable[[Any], None]:
+    """A subscriber callback that hands on valid messages and drops the rest."""
+
+    def callback(sample: Any) -> None:
+        try:
+            message = decode(sample.payload.to_bytes(), model)
+        except MessageError:
+            return
+        handle(message)
+
+    return callback
+
+
 def _listen(session: Any, keys: Keys, rec: Recording) -> list[Any]:
-    def on_truth(sample: Any) -> None:
-        try:
-            rec.truth.put(decode(sample.payload.to_bytes(), Pose))
-        except MessageError:
-            return
-
-    def on_odom(sample: Any) -> None:
-        try:
-            odom = decode(sample.payload.to_bytes(), Odometry)
-        except MessageError:
-            return
-        rec.odom[odom.seq] = odom
-
-    def on_twist(sample: Any) -> None:
-        try:
-            twist = decode(sample.payload.to_bytes(), Twist)
-        except MessageError:
-            return
-        rec.twist[twist.seq] = twist
-
     def on_state(sample: Any) -> None:
         try:
             data = unpack_map(sample.payload.to_bytes())
@@ -87,9 +83,13 @@ def _listen(session: Any, keys: Keys, rec: Recording) -> list[Any]:
             return
 
     return [
-        session.declare_subscriber(keys.truth, on_truth),
-        session.declare_subscriber(keys.odom, on_odom),
-        session.declare_subscriber(keys.cmd_vel, on_twist),
+        session.declare_subscriber(keys.truth, _decoded(Pose, rec.truth.put)),
+        session.declare_subscriber(
+            keys.odom, _decoded(Odometry, lambda o: rec.odom.__setitem__(o.seq, o))
+        ),
+        session.declare_subscriber(
+            keys.cmd_vel, _decoded(Twist, lambda t: rec.twist.__setitem__(t.seq, t))
+        ),
         session.declare_subscriber(keys.debug("supervisor", "fsm"), on_state),
     ]
 

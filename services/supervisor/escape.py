@@ -149,16 +149,18 @@ def _corridors(segments: list[Segment], params: ExitParams) -> list[Mouth]:
     return found
 
 
+def _ranges_towards(points: FloatArray, target: FloatArray, window: float) -> FloatArray:
+    """Ranges of the scan points within ``window`` rad of the bearing of ``target``."""
+    bearing = math.atan2(target[1], target[0])
+    towards = np.abs(np.arctan2(points[:, 1], points[:, 0]) - bearing) < window
+    return np.asarray(np.hypot(points[towards, 0], points[towards, 1]))
+
+
 def sees_through(points: FloatArray, mouth: Mouth, beyond: float = 0.2) -> bool:
     """Whether the laser looks through the middle of ``mouth`` (robot frame): the beams towards
     it return nothing or something at least ``beyond`` further away."""
-    bearing = math.atan2(mouth.mid[1], mouth.mid[0])
-    angles = np.arctan2(points[:, 1], points[:, 0])
-    towards = np.abs(angles - bearing) < 0.01
-    if not towards.any():
-        return True
-    reach = float(np.hypot(points[towards, 0], points[towards, 1]).max())
-    return reach > float(np.linalg.norm(mouth.mid)) + beyond
+    ranges = _ranges_towards(points, mouth.mid, 0.01)
+    return len(ranges) == 0 or float(ranges.max()) > float(np.linalg.norm(mouth.mid)) + beyond
 
 
 def find_exits(
@@ -367,7 +369,4 @@ def mouth_blocked(points: FloatArray, mouth: Mouth, within: float = 4.0) -> bool
     bearing = math.atan2(mouth.mid[1], mouth.mid[0])
     if distance > within or abs(bearing) > 1.9 or len(points) == 0:
         return False
-    angles = np.arctan2(points[:, 1], points[:, 0])
-    ranges = np.hypot(points[:, 0], points[:, 1])
-    towards = np.abs(angles - bearing) < 0.03
-    return bool(np.any(ranges[towards] < distance - 0.15))
+    return bool(np.any(_ranges_towards(points, mouth.mid, 0.03) < distance - 0.15))
