@@ -15,7 +15,6 @@ from common.session import SessionOptions, open_session
 from common.world import World, world_from_dict
 from pico.stack import free_port
 
-
 # Property tests draw the same examples on every run, so that CI cannot turn red on a draw that
 # no one has seen; no time limits per example on a shared 2-core machine.
 settings.register_profile("pico", derandomize=True, deadline=None)
