@@ -12,6 +12,7 @@ import csv
 import json
 import math
 import queue
+import shutil
 import sys
 import tempfile
 import time
@@ -191,7 +192,9 @@ def run_mission(
             finally:
                 for subscription in subscriptions:
                     subscription.undeclare()
-        if not success:
+        if success:
+            shutil.rmtree(stack.log_dir, ignore_errors=True)
+        else:
             say(f"pico run: the services' logs are in {stack.log_dir}")
     if not sim_state:
         success, reason = False, "the simulator did not report its state"
