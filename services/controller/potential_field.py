@@ -90,10 +90,11 @@ def repulsive_field(
     distance = np.hypot(offset[:, 0], offset[:, 1])
     side = np.array([-heading[1], heading[0]])
     strip = FOOTPRINT_HALF_LENGTH * abs(heading[1]) + FOOTPRINT_HALF_WIDTH * abs(heading[0])
+    front = FOOTPRINT_HALF_LENGTH * abs(heading[0]) + FOOTPRINT_HALF_WIDTH * abs(heading[1])
     lateral = points @ side
     ahead = points @ heading
     in_way = (
-        (np.abs(lateral) <= strip + params.strip_margin) & (ahead > 0) & (ahead < reach + strip)
+        (np.abs(lateral) <= strip + params.strip_margin) & (ahead > 0) & (ahead < reach + front)
     )
     d_min = float(distance[in_way].min()) if in_way.any() else math.inf
     radius = np.where(in_way, params.influence, params.side_influence)
@@ -135,7 +136,7 @@ class PotentialField:
     """Potential-field controller with its filter state; ``step`` runs once per scan."""
 
     params: FieldParams = field(default_factory=FieldParams)
-    filtered: FloatArray | None = None
+    filtered: FloatArray | None = None  # the attractive vector, low-pass filtered, odometry frame
     last_goal: tuple[float, float] | None = None
     switches: list[float] = field(default_factory=list)
 
@@ -169,17 +170,20 @@ class PotentialField:
             va = float(np.clip(self.params.heading_gain * ga, -MAX_VA, MAX_VA))
             return (0.0, 0.0, va), Fields(np.zeros(2), np.zeros(2), np.zeros(2), math.inf)
         attractive = np.array([gx, gy]) / distance
+        # filter in the odometry frame, so that turning does not make the filtered vector lag
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        to_odom = np.array([[c, -s], [s, c]])
+        seen = to_odom @ attractive
         self.filtered = (
-            attractive
-            if self.filtered is None
-            else self.filtered + alpha * (attractive - self.filtered)
+            seen if self.filtered is None else self.filtered + alpha * (seen - self.filtered)
         )
-        travel = self.filtered / max(float(np.hypot(*self.filtered)), 1e-9)
+        smoothed = to_odom.T @ self.filtered
+        travel = smoothed / max(float(np.hypot(*smoothed)), 1e-9)
         horizon = min(distance, self.params.horizon)
         repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
         scale = min(1.0, distance / self.params.slow_down)
-        v = combine(self.filtered * scale, repulsive, d_min, self.params)
-        heading_error = math.atan2(self.filtered[1], self.filtered[0])
+        v = combine(smoothed * scale, repulsive, d_min, self.params)
+        heading_error = math.atan2(smoothed[1], smoothed[0])
         va = float(np.clip(self.params.heading_gain * wrap_angle(heading_error), -MAX_VA, MAX_VA))
         vx, vy = float(v[0]) * MAX_VX, float(v[1]) * MAX_VY
         return (vx, vy, va), Fields(attractive, repulsive, np.array([vx, vy]), d_min)
