@@ -38,14 +38,12 @@ class MotionNoise(StrictModel):
     trans_rot: float = Field(0.01, ge=0)
 
 
-def odometry_motion(
-    odom0: Pose, odom1: Pose, min_translation: float = 1e-6
-) -> tuple[float, float, float]:
+def odometry_motion(odom0: Pose, odom1: Pose) -> tuple[float, float, float]:
     """``(rot1, trans, rot2)`` taking ``odom0`` to ``odom1``. Without translation the whole turn
     is ``rot2`` (the direction of a zero-length move is undefined)."""
     dx, dy = odom1[0] - odom0[0], odom1[1] - odom0[1]
     trans = math.hypot(dx, dy)
-    rot1 = wrap_angle(math.atan2(dy, dx) - odom0[2]) if trans > min_translation else 0.0
+    rot1 = wrap_angle(math.atan2(dy, dx) - odom0[2]) if trans > 0.0 else 0.0
     rot2 = wrap_angle(odom1[2] - odom0[2] - rot1)
     return rot1, trans, rot2
 
