@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -49,6 +51,33 @@ def square_room(side: float = 4.0, **sim: Any) -> World:
     return world_from_dict(
         {"points": points, "walls": [[0, 1], [1, 2], [2, 3], [3, 0]], "sim": sim}, "square_room"
     )
+
+
+def door_room(door_x: float, half_width: float, start_x: float, **sim: Any) -> World:
+    """A closed 6 x 6 m room with one closed door across x = ``door_x``, |y| <= ``half_width``;
+    the robot at (``start_x``, 0) facing +x, towards the door."""
+    points = [
+        {"x": -3.0, "y": -3.0}, {"x": 3.0, "y": -3.0}, {"x": 3.0, "y": 3.0}, {"x": -3.0, "y": 3.0},
+        {"x": door_x, "y": -half_width}, {"x": door_x, "y": half_width},
+    ]  # fmt: skip
+    block = {"start": {"x": start_x, "y": 0.0, "a": 0.0}, "doors_closed": [0], **sim}
+    return world_from_dict(
+        {
+            "points": points,
+            "walls": [[0, 1], [1, 2], [2, 3], [3, 0]],
+            "doors": [[[4, 5]]],
+            "sim": block,
+        },
+        "door_room",
+    )
+
+
+def refused(command: list[str]) -> str:
+    """Run a command that must refuse its input: exit code 2 and one line on stderr, returned."""
+    result = subprocess.run([sys.executable, *command], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stdout + result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    return line
 
 
 def wait_until(

@@ -17,7 +17,7 @@ from services.sim.core import (
     body_motion,
     clip_command,
 )
-from tests.conftest import square_room
+from tests.conftest import door_room, square_room
 
 QUIET = {"laser": 0.0, "odom_trans": 0.0, "odom_rot": 0.0, "odom_bias": 0.0}
 
@@ -147,28 +147,8 @@ def test_mover_with_repeat_goes_back_and_forth():
 
 
 def test_closed_door_blocks_until_opened_nearby_and_slides_at_0_3_m_s():
-    points = [
-        {"x": -3.0, "y": -3.0},
-        {"x": 3.0, "y": -3.0},
-        {"x": 3.0, "y": 3.0},
-        {"x": -3.0, "y": 3.0},
-        {"x": 1.0, "y": -0.6},
-        {"x": 1.0, "y": 0.6},
-    ]
-
     def world(start_x):
-        return world_from_dict(
-            {
-                "points": points,
-                "walls": [[0, 1], [1, 2], [2, 3], [3, 0]],
-                "doors": [[[4, 5]]],
-                "sim": {
-                    "start": {"x": start_x, "y": 0.0, "a": 0.0},
-                    "doors_closed": [0],
-                    "noise": QUIET,
-                },
-            }
-        )
+        return door_room(1.0, 0.6, start_x, noise=QUIET)
 
     far = SimCore(world(-1.0))  # 2 m from the door: a request does nothing
     assert far.open_doors_near_robot() == []

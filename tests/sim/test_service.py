@@ -14,10 +14,9 @@ import pytest
 from common.keys import Keys
 from common.messages import Event, Scan, Twist, decode, encode, pack, unpack_map
 from common.session import SessionOptions
-from common.world import world_from_dict
 from pico.stack import alive_services
 from services.sim.service import SimService
-from tests.conftest import square_room, wait_until
+from tests.conftest import door_room, square_room, wait_until
 
 KEYS = Keys()
 
@@ -117,22 +116,7 @@ def test_pause_step_reset_and_bad_requests(client, start_sim, tmp_path):
 
 
 def test_open_door_over_zenoh_opens_the_door_within_reach(client, start_sim):
-    points = [
-        {"x": -3.0, "y": -3.0},
-        {"x": 3.0, "y": -3.0},
-        {"x": 3.0, "y": 3.0},
-        {"x": -3.0, "y": 3.0},
-        {"x": 0.8, "y": -0.5},
-        {"x": 0.8, "y": 0.5},
-    ]
-    world = world_from_dict(
-        {
-            "points": points,
-            "walls": [[0, 1], [1, 2], [2, 3], [3, 0]],
-            "doors": [[[4, 5]]],
-            "sim": {"start": {"x": 0.0, "y": 0.0, "a": 0.0}, "doors_closed": [0]},
-        }
-    )
+    world = door_room(0.8, 0.5, 0.0)
     sim = start_sim(world, clock="realtime", speed=2.0)
     events: queue.Queue[Event] = queue.Queue()
     _sub = client.declare_subscriber(

@@ -10,6 +10,7 @@ import numpy as np
 from common.geometry import box_polygon
 from common.world import load_world
 from pico.run import TRACE_HEADER
+from tests.conftest import refused
 
 
 def test_pico_run_escapes_in_lockstep_and_writes_report_and_trace(tmp_path):
@@ -40,12 +41,5 @@ def test_pico_run_escapes_in_lockstep_and_writes_report_and_trace(tmp_path):
 def test_pico_run_refuses_a_bad_world_with_one_line(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text('{"points": [], "walls": [], "sim": {"finsh": [[0, 0], [1, 0]]}}')
-    result = subprocess.run(
-        [sys.executable, "-m", "pico.cli", "run", str(bad)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert result.returncode == 2
-    (line,) = result.stderr.strip().splitlines()
+    line = refused(["-m", "pico.cli", "run", str(bad)])
     assert str(bad) in line and "did you mean 'finish'" in line

@@ -18,7 +18,7 @@ import pytest
 from common.keys import Keys
 from common.messages import Pose, Scan, Twist, decode, encode, pack, unpack_map
 from pico.stack import Stack, alive_services, port_open
-from tests.conftest import square_room, wait_until
+from tests.conftest import refused, square_room, wait_until
 from tests.sim.test_raycast import BEAM_ANGLES, square_range
 
 KEYS = Keys()
@@ -83,15 +83,8 @@ def test_sim_process_in_lockstep_for_60_ticks(endpoint, tmp_path):
 def test_bad_world_exits_2_with_one_line_naming_the_file(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text('{"points": [{"x": 0, "y": 0}], "walls": [[0, 7]]}')
-    result = subprocess.run(
-        [sys.executable, "-m", "services.sim", "--world", str(bad), "--connect", "tcp/127.0.0.1:1"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and str(bad) in lines[0] and "walls[0][1]" in lines[0]
+    line = refused(["-m", "services.sim", "--world", str(bad), "--connect", "tcp/127.0.0.1:1"])
+    assert str(bad) in line and "walls[0][1]" in line
 
 
 def test_procfile_starts_every_service(endpoint):
@@ -152,20 +145,5 @@ def test_sigterm_stops_a_service_cleanly(endpoint, tmp_path):
 def test_unknown_config_key_exits_2_with_a_suggestion(tmp_path):
     config = tmp_path / "stack.json"
     config.write_text(json.dumps({"sim": {"lockstep_timeout": 2.0}}))
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "services.sim",
-            "--config",
-            str(config),
-            "--connect",
-            "tcp/127.0.0.1:1",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert result.returncode == 2
-    (line,) = result.stderr.strip().splitlines()
+    line = refused(["-m", "services.sim", "--config", str(config), "--connect", "tcp/127.0.0.1:1"])
     assert str(config) in line and "did you mean 'lockstep_timeout_s'" in line
