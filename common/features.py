@@ -106,8 +106,10 @@ def scan_points(
 def fit_line(points: FloatArray) -> Line:
     """Total-least-squares line through ``(N >= 2, 2)`` points (the principal axis)."""
     centre = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
-    return Line(centre, vt[0] / np.linalg.norm(vt[0]))
+    d = points - centre
+    sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
+    angle = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # the major axis of the scatter matrix
+    return Line(centre, np.array([math.cos(angle), math.sin(angle)]))
 
 
 def _make_segment(points: FloatArray, first: int, last: int) -> Segment:

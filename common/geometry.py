@@ -79,15 +79,20 @@ def to_frame(segments: FloatArray, pose: tuple[float, float, float]) -> FloatArr
     return out
 
 
-def point_segment_distance(points: FloatArray, segments: FloatArray) -> FloatArray:
-    """Distance from every point ``(P, 2)`` to every segment ``(S, 4)``: shape ``(P, S)``."""
+def closest_on_segments(points: FloatArray, segments: FloatArray) -> FloatArray:
+    """The point of every segment ``(S, 4)`` closest to every point ``(P, 2)``: ``(P, S, 2)``."""
     p = np.asarray(points, dtype=float).reshape(-1, 1, 2)
     a = segments[None, :, 0:2]
     d = segments[None, :, 2:4] - a
     length2 = np.einsum("psk,psk->ps", d, d)
     t = np.einsum("psk,psk->ps", p - a, d) / np.where(length2 > 0, length2, 1.0)
-    closest = a + np.clip(t, 0.0, 1.0)[..., None] * d
-    return np.asarray(np.linalg.norm(p - closest, axis=-1))
+    return np.asarray(a + np.clip(t, 0.0, 1.0)[..., None] * d)
+
+
+def point_segment_distance(points: FloatArray, segments: FloatArray) -> FloatArray:
+    """Distance from every point ``(P, 2)`` to every segment ``(S, 4)``: shape ``(P, S)``."""
+    p = np.asarray(points, dtype=float).reshape(-1, 1, 2)
+    return np.asarray(np.linalg.norm(p - closest_on_segments(points, segments), axis=-1))
 
 
 def box_hits(local: FloatArray, half_length: float, half_width: float) -> NDArray[np.bool_]:
@@ -160,9 +165,9 @@ def point_in_polygon(point: tuple[float, float], polygon: FloatArray) -> bool:
     return inside
 
 
-def segment_distances(first: FloatArray, second: FloatArray) -> FloatArray:
-    """Distance between every segment of ``first`` ``(A, 4)`` and of ``second`` ``(B, 4)``:
-    ``(A, B)``, zero where they cross or touch."""
+def segments_touch(first: FloatArray, second: FloatArray) -> NDArray[np.bool_]:
+    """Whether every segment of ``first`` ``(A, 4)`` crosses or touches every segment of
+    ``second`` ``(B, 4)``: ``(A, B)`` (parallel segments never count)."""
     p, r = first[:, None, 0:2], first[:, None, 2:4] - first[:, None, 0:2]
     q, s = second[None, :, 0:2], second[None, :, 2:4] - second[None, :, 0:2]
     qp = q - p
@@ -170,7 +175,13 @@ def segment_distances(first: FloatArray, second: FloatArray) -> FloatArray:
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (qp[..., 0] * s[..., 1] - qp[..., 1] * s[..., 0]) / denom
         u = (qp[..., 0] * r[..., 1] - qp[..., 1] * r[..., 0]) / denom
-    crossing = (denom != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    return np.asarray((denom != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1))
+
+
+def segment_distances(first: FloatArray, second: FloatArray) -> FloatArray:
+    """Distance between every segment of ``first`` ``(A, 4)`` and of ``second`` ``(B, 4)``:
+    ``(A, B)``, zero where they cross or touch."""
+    crossing = segments_touch(first, second)
     ends = np.minimum(
         np.minimum(
             point_segment_distance(first[:, 0:2], second),

@@ -17,12 +17,12 @@ import numpy as np
 
 from common.geometry import footprint_clearance
 from common.messages import Scan, Twist, decode, encode
+from common.raycast import cast, cast_all_pairs
 from common.router import open_router
 from common.session import SessionOptions, open_session
 from common.world import World, load_world
 from pico.stack import StackError, free_port
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
-from services.sim.raycast import cast, cast_all_pairs
 from services.sim.service import SimService
 
 

@@ -31,6 +31,10 @@ def _bench(args: argparse.Namespace) -> int:
 
     if args.suite == "escape":
         return run_escape_bench(args.rooms, args.seed, args.report or Path("bench-escape.json"))
+    if args.suite == "localizer":
+        from pico.localizer_bench import run_localizer_bench
+
+        return run_localizer_bench(args.world, args.runs, args.starts, args.report)
     return run_sim_bench(args.world, args.repeats, args.report)
 
 
@@ -130,13 +134,21 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--video", type=Path, help="record the viewer as MP4 (needs the viewer)")
     run.set_defaults(func=_run)
 
-    bench = sub.add_parser("bench", help="benchmarks: sim (micro-benchmark), escape (the mission)")
-    bench.add_argument("suite", choices=["sim", "escape"], help="which benchmark")
+    bench = sub.add_parser(
+        "bench", help="benchmarks: sim and localizer (micro-benchmarks), escape (the mission)"
+    )
+    bench.add_argument("suite", choices=["sim", "escape", "localizer"], help="which benchmark")
     bench.add_argument("--rooms", type=int, default=50, help="escape: generated rooms (default 50)")
     bench.add_argument(
         "--seed", type=int, default=0, help="escape: seed of the first generated room"
     )
-    bench.add_argument("--world", default=DEFAULT_WORLD, help="world for the sim benchmark")
+    bench.add_argument(
+        "--world", default=DEFAULT_WORLD, help="world for the sim and localizer benchmarks"
+    )
+    bench.add_argument("--runs", type=int, default=3, help="localizer: scripted drives (default 3)")
+    bench.add_argument(
+        "--starts", type=int, default=20, help="localizer: random start poses (default 20)"
+    )
     bench.add_argument("--repeats", type=int, default=7, help="runs per figure; medians are quoted")
     bench.add_argument(
         "--report", type=Path, help="write the figures as JSON (escape default: bench-escape.json)"

@@ -1,7 +1,7 @@
-"""``python -m services.localizer``: not implemented yet; idles so that the procfile starts."""
+"""``python -m services.localizer --world W``: the pose of PICO on the map, per scan."""
 
 import sys
 
-from common.service import placeholder_main
+from services.localizer.service import LocalizerService
 
-sys.exit(placeholder_main("localizer"))
+sys.exit(LocalizerService.main())

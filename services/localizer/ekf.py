@@ -1,14 +1,17 @@
-"""EKF localization on landmarks (pure numpy): the seed's odometry motion model and range-bearing
-measurement model, with maximum-likelihood data association behind a Mahalanobis gate.
+"""EKF localization on map features (pure numpy): the seed's odometry motion model, range-bearing
+measurements of corner landmarks, ``(rho, alpha)`` measurements of wall lines, and
+maximum-likelihood data association behind a Mahalanobis gate.
 
 State ``mu = (x, y, a)`` in the world frame (metres, radians), covariance ``sigma`` (3 x 3). The
 motion model splits the odometry between two readings into a rotation, a translation and a
-second rotation (Thrun, Burgard and Fox, Probabilistic Robotics, table 5.6), with noise that
-grows with the motion. A landmark's signature (convex or concave corner) is matched exactly
-instead of being a third, continuous measurement dimension.
+second rotation (Thrun, Burgard and Fox, Probabilistic Robotics, table 5.6). Its noise follows
+the *net* rotation ``rot1 + rot2`` rather than each rotation on its own: PICO is holonomic, and a
+sideways step (``rot1 = pi/2``, ``rot2 = -pi/2``) turns the base by nothing, so it must not add
+the heading noise of two quarter turns as the textbook's model would.
 
-This is the filter's core only; the localizer service (map landmarks, regions, initialisation
-in the start area, the Zenoh shell) is still to come.
+A measured line is ``(rho, alpha)``: the distance of the line from the robot and the direction
+of its normal pointing away from the robot, in the robot frame. A map line is stored as
+``(phi, d)``: the points ``p`` with ``(cos phi, sin phi) . p = d`` in the world frame.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from common.config import StrictModel
-from common.geometry import wrap_angle
+from common.geometry import wrap_angle, wrap_angles
 
 FloatArray = NDArray[np.float64]
 Pose = tuple[float, float, float]
@@ -60,6 +63,19 @@ def apply_motion(mu: FloatArray, rot1: float, trans: float, rot2: float) -> Floa
     )
 
 
+def motion_covariance(rot1: float, trans: float, rot2: float, noise: MotionNoise) -> FloatArray:
+    """Covariance of ``(rot1, trans, rot2)``: the direction of travel is uncertain by the
+    translation, its length by itself and by the net turn, and the net turn by both."""
+    turn = wrap_angle(rot1 + rot2)
+    return np.diag(
+        [
+            noise.rot_trans**2 * trans**2,
+            noise.trans_trans**2 * trans**2 + noise.trans_rot**2 * turn**2,
+            noise.rot_rot**2 * turn**2 + noise.rot_trans**2 * trans**2,
+        ]
+    )
+
+
 def predict(
     mu: FloatArray, sigma: FloatArray, odom0: Pose, odom1: Pose, noise: MotionNoise = MotionNoise()
 ) -> tuple[FloatArray, FloatArray]:
@@ -69,65 +85,99 @@ def predict(
     c, s = math.cos(heading), math.sin(heading)
     g = np.array([[1.0, 0.0, -trans * s], [0.0, 1.0, trans * c], [0.0, 0.0, 1.0]])
     v = np.array([[-trans * s, c, 0.0], [trans * c, s, 0.0], [1.0, 0.0, 1.0]])
-    m = np.diag(
-        [
-            noise.rot_rot**2 * rot1**2 + noise.rot_trans**2 * trans**2,
-            noise.trans_trans**2 * trans**2 + noise.trans_rot**2 * (rot1**2 + rot2**2),
-            noise.rot_rot**2 * rot2**2 + noise.rot_trans**2 * trans**2,
-        ]
-    )
+    m = motion_covariance(rot1, trans, rot2, noise)
     return apply_motion(mu, rot1, trans, rot2), g @ sigma @ g.T + v @ m @ v.T
 
 
-def expected_measurement(mu: FloatArray, landmark: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Range and bearing of ``landmark`` seen from ``mu``, and their Jacobian (2 x 3) in ``mu``."""
-    dx, dy = landmark[0] - mu[0], landmark[1] - mu[1]
+def expected_points(mu: FloatArray, landmarks: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Range and bearing ``(N, 2)`` of point landmarks ``(N, 2)`` seen from ``mu``, and their
+    Jacobians ``(N, 2, 3)`` in ``mu``."""
+    dx, dy = landmarks[:, 0] - mu[0], landmarks[:, 1] - mu[1]
     q = dx * dx + dy * dy
-    r = math.sqrt(q)
-    z = np.array([r, wrap_angle(math.atan2(dy, dx) - mu[2])])
-    h = np.array([[-dx / r, -dy / r, 0.0], [dy / q, -dx / q, -1.0]])
+    r = np.sqrt(q)
+    z = np.column_stack([r, wrap_angles(np.arctan2(dy, dx) - mu[2])])
+    h = np.zeros((len(landmarks), 2, 3))
+    h[:, 0, 0], h[:, 0, 1] = -dx / r, -dy / r
+    h[:, 1, 0], h[:, 1, 1], h[:, 1, 2] = dy / q, -dx / q, -1.0
     return z, h
 
 
-def innovation(z: FloatArray, z_hat: FloatArray) -> FloatArray:
-    """Measurement minus expectation, the bearing wrapped to (-pi, pi]."""
-    return np.array([z[0] - z_hat[0], wrap_angle(z[1] - z_hat[1])])
+def expected_lines(mu: FloatArray, lines: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``(rho, alpha)`` ``(N, 2)`` of map lines ``(N, 2)`` of ``(phi, d)`` seen from ``mu``, and
+    their Jacobians ``(N, 2, 3)``. The normal is flipped where needed so that ``rho >= 0``."""
+    phi, d = lines[:, 0], lines[:, 1]
+    c, s = np.cos(phi), np.sin(phi)
+    signed = d - (c * mu[0] + s * mu[1])
+    flip = np.where(signed < 0, -1.0, 1.0)
+    alpha = phi - mu[2] + np.where(signed < 0, math.pi, 0.0)
+    z = np.column_stack([signed * flip, wrap_angles(alpha)])
+    h = np.zeros((len(lines), 2, 3))
+    h[:, 0, 0], h[:, 0, 1] = -c * flip, -s * flip
+    h[:, 1, 2] = -1.0
+    return z, h
+
+
+def innovations(z: FloatArray, z_hat: FloatArray) -> FloatArray:
+    """Measurement minus expectation, broadcast over leading axes (``(..., 2)``); the angle
+    (last axis, second entry) wrapped to (-pi, pi]."""
+    diff = np.asarray(z, dtype=float) - np.asarray(z_hat, dtype=float)
+    return np.stack([diff[..., 0], wrap_angles(diff[..., 1])], axis=-1)
+
+
+def innovation_covariance(h: FloatArray, sigma: FloatArray, q: FloatArray) -> FloatArray:
+    """``H Sigma H^T + Q`` for Jacobians ``(..., 2, 3)`` and covariances ``q`` ``(..., 2, 2)``."""
+    return np.asarray(h @ sigma @ np.swapaxes(h, -1, -2) + q)
+
+
+def mahalanobis(nu: FloatArray, s: FloatArray) -> FloatArray:
+    """Squared Mahalanobis distances ``nu^T S^-1 nu`` of innovations ``(..., 2)`` under
+    innovation covariances ``(..., 2, 2)`` (closed-form 2 x 2 inverse)."""
+    a, b = nu[..., 0], nu[..., 1]
+    det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+    cross = s[..., 0, 1] + s[..., 1, 0]
+    return np.asarray((a * a * s[..., 1, 1] + b * b * s[..., 0, 0] - a * b * cross) / det)
 
 
 def associate(
-    mu: FloatArray,
-    sigma: FloatArray,
-    z: FloatArray,
-    kind: str,
-    landmarks: FloatArray,
-    kinds: list[str],
-    q: FloatArray,
-    gate: float,
-) -> int | None:
-    """The landmark of the same kind whose expected measurement is nearest to ``z`` in
-    Mahalanobis distance, if that distance squared is within ``gate``; else None."""
-    best, best_d2 = None, gate
-    for j, (landmark, landmark_kind) in enumerate(zip(landmarks, kinds, strict=True)):
-        if landmark_kind != kind:
-            continue
-        z_hat, h = expected_measurement(mu, landmark)
-        nu = innovation(z, z_hat)
-        d2 = float(nu @ np.linalg.solve(h @ sigma @ h.T + q, nu))
-        if d2 <= best_d2:
-            best, best_d2 = j, d2
-    return best
+    distances: FloatArray, allowed: NDArray[np.bool_], gate: float, *, exclusive: bool = True
+) -> NDArray[np.int64]:
+    """Maximum likelihood association of each observation (row) of squared Mahalanobis
+    distances ``(N, M)`` to candidates (columns): the allowed candidate nearest to it, if that
+    is within ``gate``; -1 otherwise. ``exclusive``: a candidate goes to its nearest
+    observation only (a corner is seen once; a wall may be seen in several pieces)."""
+    d2 = np.where(allowed, distances, np.inf)
+    if d2.size == 0:
+        return np.full(len(d2), -1, dtype=np.int64)
+    best = np.argmin(d2, axis=1)
+    rows = np.arange(len(d2))
+    chosen = np.where(d2[rows, best] <= gate, best, -1)
+    if not exclusive:
+        return chosen.astype(np.int64)
+    for j in np.unique(chosen[chosen >= 0]):
+        claims = np.flatnonzero(chosen == j)
+        if len(claims) > 1:
+            keep = claims[np.argmin(d2[claims, j])]
+            chosen[claims[claims != keep]] = -1
+    return chosen.astype(np.int64)
 
 
 def update(
-    mu: FloatArray, sigma: FloatArray, z: FloatArray, landmark: FloatArray, q: FloatArray
+    mu: FloatArray, sigma: FloatArray, nu: FloatArray, h: FloatArray, q: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """Measurement update with one range-bearing observation of a known landmark."""
-    z_hat, h = expected_measurement(mu, landmark)
-    s = h @ sigma @ h.T + q
-    k = sigma @ h.T @ np.linalg.inv(s)
-    mu_new = mu + k @ innovation(z, z_hat)
+    """Measurement update with ``m`` independent 2-D measurements at once: innovations
+    ``(m, 2)``, Jacobians ``(m, 2, 3)``, covariances ``(m, 2, 2)``.
+
+    In information form: ``Sigma' = (Sigma^-1 + sum H^T Q^-1 H)^-1`` and
+    ``mu' = mu + Sigma' sum H^T Q^-1 nu``, which for a linear model equals the Kalman update
+    applied one measurement after the other, at the cost of one 3 x 3 inverse.
+    """
+    if len(nu) == 0:
+        return mu, sigma
+    q_inv = np.linalg.inv(q)
+    ht_qinv = np.swapaxes(h, -1, -2) @ q_inv  # (m, 3, 2)
+    information = np.linalg.inv(sigma) + np.einsum("mij,mjk->ik", ht_qinv, h)
+    sigma_new = np.linalg.inv(information)
+    sigma_new = (sigma_new + sigma_new.T) / 2
+    mu_new = mu + sigma_new @ np.einsum("mij,mj->i", ht_qinv, nu)
     mu_new[2] = wrap_angle(float(mu_new[2]))
-    identity = np.eye(3)
-    # Joseph form: stays symmetric and positive definite despite rounding
-    sigma_new = (identity - k @ h) @ sigma @ (identity - k @ h).T + k @ q @ k.T
     return mu_new, sigma_new

@@ -23,10 +23,10 @@ from common.geometry import (
     point_in_polygon,
     wrap_angle,
 )
+from common.raycast import cast
 from common.world import World
 from services.sim.actors import Door, MoverState
 from services.sim.odometry import DriftingOdometry
-from services.sim.raycast import cast
 
 RATE_HZ = 30.0
 DT = 1.0 / RATE_HZ

@@ -12,8 +12,8 @@ from common.features import (
     scan_points,
     split_and_merge,
 )
+from common.raycast import cast
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS
-from services.sim.raycast import cast
 from tests.conftest import square_room
 
 

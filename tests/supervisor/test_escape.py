@@ -5,9 +5,9 @@ import pytest
 
 from common.features import scan_points, split_and_merge
 from common.geometry import relative
+from common.raycast import cast
 from common.world import load_world, world_from_dict
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
-from services.sim.raycast import cast
 from services.supervisor.escape import (
     EscapeFSM,
     EscapeParams,

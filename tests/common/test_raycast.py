@@ -5,8 +5,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from common.geometry import point_segment_distance
+from common.raycast import cast, cast_all_pairs
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS
-from services.sim.raycast import cast, cast_all_pairs
 from tests.conftest import square_room
 
 BEAM_ANGLES = ANGLE_MIN + np.arange(BEAMS) * ANGLE_INCREMENT

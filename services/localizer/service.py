@@ -1,0 +1,98 @@
+"""The localizer's Zenoh shell: one pose estimate on ``<ns>/pose`` for every scan."""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections import deque
+from typing import Any
+
+from common.config import StrictModel
+from common.messages import Odometry, PoseEstimate, Scan
+from common.service import ScanService, Service
+from common.session import SessionOptions
+from common.world import World, load_world
+from services.localizer.localizer import Localizer, LocalizerParams
+from services.localizer.search import LaserScan
+from worlds import DEFAULT_WORLD
+
+
+class LocalizerService(ScanService):
+    name = "localizer"
+    description = "PICO localizer: EKF on the map's corners and walls, search-based start."
+    Config = LocalizerParams
+
+    def __init__(
+        self, options: SessionOptions, config: LocalizerParams | None = None, *, world: World
+    ) -> None:
+        super().__init__(options, config)
+        self.localizer = Localizer(world, self.config)  # type: ignore[arg-type]
+        self.world = world
+        self.put_pose = self.publisher(self.keys.pose)
+        self.step_ms: deque[float] = deque(maxlen=300)
+        self.published = 0
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--world", default=DEFAULT_WORLD, help="map file or shipped name (default: hospital)"
+        )
+
+    @classmethod
+    def from_args(
+        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
+    ) -> Service:
+        return cls(options, config, world=load_world(args.world))  # type: ignore[arg-type]
+
+    def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        if odom is None:
+            return
+        before = self.localizer.status
+        started = time.perf_counter()
+        laser = LaserScan(
+            scan.ranges.astype(float),
+            scan.angle_min,
+            scan.angle_increment,
+            scan.range_min,
+            scan.range_max,
+        )
+        estimate = self.localizer.step(scan.stamp, laser, (odom.x, odom.y, odom.a))
+        if estimate.status == "tracking" and before == "tracking":
+            self.step_ms.append((time.perf_counter() - started) * 1000)
+        if estimate.status != before:
+            self.logger.info("t=%.2f s: %s -> %s", scan.stamp, before, estimate.status)
+        mu = estimate.mu
+        self.put_pose(
+            PoseEstimate(
+                stamp=scan.stamp,
+                x=float(mu[0]),
+                y=float(mu[1]),
+                a=float(mu[2]),
+                cov=estimate.sigma,
+                status=estimate.status,
+            )
+        )
+        self.published += 1
+        self.publish_debug(
+            "features",
+            {
+                "stamp": scan.stamp,
+                "seq": scan.seq,
+                "status": estimate.status,
+                "matched_lines": estimate.matched_lines,
+                "matched_points": estimate.matched_points,
+                "inliers": round(estimate.inliers, 3),
+                **estimate.debug,
+            },
+        )
+
+    def state(self) -> dict[str, Any]:
+        times = list(self.step_ms)
+        return {
+            **super().state(),
+            **self.localizer.state(),
+            "world": self.world.name,
+            "published": self.published,
+            "step_ms_p50": round(statistics.median(times), 3) if times else None,
+        }

@@ -1,0 +1,72 @@
+"""The localizer with the simulator core in a loop (no middleware), against the sim's truth."""
+
+import math
+
+from common.geometry import compose, wrap_angle
+from common.world import load_world
+from pico.localizer_bench import drive, localize_tick
+from pico.route import HOSPITAL_ROUTE, RouteFollower
+from services.localizer.localizer import Localizer
+from services.sim.core import SimCore
+
+HOSPITAL = load_world("hospital")
+
+
+def error(estimate, truth):
+    return math.hypot(estimate.mu[0] - truth[0], estimate.mu[1] - truth[1])
+
+
+def test_a_drive_through_the_hallway_and_room_0_meets_the_accuracy_targets():
+    result = drive(HOSPITAL, seed=5, route=HOSPITAL_ROUTE[:4])
+    summary = result.summary()
+    assert result.finished and result.collisions == 0
+    assert result.tracking_from == 0.0
+    assert summary["rms_xy_m"] <= 0.03 and summary["max_xy_m"] <= 0.10
+    assert summary["rms_yaw_rad"] <= math.radians(1.0)
+    assert summary["statuses"] == {"tracking": len(result.position_errors)}
+
+
+def run_until(core, localizer, follower, done, limit_s):
+    """Step sim and localizer, driving on truth, until ``done(estimate, tick)``."""
+    tick = core.observe()
+    stop = tick.stamp + limit_s
+    while tick.stamp < stop:
+        estimate, _ = localize_tick(localizer, tick)
+        if done(estimate, tick):
+            return estimate, tick
+        core.set_command(*follower.command(tick.truth))
+        tick = core.step()
+    raise AssertionError(f"not done within {limit_s} s (status {localizer.status})")
+
+
+def test_a_kidnapped_robot_is_reported_lost_and_found_again():
+    core, localizer = SimCore(HOSPITAL, seed=2), Localizer(HOSPITAL)
+    follower = RouteFollower(HOSPITAL_ROUTE[:2])  # into room 0
+    run_until(core, localizer, follower, lambda e, t: follower.done, 30.0)
+    # carry the robot 0.5 m away and turn it: odometry does not see this
+    core.truth = compose(core.truth, (0.3, 0.4, 0.4))
+    follower = RouteFollower([(1.9, 3.0)])
+    seen = []
+
+    def recovered(estimate, tick):
+        seen.append((estimate.status, error(estimate, tick.truth)))
+        return estimate.status == "tracking" and "lost" in [s for s, _ in seen]
+
+    estimate, tick = run_until(core, localizer, follower, recovered, 6.0)
+    assert error(estimate, tick.truth) < 0.03
+    assert abs(wrap_angle(estimate.mu[2] - tick.truth[2])) < math.radians(1.0)
+    lost_at = [s for s, _ in seen].index("lost")
+    assert lost_at <= 45  # within 1.5 s of simulated time
+    assert localizer.times_lost == 1
+
+
+def test_a_localizer_started_in_the_middle_of_a_drive_finds_the_pose_without_the_start_area():
+    core = SimCore(HOSPITAL, seed=3)
+    follower = RouteFollower(HOSPITAL_ROUTE[:5])  # to room 1, far from the start area
+    run_until(core, Localizer(HOSPITAL), follower, lambda e, t: follower.done, 60.0)
+    fresh = Localizer(HOSPITAL)
+    estimate, tick = run_until(
+        core, fresh, RouteFollower([]), lambda e, t: e.status == "tracking", 3.0
+    )
+    assert error(estimate, tick.truth) < 0.03
+    assert fresh.start_area_failed  # it had to search the whole map
