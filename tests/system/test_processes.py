@@ -18,8 +18,8 @@ import pytest
 from common.keys import Keys
 from common.messages import Pose, Scan, Twist, decode, encode, pack, unpack_map
 from pico.stack import Stack, alive_services, port_open
-from tests.conftest import refused, square_room, wait_until
 from tests.common.test_raycast import BEAM_ANGLES, square_range
+from tests.conftest import refused, square_room, wait_until
 
 KEYS = Keys()
 ROOT = Path(__file__).resolve().parents[2]

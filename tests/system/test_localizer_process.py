@@ -1,0 +1,41 @@
+"""The localizer as its own process next to the simulator process, over a router."""
+
+from __future__ import annotations
+
+import math
+import time
+
+from common.keys import Keys
+from common.messages import Pose, PoseEstimate, Twist, decode, encode
+from pico.stack import Stack
+from tests.conftest import wait_until
+
+KEYS = Keys()
+
+
+def test_localizer_process_tracks_the_sim_process(endpoint, tmp_path):
+    with Stack(endpoint, log_dir=tmp_path) as stack:
+        stack.start_router()
+        stack.start_service("sim", "--world", "hospital", "--clock", "realtime")
+        stack.start_service("localizer", "--world", "hospital")
+        session = stack.session()
+        truths: dict[float, Pose] = {}
+        poses: list[PoseEstimate] = []
+        session.declare_subscriber(
+            KEYS.truth,
+            lambda s: truths.__setitem__((p := decode(s.payload.to_bytes(), Pose)).stamp, p),
+        )
+        session.declare_subscriber(
+            KEYS.pose, lambda s: poses.append(decode(s.payload.to_bytes(), PoseEstimate))
+        )
+        cmd = session.declare_publisher(KEYS.cmd_vel)
+        wait_until(lambda: any(p.status == "tracking" for p in poses), timeout=20, what="tracking")
+        started = time.monotonic()
+        while time.monotonic() - started < 2.0:  # drive east along the hallway, turning
+            cmd.put(encode(Twist(stamp=0.0, seq=-1, vx=0.3, vy=0.0, va=0.2)))
+            time.sleep(0.1)
+        tracked = [p for p in poses if p.status == "tracking" and p.stamp in truths]
+        assert len(tracked) >= 40
+        errors = [math.hypot(p.x - truths[p.stamp].x, p.y - truths[p.stamp].y) for p in tracked]
+        assert max(errors) < 0.05
+        assert truths[tracked[-1].stamp].x > 1.3  # it moved
