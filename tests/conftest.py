@@ -12,6 +12,8 @@ import pytest
 import zenoh
 from hypothesis import settings
 
+from common.keys import Keys
+from common.messages import Pose, PoseEstimate, decode
 from common.router import open_router
 from common.session import SessionOptions, open_session
 from common.world import World, world_from_dict
@@ -70,6 +72,35 @@ def door_room(door_x: float, half_width: float, start_x: float, **sim: Any) -> W
         },
         "door_room",
     )
+
+
+def inner_wall_room() -> World:
+    """A 4 x 4 m room centred on the origin with an inner wall from (0, -2) up to (0, 0)."""
+    points = [
+        {"x": -2, "y": -2}, {"x": 2, "y": -2}, {"x": 2, "y": 2}, {"x": -2, "y": 2},
+        {"x": 0, "y": -2}, {"x": 0, "y": 0},
+    ]  # fmt: skip
+    walls = [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]]
+    return world_from_dict({"points": points, "walls": walls}, "inner_wall_room")
+
+
+def record_truth_and_poses(
+    session: zenoh.Session,
+) -> tuple[dict[float, Pose], list[PoseEstimate]]:
+    """Subscribe to ``pico/truth`` (by stamp) and ``pico/pose`` (in arrival order)."""
+    keys = Keys()
+    truths: dict[float, Pose] = {}
+    poses: list[PoseEstimate] = []
+
+    def on_truth(sample: zenoh.Sample) -> None:
+        pose = decode(sample.payload.to_bytes(), Pose)
+        truths[pose.stamp] = pose
+
+    session.declare_subscriber(keys.truth, on_truth)
+    session.declare_subscriber(
+        keys.pose, lambda s: poses.append(decode(s.payload.to_bytes(), PoseEstimate))
+    )
+    return truths, poses
 
 
 def refused(command: list[str]) -> str:

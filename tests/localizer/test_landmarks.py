@@ -12,6 +12,7 @@ from services.localizer.landmarks import (
     map_landmarks,
     visible_corners,
 )
+from tests.conftest import inner_wall_room
 
 
 def test_a_t_junction_is_two_concave_corners_and_a_straight_wall():
@@ -58,16 +59,7 @@ def test_the_hospital_has_the_landmarks_of_its_map():
 
 def test_visibility_needs_range_view_sector_and_a_clear_line_of_sight():
     # a 4 x 4 room with an inner wall from (0, -2) to (0, 0): the robot at (-1, 0.5) facing +x
-    world = world_from_dict(
-        {
-            "points": [
-                {"x": -2, "y": -2}, {"x": 2, "y": -2}, {"x": 2, "y": 2}, {"x": -2, "y": 2},
-                {"x": 0, "y": -2}, {"x": 0, "y": 0},
-            ],
-            "walls": [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]],
-        }
-    )  # fmt: skip
-    landmarks = map_landmarks(world)
+    landmarks = map_landmarks(inner_wall_room())
     visible = visible_corners(landmarks, np.array([-1.0, 0.5, 0.0]), range_max=9.0, fov_half=1.95)
     seen = {
         (round(p[0], 1), round(p[1], 1), str(k))

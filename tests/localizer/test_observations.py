@@ -8,20 +8,12 @@ import pytest
 from common.features import FeatureParams, scan_points, split_and_merge
 from common.geometry import relative
 from common.raycast import cast
-from common.world import world_from_dict
 from services.localizer.observations import ObservationParams, line_measurement, observe
+from tests.conftest import inner_wall_room
 
 ANGLE_MIN, BEAMS = -2.0, 1000
 INCREMENT = 4.0 / (BEAMS - 1)
-ROOM = world_from_dict(
-    {
-        "points": [
-            {"x": -2, "y": -2}, {"x": 2, "y": -2}, {"x": 2, "y": 2}, {"x": -2, "y": 2},
-            {"x": 0, "y": -2}, {"x": 0, "y": 0},
-        ],
-        "walls": [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]],
-    }
-)  # fmt: skip
+ROOM = inner_wall_room()
 
 
 def scan_from(pose, noise=0.01, seed=0):

@@ -9,13 +9,13 @@ import threading
 import msgpack
 
 from common.keys import Keys
-from common.messages import Pose, PoseEstimate, Scan, Twist, decode, encode, pack, unpack_map
+from common.messages import Scan, Twist, decode, encode, pack, unpack_map
 from common.session import SessionOptions
 from common.world import load_world
 from pico.stack import alive_services
 from services.localizer.service import LocalizerService
 from services.sim.service import SimService
-from tests.conftest import wait_until
+from tests.conftest import record_truth_and_poses, wait_until
 
 KEYS = Keys()
 
@@ -31,17 +31,9 @@ def test_poses_track_the_truth_over_zenoh_and_malformed_scans_are_counted(router
     try:
         wait_until(lambda: {"sim", "localizer"} <= alive_services(client, KEYS), what="both tokens")
         scans: queue.Queue[Scan] = queue.Queue()
-        truths: dict[float, Pose] = {}
-        poses: list[PoseEstimate] = []
+        truths, poses = record_truth_and_poses(client)
         client.declare_subscriber(
             KEYS.scan, lambda s: scans.put(decode(s.payload.to_bytes(), Scan))
-        )
-        client.declare_subscriber(
-            KEYS.truth,
-            lambda s: truths.__setitem__((p := decode(s.payload.to_bytes(), Pose)).stamp, p),
-        )
-        client.declare_subscriber(
-            KEYS.pose, lambda s: poses.append(decode(s.payload.to_bytes(), PoseEstimate))
         )
         cmd = client.declare_publisher(KEYS.cmd_vel)
 

@@ -6,9 +6,9 @@ import math
 import time
 
 from common.keys import Keys
-from common.messages import Pose, PoseEstimate, Twist, decode, encode
+from common.messages import Twist, encode
 from pico.stack import Stack
-from tests.conftest import wait_until
+from tests.conftest import record_truth_and_poses, wait_until
 
 KEYS = Keys()
 
@@ -19,15 +19,7 @@ def test_localizer_process_tracks_the_sim_process(endpoint, tmp_path):
         stack.start_service("sim", "--world", "hospital", "--clock", "realtime")
         stack.start_service("localizer", "--world", "hospital")
         session = stack.session()
-        truths: dict[float, Pose] = {}
-        poses: list[PoseEstimate] = []
-        session.declare_subscriber(
-            KEYS.truth,
-            lambda s: truths.__setitem__((p := decode(s.payload.to_bytes(), Pose)).stamp, p),
-        )
-        session.declare_subscriber(
-            KEYS.pose, lambda s: poses.append(decode(s.payload.to_bytes(), PoseEstimate))
-        )
+        truths, poses = record_truth_and_poses(session)
         cmd = session.declare_publisher(KEYS.cmd_vel)
         wait_until(lambda: any(p.status == "tracking" for p in poses), timeout=20, what="tracking")
         started = time.monotonic()
