@@ -73,6 +73,10 @@ class Keys:
     def sim_control(self) -> str:
         return self._key("sim", "control")
 
+    def control(self, service: str) -> str:
+        """``<ns>/<service>/control``: requests to a running service (reset, replan, ...)."""
+        return self._key(service, "control")
+
     @property
     def supervisor_tasks(self) -> str:
         return self._key("supervisor", "tasks")

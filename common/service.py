@@ -26,7 +26,7 @@ from pydantic import BaseModel, ValidationError
 
 from common.config import StrictModel, did_you_mean, first_error, parse_json_object, read_text
 from common.keys import Keys
-from common.messages import MessageError, Odometry, Scan, decode, encode, pack
+from common.messages import MessageError, Odometry, Scan, decode, encode, pack, unpack_map
 from common.session import SessionOptions, add_session_arguments, open_session, session_options
 
 ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
@@ -190,6 +190,27 @@ class Service:
         self._declared.append(queryable)
         return queryable
 
+    def answer_requests(
+        self,
+        queryable: zenoh.Queryable[Any],
+        key: str,
+        model: type[M],
+        handle: Callable[[M], dict[str, Any]],
+    ) -> None:
+        """Answer every waiting request: its payload (a msgpack map) validated as ``model`` and
+        passed to ``handle``, whose map is the reply; a bad request is counted and answered with
+        ``{"ok": False, "error": ...}``."""
+        while (query := queryable.try_recv()) is not None:
+            try:
+                payload = query.payload.to_bytes() if query.payload else b"\x80"
+                request = model.model_validate(unpack_map(payload))
+            except (MessageError, ValidationError) as exc:
+                reason = str(exc) if isinstance(exc, MessageError) else ": ".join(first_error(exc))
+                self.reject(key, reason)
+                query.reply(query.key_expr, pack({"ok": False, "error": reason}))
+                continue
+            query.reply(query.key_expr, pack(handle(request)))
+
     # --- state ----------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
         """The live state map; subclasses extend it (must be cheap and never block)."""
@@ -328,6 +349,9 @@ class ScanService(Service):
         """Handle one scan; ``odom`` is the reading of its tick (or the newest, or None)."""
         raise NotImplementedError
 
+    def between_scans(self) -> None:
+        """Called at least every 0.1 s whether scans come or not (control requests, say)."""
+
     def run(self) -> None:
         last_seq = -1
 
@@ -336,6 +360,7 @@ class ScanService(Service):
 
         while not self.stopping.is_set():
             scan = self.scans.wait_for(is_new, timeout=0.1)
+            self.between_scans()
             if scan is None:
                 continue
             last_seq = scan.seq

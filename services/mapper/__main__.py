@@ -1,7 +1,7 @@
-"""``python -m services.mapper``: not implemented yet; idles so that the procfile starts."""
+"""``python -m services.mapper --world W``: the occupancy grid, from the map and every scan."""
 
 import sys
 
-from common.service import placeholder_main
+from services.mapper.service import MapperService
 
-sys.exit(placeholder_main("mapper"))
+sys.exit(MapperService.main())

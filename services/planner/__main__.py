@@ -1,7 +1,7 @@
-"""``python -m services.planner``: not implemented yet; idles so that the procfile starts."""
+"""``python -m services.planner``: A* paths from the pose to the goal on the occupancy grid."""
 
 import sys
 
-from common.service import placeholder_main
+from services.planner.service import PlannerService
 
-sys.exit(placeholder_main("planner"))
+sys.exit(PlannerService.main())

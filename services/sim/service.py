@@ -8,21 +8,17 @@ import time
 from typing import Any, Literal
 
 import numpy as np
-import zenoh
-from pydantic import Field, ValidationError
+from pydantic import Field
 
-from common.config import StrictModel, first_error
+from common.config import StrictModel
 from common.messages import (
     Event,
-    MessageError,
     Odometry,
     OpenDoor,
     Pose,
     Scan,
     Twist,
     encode,
-    pack,
-    unpack_map,
 )
 from common.service import Service
 from common.session import SessionOptions
@@ -183,22 +179,17 @@ class SimService(Service):
     # --- control ------------------------------------------------------------------------
     def _serve_control(self) -> bool:
         """Answer waiting control requests; True if the tick sequence restarted."""
-        restarted = False
-        while (query := self.control.try_recv()) is not None:
-            reply, restart = self._control(query)
-            restarted |= restart
-            query.reply(query.key_expr, pack(reply))
-        return restarted
+        restarted = [False]
 
-    def _control(self, query: zenoh.Query) -> tuple[dict[str, Any], bool]:
-        try:
-            request = ControlRequest.model_validate(
-                unpack_map(query.payload.to_bytes() if query.payload else b"\x80")
-            )
-        except (MessageError, ValidationError) as exc:
-            reason = str(exc) if isinstance(exc, MessageError) else ": ".join(first_error(exc))
-            self.reject(self.keys.sim_control, reason)
-            return {"ok": False, "error": reason}, False
+        def handle(request: ControlRequest) -> dict[str, Any]:
+            reply, restart = self._control(request)
+            restarted[0] |= restart
+            return reply
+
+        self.answer_requests(self.control, self.keys.sim_control, ControlRequest, handle)
+        return restarted[0]
+
+    def _control(self, request: ControlRequest) -> tuple[dict[str, Any], bool]:
         restart = False
         if request.cmd == "pause":
             self.paused = True

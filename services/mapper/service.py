@@ -1,0 +1,145 @@
+"""The mapper's Zenoh shell: folds every scan into the grid at its pose, publishes the grid."""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections import deque
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field
+
+from common.config import StrictModel
+from common.messages import Grid, Odometry, PoseEstimate, Scan
+from common.service import ScanService, Service
+from common.session import SessionOptions
+from common.world import World, load_world
+from services.mapper.grid import (
+    GridGeometry,
+    GridParams,
+    beam_cells,
+    occupancy_percent,
+    prior,
+    update,
+)
+from worlds import DEFAULT_WORLD
+
+
+class MapperConfig(StrictModel):
+    grid: GridParams = GridParams()
+    publish_hz: float = Field(4.0, ge=2.0, le=5.0)  # in simulated time
+    pose_wait_s: float = Field(0.1, ge=0)  # how long a scan waits for the pose of its tick
+
+
+class ControlRequest(StrictModel):
+    cmd: Literal["reset"]
+
+
+class MapperService(ScanService):
+    name = "mapper"
+    description = "PICO mapper: a log-odds occupancy grid from the map and every scan."
+    Config = MapperConfig
+
+    def __init__(
+        self, options: SessionOptions, config: MapperConfig | None = None, *, world: World
+    ) -> None:
+        super().__init__(options, config)
+        self.settings: MapperConfig = self.config  # type: ignore[assignment]
+        p = self.settings.grid
+        self.world = world
+        self.geometry = GridGeometry.around(world, p.resolution, p.margin)
+        self.prior = prior(world, self.geometry, p)
+        self.reset()
+        self.poses = self.subscribe(self.keys.pose, PoseEstimate)
+        self.put_grid = self.publisher(self.keys.grid)
+        self.control = self.requests(self.keys.control(self.name))
+        self.update_ms: deque[float] = deque(maxlen=300)
+        self.last_publish = -np.inf
+        self.updates = 0
+        self.skipped = 0
+        self.published = 0
+        self.resets = 0
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--world", default=DEFAULT_WORLD, help="map file or shipped name (default: hospital)"
+        )
+
+    @classmethod
+    def from_args(
+        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
+    ) -> Service:
+        return cls(options, config, world=load_world(args.world))  # type: ignore[arg-type]
+
+    def reset(self) -> None:
+        """Back to the prior: only the map's walls and cabinets are known."""
+        self.logodds = self.prior.copy()
+        self.seen = (self.prior != 0).reshape(-1)
+
+    def _handle(self, request: ControlRequest) -> dict[str, Any]:
+        self.reset()
+        self.resets += 1
+        self.last_publish = -np.inf  # the next scan publishes the fresh grid
+        return {"ok": True, "resets": self.resets}
+
+    def between_scans(self) -> None:
+        self.answer_requests(
+            self.control, self.keys.control(self.name), ControlRequest, self._handle
+        )
+
+    def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        pose = self.poses.wait_for(lambda p: p.stamp >= scan.stamp, self.settings.pose_wait_s)
+        if pose is None or pose.stamp != scan.stamp or pose.status != "tracking":
+            self.skipped += 1
+            return
+        started = time.perf_counter()
+        angles = scan.angle_min + np.arange(len(scan.ranges)) * scan.angle_increment
+        free, occupied = beam_cells(
+            self.geometry,
+            (pose.x, pose.y, pose.a),
+            scan.ranges.astype(float),
+            angles,
+            scan.range_max,
+            self.settings.grid.no_return_clear,
+        )
+        update(self.logodds, free, occupied, self.settings.grid)
+        self.seen[free] = True
+        self.seen[occupied] = True
+        self.update_ms.append((time.perf_counter() - started) * 1000)
+        self.updates += 1
+        if scan.stamp - self.last_publish >= 1.0 / self.settings.publish_hz - 1e-9:
+            self.last_publish = scan.stamp
+            self.publish(scan.stamp)
+
+    def publish(self, stamp: float) -> None:
+        g = self.geometry
+        occupancy = occupancy_percent(self.logodds, self.seen.reshape(self.logodds.shape))
+        self.put_grid(
+            Grid(
+                stamp=stamp,
+                resolution=g.resolution,
+                origin_x=g.origin_x,
+                origin_y=g.origin_y,
+                width=g.width,
+                height=g.height,
+                occupancy=occupancy,
+            )
+        )
+        self.published += 1
+
+    def state(self) -> dict[str, Any]:
+        times = list(self.update_ms)
+        g = self.geometry
+        return {
+            **super().state(),
+            "world": self.world.name,
+            "grid": {"width": g.width, "height": g.height, "resolution": g.resolution},
+            "updates": self.updates,
+            "skipped_scans": self.skipped,
+            "published": self.published,
+            "resets": self.resets,
+            "update_ms_p50": round(statistics.median(times), 3) if times else None,
+        }

@@ -1,0 +1,92 @@
+"""A* on a cost grid, by name: ``ENGINES[name](cost, start, goal)``.
+
+Both engines plan on the same grid of entry costs (``>= 1``, ``inf`` blocked), 8-connected, and
+return the ``(row, col)`` cells from start to goal, or None when the goal cannot be reached.
+
+- ``"python"``: the plain heapq A*, readable in one screen: a move costs the entered cell's
+  cost times the step's length (1 or sqrt 2), with the octile-distance heuristic.
+- ``"pyastar2d"`` (the default): the C++ A* of the pyastar2d package. Its moves cost the
+  entered cell's cost whatever their direction (a Chebyshev metric), with the matching
+  heuristic, so its raw paths can zig-zag where the Python one goes diagonally; the planner's
+  line-of-sight shortcut straightens both. It is some 100x faster, which is what the fine plan's
+  5 ms budget on the hospital (53 000 cells) needs.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pyastar2d
+from numpy.typing import NDArray
+
+Cell = tuple[int, int]
+# (cost, start, goal, counter) -> cells; the engine puts the nodes it expanded in counter[0]
+# when it can tell (pyastar2d cannot: it leaves None)
+Engine = Callable[[NDArray[np.float32], Cell, Cell, list[int | None]], "NDArray[np.int64] | None"]
+SQRT2 = math.sqrt(2.0)
+MOVES = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0)] + [
+    (dr, dc, SQRT2) for dr in (-1, 1) for dc in (-1, 1)
+]
+
+
+def astar_python(
+    cost: NDArray[np.float32], start: Cell, goal: Cell, counter: list[int | None] | None = None
+) -> NDArray[np.int64] | None:
+    """The reference A*; ``counter`` (a one-element list), if given, receives the number of
+    nodes expanded."""
+    rows, cols = cost.shape
+    if not (np.isfinite(cost[start]) and np.isfinite(cost[goal])):
+        return None
+
+    def h(r: int, c: int) -> float:
+        dr, dc = abs(r - goal[0]), abs(c - goal[1])
+        return (dr + dc) + (SQRT2 - 2.0) * min(dr, dc)
+
+    best = {start: 0.0}
+    parent: dict[Cell, Cell] = {}
+    frontier = [(h(*start), 0.0, start)]
+    expanded = 0
+    while frontier:
+        _, g, node = heapq.heappop(frontier)
+        if g > best[node]:
+            continue
+        expanded += 1
+        if node == goal:
+            break
+        r, c = node
+        for dr, dc, length in MOVES:
+            nr, nc = r + dr, c + dc
+            if not (0 <= nr < rows and 0 <= nc < cols):
+                continue
+            step = float(cost[nr, nc])
+            if step == math.inf:
+                continue
+            ng = g + step * length
+            if ng < best.get((nr, nc), math.inf):
+                best[(nr, nc)] = ng
+                parent[(nr, nc)] = node
+                heapq.heappush(frontier, (ng + h(nr, nc), ng, (nr, nc)))
+    if counter is not None:
+        counter[0] = expanded
+    if goal not in best:
+        return None
+    path = [goal]
+    while path[-1] != start:
+        path.append(parent[path[-1]])
+    return np.array(path[::-1], dtype=np.int64)
+
+
+def astar_pyastar2d(
+    cost: NDArray[np.float32], start: Cell, goal: Cell, counter: list[int | None] | None = None
+) -> NDArray[np.int64] | None:
+    """The C++ engine (pyastar2d)."""
+    if not (np.isfinite(cost[start]) and np.isfinite(cost[goal])):
+        return None
+    path = pyastar2d.astar_path(cost, start, goal, allow_diagonal=True)
+    return None if path is None else np.asarray(path, dtype=np.int64)
+
+
+ENGINES: dict[str, Engine] = {"pyastar2d": astar_pyastar2d, "python": astar_python}

@@ -1,0 +1,247 @@
+"""Planning a path on the occupancy grid (pure): coarse first, finer when that fails.
+
+``CostGrid`` turns one occupancy grid into clearance, blocking and weighted maps (once per grid).
+``plan`` then tries each compression factor in turn (by default 4, 2, 1): A* on the compressed
+cost grid, the path decompressed to block centres, and *validated on the fine grid along the
+whole path, between the nodes too* (the seed's "potential improvement": a coarse path can pass
+an obstacle that lies between its nodes). The first valid path is shortcut where a straight line
+keeps at least the clearance the A* path had (or ``comfort``), and returned in world metres.
+No path is a ``Plan`` with no points and a reason, never an exception.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from common.config import StrictModel
+from services.planner.astar import ENGINES
+from services.planner.costmap import (
+    CostParams,
+    blocking,
+    clearance,
+    compress,
+    decompress,
+    obstacles,
+    weights,
+)
+
+FloatArray = NDArray[np.float64]
+Cells = NDArray[np.int64]
+
+
+class PlannerParams(StrictModel):
+    """Which engine, which compressions, and how paths are finished (metres)."""
+
+    engine: Literal["pyastar2d", "python"] = "pyastar2d"
+    cost: CostParams = CostParams()
+    compressions: tuple[int, ...] = (4, 2, 1)  # tried in this order; 1 is the fine grid
+    snap_radius: float = Field(0.35, ge=0)  # a blocked start or goal moves to free space this near
+    comfort: float = Field(0.4, ge=0)  # shortcuts keep this clearance, or what the path had
+    max_detour: float = Field(0.10, ge=0)  # a coarse path this much longer than its bound: finer
+
+
+@dataclass
+class CostGrid:
+    """The maps the planner needs from one occupancy grid."""
+
+    origin: FloatArray  # world position of cell (0, 0)'s corner
+    resolution: float
+    distance: FloatArray  # clearance (m) of each cell centre
+    blocked: NDArray[np.bool_]
+    cost: NDArray[np.float32]
+    block_below: float  # clearance under which a cell is blocked
+    _compressed: dict[tuple[int, bool], NDArray[np.float32]] = field(default_factory=dict)
+
+    @classmethod
+    def from_occupancy(
+        cls,
+        occupancy: NDArray[np.uint8],
+        origin: tuple[float, float],
+        resolution: float,
+        params: CostParams,
+    ) -> CostGrid:
+        distance = clearance(obstacles(occupancy, params), resolution)
+        blocked = blocking(distance, resolution, params)
+        return cls(
+            np.array(origin, dtype=float),
+            resolution,
+            distance,
+            blocked,
+            weights(distance, blocked, params),
+            params.robot_radius + resolution / 2,
+        )
+
+    def compressed(self, n: int, optimistic: bool = False) -> NDArray[np.float32]:
+        if (n, optimistic) not in self._compressed:
+            self._compressed[n, optimistic] = compress(self.cost, n, optimistic=optimistic)
+        return self._compressed[n, optimistic]
+
+    def cell(self, xy: tuple[float, float]) -> tuple[int, int]:
+        col, row = np.floor((np.array(xy) - self.origin) / self.resolution).astype(int)
+        rows, cols = self.blocked.shape
+        return (int(np.clip(row, 0, rows - 1)), int(np.clip(col, 0, cols - 1)))
+
+    def centres(self, cells: Cells) -> FloatArray:
+        return self.origin + (cells[:, ::-1] + 0.5) * self.resolution
+
+
+@dataclass
+class Plan:
+    points: FloatArray  # (K, 2) world metres, start first; empty when there is no path
+    compression: int = 0
+    fine: bool = False
+    reason: str = ""
+    cells: Cells = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    ms: float = 0.0
+    attempts: list[str] = field(default_factory=list)
+    expanded: int | None = None  # nodes expanded by A*, summed over attempts (if it tells)
+
+
+def polyline_cells(cells: Cells) -> Cells:
+    """The cells the straight segments between consecutive cell centres ``(K, 2)`` pass through:
+    each segment sampled at a third of a cell, all segments at once; where a sample sits on a
+    cell border, both cells count."""
+    a, b = cells[:-1], cells[1:]
+    counts = 3 * np.max(np.abs(b - a), axis=1) + 1
+    segment = np.repeat(np.arange(len(a)), counts)
+    first = np.cumsum(counts) - counts
+    t = (np.arange(int(counts.sum())) - first[segment]) / counts[segment]
+    points = a[segment] + t[:, None] * (b - a)[segment]
+    low = np.floor(points + 0.5 - 1e-9).astype(np.int64)
+    high = np.floor(points + 0.5 + 1e-9).astype(np.int64)
+    return np.vstack([low, high, cells[-1:]])
+
+
+def path_valid(blocked: NDArray[np.bool_], cells: Cells) -> bool:
+    """Whether the whole path, between its cells too, avoids the blocked cells."""
+    if len(cells) == 0:
+        return False
+    touched = polyline_cells(cells) if len(cells) > 1 else cells
+    return not bool(blocked[touched[:, 0], touched[:, 1]].any())
+
+
+def shortcut(grid: CostGrid, cells: Cells, comfort: float) -> Cells:
+    """Drop the cells a straight line can skip without coming closer to obstacles than the
+    skipped stretch did (or than ``comfort``). Greedy, galloping forward from each kept cell."""
+    if len(cells) <= 2:
+        return cells
+    clear = grid.distance[cells[:, 0], cells[:, 1]]
+
+    def fine(i: int, j: int) -> bool:
+        n = 3 * int(np.abs(cells[j] - cells[i]).max()) + 1
+        points = cells[i] + np.linspace(0.0, 1.0, n)[:, None] * (cells[j] - cells[i])
+        line = np.floor(np.vstack([points + 0.5 - 1e-9, points + 0.5 + 1e-9])).astype(np.int64)
+        distance = grid.distance[line[:, 0], line[:, 1]]
+        need = min(comfort, float(clear[i : j + 1].min()))
+        # blocked cells have less clearance than any free one: one test covers both
+        return bool(distance.min() >= max(need, grid.block_below) - 1e-9)
+
+    kept = [0]
+    i, last = 0, len(cells) - 1
+    while i < last:
+        good, step = i + 1, 1
+        while good + step <= last and fine(i, good + step):
+            good += step
+            step *= 2
+        while step > 1:
+            step //= 2
+            if good + step <= last and fine(i, good + step):
+                good += step
+        kept.append(good)
+        i = good
+    return cells[kept]
+
+
+def _length(cells: Cells) -> float:
+    """Length of a polyline of cells, in cells."""
+    return float(np.hypot(*np.diff(cells, axis=0).T).sum()) if len(cells) > 1 else 0.0
+
+
+def _snap(grid: CostGrid, cell: tuple[int, int], radius: float) -> tuple[int, int] | None:
+    """The cell itself if it is free, else the nearest free cell within ``radius``."""
+    if not grid.blocked[cell]:
+        return cell
+    k = math.ceil(radius / grid.resolution)
+    r0, c0 = max(0, cell[0] - k), max(0, cell[1] - k)
+    window = grid.blocked[r0 : cell[0] + k + 1, c0 : cell[1] + k + 1]
+    free = np.argwhere(~window)
+    if len(free) == 0:
+        return None
+    d = np.hypot(free[:, 0] + r0 - cell[0], free[:, 1] + c0 - cell[1])
+    best = int(np.argmin(d))
+    if d[best] * grid.resolution > radius:
+        return None
+    return (int(free[best, 0] + r0), int(free[best, 1] + c0))
+
+
+def plan(
+    grid: CostGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    params: PlannerParams,
+    *,
+    fine_only: bool = False,
+) -> Plan:
+    """A path from ``start`` to ``goal`` (world metres), coarse first unless ``fine_only``."""
+    began = time.perf_counter()
+    engine = ENGINES[params.engine]
+    s = _snap(grid, grid.cell(start), params.snap_radius)
+    g = _snap(grid, grid.cell(goal), params.snap_radius)
+    if s is None or g is None:
+        where = "start" if s is None else "goal"
+        return Plan(np.zeros((0, 2)), reason=f"the {where} is inside an obstacle's margin")
+    attempts: list[str] = []
+    expanded: int | None = None
+    for n in (1,) if fine_only else params.compressions:
+        coarse = grid.compressed(n)
+        cs, cg = (s[0] // n, s[1] // n), (g[0] // n, g[1] // n)
+        if n > 1:
+            # a block near an obstacle is blocked as a whole; the start and goal blocks may be
+            # entered all the same, the fine validation below has the last word
+            coarse = coarse.copy()
+            coarse[cs], coarse[cg] = grid.cost[s], grid.cost[g]
+        counter: list[int | None] = [None]
+        found = engine(coarse, cs, cg, counter)
+        if counter[0] is not None:
+            expanded = (expanded or 0) + counter[0]
+        if found is None:
+            attempts.append(f"x{n}: no path")
+            continue
+        cells = decompress(found, n, grid.blocked.shape)
+        cells = np.vstack([[s], cells[1:-1], [g]]) if len(cells) > 1 else np.array([s, g])
+        if not path_valid(grid.blocked, cells):
+            attempts.append(f"x{n}: blocked between nodes")
+            continue
+        if n > 1:
+            bound = engine(grid.compressed(n, optimistic=True), cs, cg, [None])
+            if bound is not None and _length(cells) > (1 + params.max_detour) * _length(
+                decompress(bound, n, grid.blocked.shape)
+            ):
+                attempts.append(f"x{n}: a detour (a passage closed by compression)")
+                continue
+        cells = shortcut(grid, cells, params.comfort)
+        points = grid.centres(cells)
+        points[0], points[-1] = start, goal
+        return Plan(
+            points,
+            compression=n,
+            fine=n == 1,
+            cells=cells,
+            ms=(time.perf_counter() - began) * 1000,
+            attempts=attempts,
+            expanded=expanded,
+        )
+    return Plan(
+        np.zeros((0, 2)),
+        reason="no path: " + "; ".join(attempts),
+        ms=(time.perf_counter() - began) * 1000,
+        attempts=attempts,
+        expanded=expanded,
+    )
