@@ -31,6 +31,12 @@ def _bench(args: argparse.Namespace) -> int:
 
     if args.suite == "escape":
         return run_escape_bench(args.rooms, args.seed, args.report or Path("bench-escape.json"))
+    if args.suite in ("planner", "mapper"):
+        from pico.nav_bench import run_mapper_bench, run_planner_bench
+
+        if args.suite == "planner":
+            return run_planner_bench(args.world, args.repeats, args.report)
+        return run_mapper_bench(args.world, args.report)
     if args.suite == "localizer":
         from pico.localizer_bench import run_localizer_bench
 
@@ -135,15 +141,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_run)
 
     bench = sub.add_parser(
-        "bench", help="benchmarks: sim and localizer (micro-benchmarks), escape (the mission)"
+        "bench",
+        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape (the mission)",
     )
-    bench.add_argument("suite", choices=["sim", "escape", "localizer"], help="which benchmark")
+    bench.add_argument(
+        "suite", choices=["sim", "escape", "localizer", "mapper", "planner"], help="which benchmark"
+    )
     bench.add_argument("--rooms", type=int, default=50, help="escape: generated rooms (default 50)")
     bench.add_argument(
         "--seed", type=int, default=0, help="escape: seed of the first generated room"
     )
     bench.add_argument(
-        "--world", default=DEFAULT_WORLD, help="world for the sim and localizer benchmarks"
+        "--world", default=DEFAULT_WORLD, help="world of the micro-benchmarks (default: hospital)"
     )
     bench.add_argument("--runs", type=int, default=3, help="localizer: scripted drives (default 3)")
     bench.add_argument(
