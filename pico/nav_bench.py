@@ -63,8 +63,10 @@ def _time_pair(
     goal: tuple[float, float],
     repeats: int,
 ) -> dict[str, Any]:
-    """Coarse and fine plans, and both bare A* engines on the fine cost grid, for one pair."""
-    coarse = plan(grid, start, goal, params)
+    """Coarse and fine plans, and both bare A* engines on the fine cost grid, for one pair.
+    The coarse plan here ignores ``fine_near`` (every pair starts or ends near a wall)."""
+    coarse_params = params.model_copy(update={"fine_near": 0.0})
+    coarse = plan(grid, start, goal, coarse_params)
     fine = plan(grid, start, goal, params, fine_only=True)
     s, g = (
         (int(fine.cells[0][0]), int(fine.cells[0][1])),
@@ -73,7 +75,7 @@ def _time_pair(
     return {
         "start": start,
         "goal": goal,
-        "coarse_ms": _median_ms(lambda: plan(grid, start, goal, params), repeats),
+        "coarse_ms": _median_ms(lambda: plan(grid, start, goal, coarse_params), repeats),
         "coarse_compression": coarse.compression,
         "fine_ms": _median_ms(lambda: plan(grid, start, goal, params, fine_only=True), repeats),
         "pyastar2d_ms": _median_ms(lambda: astar_pyastar2d(grid.cost, s, g), repeats),

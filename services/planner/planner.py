@@ -1,7 +1,8 @@
 """Planning a path on the occupancy grid (pure): coarse first, finer when that fails.
 
 ``CostGrid`` turns one occupancy grid into clearance, blocking and weighted maps (once per grid).
-``plan`` then tries each compression factor in turn (by default 4, 2, 1): A* on the compressed
+``plan`` then tries each compression factor in turn (by default 4, 2, 1; only the fine grid when
+the start or the goal is near an obstacle, or when asked): A* on the compressed
 cost grid, the path decompressed to block centres, and *validated on the fine grid along the
 whole path, between the nodes too* (the seed's "potential improvement": a coarse path can pass
 an obstacle that lies between its nodes). The first valid path is shortcut where a straight line
@@ -45,6 +46,7 @@ class PlannerParams(StrictModel):
     snap_radius: float = Field(0.35, ge=0)  # a blocked start or goal moves to free space this near
     comfort: float = Field(0.4, ge=0)  # shortcuts keep this clearance, or what the path had
     max_detour: float = Field(0.10, ge=0)  # a coarse path this much longer than its bound: finer
+    fine_near: float = Field(0.3, ge=0)  # start or goal this close to an obstacle: plan fine
 
 
 @dataclass
@@ -135,13 +137,19 @@ def shortcut(grid: CostGrid, cells: Cells, comfort: float) -> Cells:
     clear = grid.distance[cells[:, 0], cells[:, 1]]
 
     def fine(i: int, j: int) -> bool:
-        n = 3 * int(np.abs(cells[j] - cells[i]).max()) + 1
-        points = cells[i] + np.linspace(0.0, 1.0, n)[:, None] * (cells[j] - cells[i])
-        line = np.floor(np.vstack([points + 0.5 - 1e-9, points + 0.5 + 1e-9])).astype(np.int64)
-        distance = grid.distance[line[:, 0], line[:, 1]]
+        d = cells[j] - cells[i]
+        n = 3 * int(np.abs(d).max())
+        points = cells[i] + (np.arange(n + 1) / n)[:, None] * d + 0.5
+        low, high = (
+            np.floor(points - 1e-9).astype(np.int64),
+            np.floor(points + 1e-9).astype(np.int64),
+        )
+        nearest = min(
+            grid.distance[low[:, 0], low[:, 1]].min(), grid.distance[high[:, 0], high[:, 1]].min()
+        )
         need = min(comfort, float(clear[i : j + 1].min()))
         # blocked cells have less clearance than any free one: one test covers both
-        return bool(distance.min() >= max(need, grid.block_below) - 1e-9)
+        return bool(nearest >= max(need, grid.block_below) - 1e-9)
 
     kept = [0]
     i, last = 0, len(cells) - 1
@@ -199,7 +207,8 @@ def plan(
         return Plan(np.zeros((0, 2)), reason=f"the {where} is inside an obstacle's margin")
     attempts: list[str] = []
     expanded: int | None = None
-    for n in (1,) if fine_only else params.compressions:
+    near = min(grid.distance[s], grid.distance[g]) < params.fine_near
+    for n in (1,) if fine_only or near else params.compressions:
         coarse = grid.compressed(n)
         cs, cg = (s[0] // n, s[1] // n), (g[0] // n, g[1] // n)
         if n > 1:
