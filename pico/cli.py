@@ -123,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["escape", "hospital"],
         help="default: escape if the world has a finish line",
     )
-    run.add_argument("--cabinets", type=int, nargs="+", help="hospital: cabinet ids in order")
+    run.add_argument(
+        "--cabinets", type=int, nargs="+", help="hospital: cabinet ids in order (default 0 3 1)"
+    )
     pace = run.add_mutually_exclusive_group()
     pace.add_argument(
         "--lockstep", action="store_true", help="sim waits for every answer (default)"
@@ -131,12 +133,14 @@ def build_parser() -> argparse.ArgumentParser:
     pace.add_argument(
         "--speed", type=float, help="realtime at this speed factor instead of lockstep"
     )
-    run.add_argument("--timeout", type=float, default=120.0, help="give up after S sim seconds")
+    run.add_argument("--timeout", type=float, default=300.0, help="give up after S sim seconds")
     run.add_argument("--report", type=Path, help="write the run report (JSON) here")
     run.add_argument("--trace", type=Path, help="write one CSV row per tick here")
     run.add_argument("--seed", type=int, help="simulator noise seed")
     run.add_argument("--endpoint", help="where the run's router listens (default: a free port)")
-    run.add_argument("--snapshots", type=Path, help="keep what the viewer draws (needs the viewer)")
+    run.add_argument(
+        "--snapshots", type=Path, help="hospital: a PNG of the scan at each cabinet, in this folder"
+    )
     run.add_argument("--video", type=Path, help="record the viewer as MP4 (needs the viewer)")
     run.set_defaults(func=_run)
 

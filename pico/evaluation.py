@@ -100,3 +100,20 @@ def escape_lower_bound(world: World) -> float:
     radius = min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
     length = shortest_path(start, (a + n * radius, b + n * radius), world.walls, radius)
     return length / REFERENCE_SPEED
+
+
+def hospital_lower_bound(world: World, cabinets: list[int]) -> float:
+    """Seconds at 0.5 m/s from the start through the targets of ``cabinets`` in order, along
+    shortest paths for a disc of the footprint's smallest half-extent around the walls,
+    cabinets, static objects and closed doors (movers ignored): a true lower bound."""
+    assert world.sim.start is not None
+    solid = np.vstack([world.static_segments(), *(world.doors[i] for i in world.sim.doors_closed)])
+    radius = min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
+    by_id = {c.id: c for c in world.cabinets}
+    here = np.array([world.sim.start.x, world.sim.start.y])
+    total = 0.0
+    for cabinet in cabinets:
+        target = np.array(by_id[cabinet].target[:2])
+        total += shortest_path(here, (target, target), solid, radius)
+        here = target
+    return total / REFERENCE_SPEED

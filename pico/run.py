@@ -1,8 +1,11 @@
-"""``pico run WORLD --mission escape``: one mission end to end, every service its own process.
+"""``pico run WORLD --mission escape|hospital``: one mission end to end, every service its own
+process.
 
-The run is judged from the simulator's truth (never seen by the robot stack): it succeeds when
-the whole footprint is past the finish line. Afterwards everything is stopped and the report
-(contract section 6) and the per-tick trace are written where the user said.
+The run is judged from the simulator's truth (never seen by the robot stack). The escape
+succeeds when the whole footprint is past the finish line; the hospital when the supervisor
+reports FINISHED, every cabinet judged by the contract's test on the truth at the moment the
+robot announced it. Afterwards everything is stopped and the report (contract section 6) and the
+per-tick trace are written where the user said.
 """
 
 from __future__ import annotations
@@ -23,10 +26,21 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel
 
+from common.geometry import wrap_angle
 from common.keys import Keys
-from common.messages import MessageError, Odometry, Pose, Twist, decode, pack, unpack_map
+from common.messages import (
+    Event,
+    MessageError,
+    Odometry,
+    Pose,
+    PoseEstimate,
+    Twist,
+    decode,
+    pack,
+    unpack_map,
+)
 from common.world import World, load_world
-from pico.evaluation import escape_lower_bound, past_finish
+from pico.evaluation import escape_lower_bound, hospital_lower_bound, past_finish
 from pico.stack import Stack, StackError, free_port
 from services.sim.core import RATE_HZ
 
@@ -35,6 +49,7 @@ TRACE_HEADER = [
     "stamp", "truth_x", "truth_y", "truth_a", "est_x", "est_y", "est_a",
     "odom_x", "odom_y", "odom_a", "vx", "vy", "va", "state",
 ]  # fmt: skip
+DEFAULT_CABINETS = [0, 3, 1]
 STALL_S = 15.0
 CHECK_S = 0.5
 PROGRESS_EVERY_S = 5.0
@@ -47,7 +62,9 @@ class Recording:
     truth: queue.Queue[Pose] = field(default_factory=queue.Queue)
     odom: dict[int, Odometry] = field(default_factory=dict)
     twist: dict[int, Twist] = field(default_factory=dict)
+    pose: dict[int, PoseEstimate] = field(default_factory=dict)
     state: dict[int, str] = field(default_factory=dict)
+    reached: list[Event] = field(default_factory=list)
     truths: list[Pose] = field(default_factory=list)
     quiet_s: float = 0.0
 
@@ -91,8 +108,16 @@ def _listen(session: Any, keys: Keys, rec: Recording) -> list[Any]:
         session.declare_subscriber(
             keys.cmd_vel, _decoded(Twist, lambda t: rec.twist.__setitem__(t.seq, t))
         ),
+        session.declare_subscriber(
+            keys.pose, _decoded(PoseEstimate, lambda p: rec.pose.__setitem__(_tick(p.stamp), p))
+        ),
+        session.declare_subscriber(keys.event("reached"), _decoded(Event, rec.reached.append)),
         session.declare_subscriber(keys.debug("supervisor", "fsm"), on_state),
     ]
+
+
+def _tick(stamp: float) -> int:
+    return round(stamp * RATE_HZ)
 
 
 def _write_trace(path: Path, rec: Recording) -> None:
@@ -101,12 +126,13 @@ def _write_trace(path: Path, rec: Recording) -> None:
         writer.writerow(TRACE_HEADER)
         state = ""
         for truth in rec.truths:
-            seq = round(truth.stamp * RATE_HZ)
-            odom, twist = rec.odom.get(seq), rec.twist.get(seq)
+            seq = _tick(truth.stamp)
+            odom, twist, pose = rec.odom.get(seq), rec.twist.get(seq), rec.pose.get(seq)
             state = rec.state.get(seq, state)  # the supervisor may skip a scan: its state holds
             writer.writerow(
                 [
-                    f"{truth.stamp:.6f}", truth.x, truth.y, truth.a, "", "", "",
+                    f"{truth.stamp:.6f}", truth.x, truth.y, truth.a,
+                    *((pose.x, pose.y, pose.a) if pose else ("", "", "")),
                     *((odom.x, odom.y, odom.a) if odom else ("", "", "")),
                     *((twist.vx, twist.vy, twist.va) if twist else ("", "", "")),
                     state,
@@ -115,9 +141,13 @@ def _write_trace(path: Path, rec: Recording) -> None:
 
 
 def _follow(
-    world: World, stack: Stack, rec: Recording, timeout: float, say: Callable[[str], None]
+    done: Callable[[Pose], bool],
+    stack: Stack,
+    rec: Recording,
+    timeout: float,
+    say: Callable[[str], None],
 ) -> tuple[bool, str, float | None]:
-    """Watch the truth until the finish, the timeout, a stall or a service dying."""
+    """Watch the truth until ``done``, the timeout, a stall or a service dying."""
     next_progress = PROGRESS_EVERY_S
     while True:
         dead = [name for name, process in stack.processes.items() if process.poll() is not None]
@@ -132,7 +162,7 @@ def _follow(
             continue
         rec.quiet_s = 0.0
         rec.truths.append(truth)
-        if past_finish(world, (truth.x, truth.y, truth.a)):
+        if done(truth):
             return True, "finished", truth.stamp
         if truth.stamp >= timeout:
             return False, "timeout", None
@@ -154,17 +184,31 @@ def run_mission(
     endpoint: str | None = None,
     report: Path | None = None,
     trace: Path | None = None,
+    snapshots: Path | None = None,
     quiet: bool = False,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given)."""
     world: World = load_world(world_name)
     mission = mission or ("escape" if world.sim.finish is not None else "hospital")
-    if mission == "escape" and cabinets:
-        raise ValueError("--cabinets: the escape mission has no cabinets")
-    if mission != "escape":
-        raise ValueError(f"--mission {mission}: only 'escape' is implemented so far")
-    if world.sim.finish is None:
-        raise ValueError(f"{world.source}: sim.finish: an escape world needs a finish line")
+    if mission == "escape":
+        if cabinets:
+            raise ValueError("--cabinets: the escape mission has no cabinets")
+        if world.sim.finish is None:
+            raise ValueError(f"{world.source}: sim.finish: an escape world needs a finish line")
+    else:
+        cabinets = (
+            list(cabinets)
+            if cabinets
+            else [c for c in DEFAULT_CABINETS if c in {k.id for k in world.cabinets}]
+        )
+        known = [c.id for c in world.cabinets]
+        unknown = [c for c in cabinets if c not in known]
+        if unknown:
+            raise ValueError(
+                f"--cabinets: {world.source} has no cabinet {unknown[0]} (it has {known})"
+            )
+        if not cabinets:
+            raise ValueError(f"{world.source}: cabinets: the hospital mission needs cabinets")
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     keys = Keys()
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
@@ -178,17 +222,34 @@ def run_mission(
         if seed is not None:
             sim_flags += ["--seed", str(seed)]
         stack.start_service("sim", *sim_flags)
-        stack.start_service("controller")
-        stack.start_service("supervisor", "--mission", mission)
+        if mission == "hospital":
+            for name in ("localizer", "mapper"):
+                stack.start_service(name, "--world", str(world.source))
+            stack.start_service("planner")
+        stack.start_service("controller", "--mission", mission)
+        supervisor = ["--mission", mission]
+        if mission == "hospital":
+            assert cabinets is not None
+            supervisor += ["--world", str(world.source), "--cabinets", *map(str, cabinets)]
+            if snapshots is not None:
+                supervisor += ["--snapshots", str(snapshots)]
+        stack.start_service("supervisor", *supervisor)
         with contextlib.closing(stack.session()) as session:
             subscriptions = _listen(session, keys, rec)
             try:
                 wall_start = time.monotonic()
                 _query(session, keys.sim_control, pack({"cmd": "resume"}))
-                success, reason, finish_t = _follow(world, stack, rec, timeout, say)
+
+                def done(truth: Pose) -> bool:
+                    if mission == "escape":
+                        return past_finish(world, (truth.x, truth.y, truth.a))
+                    return rec.state.get(max(rec.state, default=-1)) == "FINISHED"
+
+                success, reason, finish_t = _follow(done, stack, rec, timeout, say)
                 _query(session, keys.sim_control, pack({"cmd": "pause"}))
                 wall = time.monotonic() - wall_start
                 sim_state = _query(session, keys.state("sim"))
+                supervisor_state = _query(session, keys.state("supervisor"))
             finally:
                 for subscription in subscriptions:
                     subscription.undeclare()
@@ -209,10 +270,17 @@ def run_mission(
         "collisions": sim_state.get("collisions"),
         "min_clearance_m": sim_state.get("min_clearance_m"),
         "path_length_m": sim_state.get("distance_m"),
-        "lower_bound_s": round(escape_lower_bound(world), 3),
-        "cabinets": [],
-        "localization": None,
-        "escape": {"finish_t": finish_t},
+        "lower_bound_s": round(
+            escape_lower_bound(world)
+            if mission == "escape"
+            else hospital_lower_bound(world, cabinets or []),
+            3,
+        ),
+        "cabinets": []
+        if mission == "escape"
+        else _judge_cabinets(world, cabinets or [], rec, supervisor_state),
+        "localization": None if mission == "escape" else _localization(rec),
+        "escape": {"finish_t": finish_t} if mission == "escape" else None,
         "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
         "restarts": {},
@@ -221,6 +289,20 @@ def run_mission(
         report.write_text(json.dumps(result, indent=2) + "\n")
     if trace is not None:
         _write_trace(trace, rec)
+    missed = [c["id"] for c in result["cabinets"] if not c["reached"] and "skipped" not in c]
+    if success and missed:
+        result["success"], success = False, False
+        result["reason"] = reason = f"cabinets {missed} announced but not reached by the truth"
+        if report is not None:
+            report.write_text(json.dumps(result, indent=2) + "\n")
+    for c in result["cabinets"]:
+        if c["reached"]:
+            say(
+                f"  cabinet {c['id']}: reached at t={c['t']:.1f} s, {c['pos_err_m'] * 100:.1f} cm,"
+                f" {math.degrees(c['yaw_err_rad']):.1f} deg from its target"
+            )
+        else:
+            say(f"  cabinet {c['id']}: not reached ({c.get('skipped', 'never announced')})")
     verdict = "SUCCESS" if success else "FAILED"
     ratio = sim_time / result["lower_bound_s"] if success and result["lower_bound_s"] else math.nan
     say(
@@ -235,11 +317,54 @@ def run_mission(
     return result
 
 
+def _judge_cabinets(
+    world: World, cabinets: list[int], rec: Recording, supervisor: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """Each requested cabinet: reached by the contract's test on the truth of the tick at which
+    the robot announced it, with the position and heading errors from its target."""
+    by_id = {c.id: c for c in world.cabinets}
+    truths = {_tick(t.stamp): t for t in rec.truths}
+    announced = {int(e.data.get("cabinet", -1)): e.stamp for e in rec.reached}
+    skipped = {int(c): str(r) for c, r in supervisor.get("skipped", [])}
+    out = []
+    for cabinet in cabinets:
+        entry: dict[str, Any] = {"id": cabinet, "reached": False, "t": None}
+        stamp = announced.get(cabinet)
+        truth = None if stamp is None else truths.get(_tick(stamp))
+        if truth is not None:
+            tx, ty, ta = by_id[cabinet].target
+            entry.update(
+                reached=by_id[cabinet].reached((truth.x, truth.y, truth.a)),
+                t=round(truth.stamp, 3),
+                pos_err_m=round(math.hypot(truth.x - tx, truth.y - ty), 4),
+                yaw_err_rad=round(abs(wrap_angle(truth.a - ta)), 4),
+            )
+        if cabinet in skipped:
+            entry["skipped"] = skipped[cabinet]
+        out.append(entry)
+    return out
+
+
+def _localization(rec: Recording) -> dict[str, float] | None:
+    """RMS and max of the tracking poses' errors against the truth of the same tick."""
+    truths = {_tick(t.stamp): t for t in rec.truths}
+    pairs = [
+        (p, truths[seq]) for seq, p in rec.pose.items() if p.status == "tracking" and seq in truths
+    ]
+    if not pairs:
+        return None
+    xy = [math.hypot(p.x - t.x, p.y - t.y) for p, t in pairs]
+    yaw = [wrap_angle(p.a - t.a) for p, t in pairs]
+    return {
+        "rms_xy_m": round(math.sqrt(sum(e * e for e in xy) / len(xy)), 4),
+        "max_xy_m": round(max(xy), 4),
+        "rms_yaw_rad": round(math.sqrt(sum(e * e for e in yaw) / len(yaw)), 5),
+    }
+
+
 def main_run(args: Any) -> int:
-    if args.snapshots or args.video:
-        print(
-            "pico: --snapshots and --video need the viewer, which is not built yet", file=sys.stderr
-        )
+    if args.video:
+        print("pico: --video needs the viewer, which is not built yet", file=sys.stderr)
         return 2
     try:
         result = run_mission(
@@ -253,6 +378,7 @@ def main_run(args: Any) -> int:
             endpoint=args.endpoint,
             report=args.report,
             trace=args.trace,
+            snapshots=args.snapshots,
         )
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)

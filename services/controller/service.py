@@ -1,59 +1,110 @@
-"""The controller's Zenoh shell: answers every scan with a ``Twist`` towards the current goal."""
+"""The controller's Zenoh shell: answers every scan with a ``Twist``.
+
+- ``--mission escape``: towards the supervisor's goal, in the odometry frame.
+- ``--mission hospital``: along the planner's path with the seed's rope, on the localizer's pose
+  (the pose of an earlier scan moved on by the odometry of this one, so that the answer never
+  waits for the localizer), straight to the goal and its heading near it; zero without a fresh
+  pose or a path for the current goal; an emergency stop (and event) when something is right
+  ahead; the repulsive field alone for a while when the supervisor asks (recovery).
+"""
 
 from __future__ import annotations
 
+import argparse
 import math
 from typing import Any, Literal
 
+from pydantic import Field
+
 from common.config import StrictModel
 from common.features import scan_points
-from common.messages import Goal, Odometry, Scan, Twist
-from common.service import ScanService
+from common.geometry import MAX_VX, MAX_VY, compose, relative
+from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Twist, encode
+from common.service import ScanService, Service
 from common.session import SessionOptions
 from services.controller.potential_field import CONTROLLERS, FieldParams
+from services.controller.rope import RopeParams, away_from_nearest, blocked_ahead, rope_target
+from services.sim.core import RATE_HZ
+
+STOP_EVENT_EVERY_S = 1.0
 
 
 class ControllerConfig(StrictModel):
     algorithm: Literal["potential_field"] = "potential_field"
     field: FieldParams = FieldParams()
+    rope: RopeParams = RopeParams()
+
+
+class ControlRequest(StrictModel):
+    """``repel``: follow the repulsive field for ``seconds`` of simulated time."""
+
+    cmd: Literal["repel"]
+    seconds: float = Field(1.5, gt=0, le=10)
 
 
 class ControllerService(ScanService):
     name = "controller"
-    description = "PICO controller: potential-field motion towards the supervisor's goal."
+    description = "PICO controller: potential-field motion to the goal, along the path."
     Config = ControllerConfig
 
-    def __init__(self, options: SessionOptions, config: ControllerConfig | None = None) -> None:
+    def __init__(
+        self,
+        options: SessionOptions,
+        config: ControllerConfig | None = None,
+        *,
+        mission: Literal["escape", "hospital"] = "hospital",
+    ) -> None:
         super().__init__(options, config)
-        settings: ControllerConfig = self.config  # type: ignore[assignment]
-        self.algorithm = CONTROLLERS[settings.algorithm](params=settings.field)
+        self.settings: ControllerConfig = self.config  # type: ignore[assignment]
+        self.mission = mission
+        self.algorithm = CONTROLLERS[self.settings.algorithm](params=self.settings.field)
         self.goals = self.subscribe(self.keys.goal, Goal)
+        self.poses = self.subscribe(self.keys.pose, PoseEstimate)
+        self.paths = self.subscribe(self.keys.path, Path)
         self.put_twist = self.publisher(self.keys.cmd_vel)
+        self.control = self.requests(self.keys.control(self.name))
+        self.repel_seconds = 0.0
+        self.repel_until = -math.inf
+        self.last_stop_event = -math.inf
         self.answered = 0
+        self.emergency_stops = 0
         self.last: dict[str, Any] = {}
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--mission", choices=["escape", "hospital"], default="hospital", help="which mission"
+        )
+
+    @classmethod
+    def from_args(
+        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
+    ) -> Service:
+        return cls(options, config, mission=args.mission)  # type: ignore[arg-type]
+
+    def _handle(self, request: ControlRequest) -> dict[str, Any]:
+        self.repel_seconds = request.seconds  # counted from the next scan
+        return {"ok": True}
+
+    def between_scans(self) -> None:
+        self.answer_requests(
+            self.control, self.keys.control(self.name), ControlRequest, self._handle
+        )
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
         goal = self.goals.get()
         points, _ = scan_points(
             scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
         )
+        if self.repel_seconds:
+            self.repel_until, self.repel_seconds = scan.stamp + self.repel_seconds, 0.0
         if odom is None:
             command = (0.0, 0.0, 0.0)
-        else:
+        elif self.mission == "escape":
             target = None if goal is None else (goal.x, goal.y, goal.a)
-            command, fields = self.algorithm.step(
-                scan.stamp, (odom.x, odom.y, odom.a), target, points
-            )
-            self.publish_debug(
-                "fields",
-                {
-                    "stamp": scan.stamp,
-                    "attractive": fields.attractive.tolist(),
-                    "repulsive": fields.repulsive.tolist(),
-                    "velocity": fields.velocity.tolist(),
-                    "d_min": fields.d_min if math.isfinite(fields.d_min) else None,
-                },
-            )
+            command = self._field(scan, (odom.x, odom.y, odom.a), target, points)
+        else:
+            command = self._hospital(scan, odom, goal, points)
         vx, vy, va = command
         self.put_twist(Twist(stamp=scan.stamp, seq=scan.seq, vx=vx, vy=vy, va=va))
         self.answered += 1
@@ -63,5 +114,78 @@ class ControllerService(ScanService):
             "command": list(command),
         }
 
+    def _field(
+        self,
+        scan: Scan,
+        pose: tuple[float, float, float],
+        target: tuple[float, float, float] | None,
+        points: Any,
+    ) -> tuple[float, float, float]:
+        command, fields = self.algorithm.step(scan.stamp, pose, target, points)
+        self.publish_debug(
+            "fields",
+            {
+                "stamp": scan.stamp,
+                "attractive": fields.attractive.tolist(),
+                "repulsive": fields.repulsive.tolist(),
+                "velocity": fields.velocity.tolist(),
+                "d_min": fields.d_min if math.isfinite(fields.d_min) else None,
+            },
+        )
+        return command
+
+    def _pose_now(self, scan: Scan, odom: Odometry) -> tuple[float, float, float] | None:
+        """The newest tracked pose, moved on to this scan's tick by the odometry."""
+        pose = self.poses.get()
+        rope = self.settings.rope
+        if pose is None or pose.status != "tracking" or scan.stamp - pose.stamp > rope.stale_s:
+            return None
+        then = self.odometry.for_tick(round(pose.stamp * RATE_HZ), 0.0)
+        estimate = (pose.x, pose.y, pose.a)
+        if then is None or then.seq == odom.seq:
+            return estimate
+        return compose(estimate, relative((then.x, then.y, then.a), (odom.x, odom.y, odom.a)))
+
+    def _hospital(
+        self, scan: Scan, odom: Odometry, goal: Goal | None, points: Any
+    ) -> tuple[float, float, float]:
+        rope = self.settings.rope
+        pose = self._pose_now(scan, odom)
+        if pose is None:
+            return (0.0, 0.0, 0.0)
+        if scan.stamp < self.repel_until:
+            vx, vy = away_from_nearest(points, rope.repel_speed)
+            return (vx, vy, 0.0)
+        if goal is None:
+            return (0.0, 0.0, 0.0)
+        if math.hypot(goal.x - pose[0], goal.y - pose[1]) <= rope.direct_radius:
+            target = (goal.x, goal.y, goal.a)
+        else:
+            path = self.paths.get()
+            if path is None or path.goal_id != goal.id or len(path.points) < 2:
+                return (0.0, 0.0, 0.0)
+            length = rope.fine_length if path.fine else rope.coarse_length
+            target = rope_target(path.points, [pose[0], pose[1]], length)
+        command = self._field(scan, pose, target, points)
+        if blocked_ahead(points, (command[0] / MAX_VX, command[1] / MAX_VY), rope.stop_distance):
+            self.emergency_stops += 1
+            if scan.stamp - self.last_stop_event >= STOP_EVENT_EVERY_S:
+                self.last_stop_event = scan.stamp
+                event = Event(
+                    stamp=scan.stamp,
+                    kind="emergency_stop",
+                    text="something right ahead: stopped",
+                    data={"goal_id": goal.id},
+                )
+                self.session.put(self.keys.event("emergency_stop"), encode(event))
+            return (0.0, 0.0, command[2])
+        return command
+
     def state(self) -> dict[str, Any]:
-        return {**super().state(), "answered": self.answered, **self.last}
+        return {
+            **super().state(),
+            "mission": self.mission,
+            "answered": self.answered,
+            "emergency_stops": self.emergency_stops,
+            **self.last,
+        }

@@ -1,17 +1,31 @@
-"""The supervisor's Zenoh shell: runs the mission's state machine and publishes its goals."""
+"""The supervisor's Zenoh shell: runs the mission's state machine and publishes its goals.
+
+``--mission escape``: the escape room, on odometry. ``--mission hospital``: the cabinets of
+``--cabinets`` (or of a put on ``<ns>/supervisor/tasks``) in order, on the localizer's pose.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
-from typing import Any, Literal
+import time
+from pathlib import Path as FilePath
+from typing import Any
+
+import cv2
+import msgpack
+import zenoh
 
 from common.config import StrictModel
 from common.features import FeatureParams, scan_points
-from common.messages import Event, Goal, Odometry, Scan, encode
+from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, encode, pack
 from common.service import ScanService, Service
 from common.session import SessionOptions
+from common.world import World, load_world
 from services.supervisor.escape import EscapeFSM, EscapeParams, ExitParams, mouth_blocked, perceive
+from services.supervisor.hospital import HospitalFSM, HospitalParams, PathNews
+from services.supervisor.snapshot import render_scan
+from worlds import DEFAULT_WORLD
 
 GOAL_CHANGE_M = 0.01
 GOAL_CHANGE_RAD = 0.1
@@ -21,39 +35,89 @@ class SupervisorConfig(StrictModel):
     features: FeatureParams = FeatureParams()
     exits: ExitParams = ExitParams()
     escape: EscapeParams = EscapeParams()
+    hospital: HospitalParams = HospitalParams()
+
+
+def check_cabinets(ids: list[int], world: World) -> list[int]:
+    """The ids, or a ValueError naming the first one the map does not have."""
+    known = [c.id for c in world.cabinets]
+    for cabinet in ids:
+        if cabinet not in known:
+            raise ValueError(
+                f"--cabinets: {world.source} has no cabinet {cabinet} (it has {known})"
+            )
+    return ids
 
 
 class SupervisorService(ScanService):
-    name = "supervisor"
-    description = "PICO supervisor: the mission's state machine (escape room)."
-    Config = SupervisorConfig
+    """The mission's state machine; ``--mission`` picks which (``from_args`` builds it)."""
 
-    def __init__(
-        self,
-        options: SessionOptions,
-        config: SupervisorConfig | None = None,
-        *,
-        mission: Literal["escape"] = "escape",
-    ) -> None:
+    name = "supervisor"
+    description = "PICO supervisor: the mission's state machine (escape room or hospital)."
+    Config = SupervisorConfig
+    mission = "none"
+
+    def __init__(self, options: SessionOptions, config: SupervisorConfig | None = None) -> None:
         super().__init__(options, config)
         self.settings: SupervisorConfig = self.config  # type: ignore[assignment]
-        self.mission = mission
-        self.fsm = EscapeFSM(params=self.settings.escape)
         self.put_goal = self.publisher(self.keys.goal)
         self.goal: Goal | None = None
-        self.goal_id = 0
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
-            "--mission", choices=["escape"], default="escape", help="which mission to run"
+            "--mission", choices=["escape", "hospital"], default="hospital", help="which mission"
+        )
+        parser.add_argument(
+            "--world", default=DEFAULT_WORLD, help="hospital: the map with the cabinets"
+        )
+        parser.add_argument(
+            "--cabinets", type=int, nargs="*", default=[], help="hospital: cabinet ids in order"
+        )
+        parser.add_argument(
+            "--snapshots", type=FilePath, help="hospital: save a PNG at each cabinet here"
         )
 
     @classmethod
     def from_args(
         cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
     ) -> Service:
-        return cls(options, config, mission=args.mission)  # type: ignore[arg-type]
+        if args.mission == "escape":
+            return EscapeSupervisor(options, config)  # type: ignore[arg-type]
+        world = load_world(args.world)
+        return HospitalSupervisor(
+            options,
+            config,  # type: ignore[arg-type]
+            world=world,
+            cabinets=check_cabinets(args.cabinets, world),
+            snapshots=args.snapshots,
+        )
+
+    def transition_event(self, stamp: float, before: str, after: str, label: str = "") -> None:
+        self.logger.info("t=%.2f s: %s -> %s %s", stamp, before, after, label)
+        kind = "reached" if after == "REACHED" else "state"
+        event = Event(
+            stamp=stamp,
+            kind=kind,
+            text=f"{before} -> {after}",
+            data={"state": after, "transition": label},
+        )
+        self.session.put(self.keys.event(kind), encode(event))
+
+    def publish_goal(self, goal: Goal) -> None:
+        self.goal = goal
+        self.put_goal(goal)
+
+
+class EscapeSupervisor(SupervisorService):
+    """The escape room: find the exit with the laser, drive out (goals in the odometry frame)."""
+
+    mission = "escape"
+
+    def __init__(self, options: SessionOptions, config: SupervisorConfig | None = None) -> None:
+        super().__init__(options, config)
+        self.fsm = EscapeFSM(params=self.settings.escape)
+        self.goal_id = 0
 
     def _changed(self, x: float, y: float, a: float) -> bool:
         if self.goal is None:
@@ -80,27 +144,20 @@ class SupervisorService(ScanService):
         before = self.fsm.state
         target = self.fsm.update(scan.stamp, pose, mouths, centroid, blocked)
         if self.fsm.state != before:
-            self.logger.info("t=%.2f s: %s -> %s", scan.stamp, before, self.fsm.state)
-            kind = "reached" if self.fsm.state == "REACHED" else "state"
-            event = Event(
-                stamp=scan.stamp,
-                kind=kind,
-                text=f"{before} -> {self.fsm.state}",
-                data={"state": self.fsm.state},
-            )
-            self.session.put(self.keys.event(kind), encode(event))
+            self.transition_event(scan.stamp, before, self.fsm.state)
         if self._changed(target.x, target.y, target.a):
             self.goal_id += 1
-            self.goal = Goal(
-                stamp=scan.stamp,
-                id=self.goal_id,
-                x=target.x,
-                y=target.y,
-                a=target.a,
-                kind="waypoint",
-                cabinet=None,
+            self.publish_goal(
+                Goal(
+                    stamp=scan.stamp,
+                    id=self.goal_id,
+                    x=target.x,
+                    y=target.y,
+                    a=target.a,
+                    kind="waypoint",
+                    cabinet=None,
+                )
             )
-            self.put_goal(self.goal)
         self.publish_debug("fsm", {"stamp": scan.stamp, "seq": scan.seq, "state": self.fsm.state})
 
     def state(self) -> dict[str, Any]:
@@ -114,4 +171,140 @@ class SupervisorService(ScanService):
             "mouth": None
             if mouth is None
             else {"near": mouth.near.tolist(), "far": mouth.far.tolist()},
+        }
+
+
+class HospitalSupervisor(SupervisorService):
+    """The hospital: visit the cabinets of the queue in order, on the localizer's pose."""
+
+    mission = "hospital"
+
+    def __init__(
+        self,
+        options: SessionOptions,
+        config: SupervisorConfig | None = None,
+        *,
+        world: World,
+        cabinets: list[int],
+        snapshots: FilePath | None = None,
+    ) -> None:
+        super().__init__(options, config)
+        self.world = world
+        self.fsm = HospitalFSM(
+            {c.id: c for c in world.cabinets}, list(cabinets), self.settings.hospital
+        )
+        self.snapshots = snapshots
+        if snapshots is not None:
+            snapshots.mkdir(parents=True, exist_ok=True)
+        self.poses = self.subscribe(self.keys.pose, PoseEstimate)
+        self.paths = self.subscribe(self.keys.path, Path)
+        self.stops = self.subscribe(self.keys.event("emergency_stop"), Event)
+        self.seen_stops = 0
+        self.tasks = self.requests(self.keys.supervisor_tasks)
+        self._declared.append(
+            self.session.declare_subscriber(self.keys.supervisor_tasks, self._on_tasks)
+        )
+        self.new_tasks: list[int] | None = None
+        self.put_speak = self.publisher(self.keys.speak)
+
+    def _on_tasks(self, sample: zenoh.Sample) -> None:
+        """A put of a list of cabinet ids replaces the queue (checked here, applied in the loop)."""
+        try:
+            ids = msgpack.unpackb(sample.payload.to_bytes())
+            if not isinstance(ids, list) or not all(type(i) is int for i in ids):
+                raise ValueError("tasks must be a list of cabinet ids")
+            self.new_tasks = check_cabinets(ids, self.world)
+        except (ValueError, msgpack.UnpackException) as exc:
+            self.reject(self.keys.supervisor_tasks, str(exc))
+
+    def between_scans(self) -> None:
+        while (query := self.tasks.try_recv()) is not None:
+            query.reply(query.key_expr, pack({"queue": self._queue()}))
+
+    def _queue(self) -> list[int]:
+        current = [] if self.fsm.current is None else [self.fsm.current]
+        return current + list(self.fsm.queue)
+
+    def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        if self.new_tasks is not None:
+            self.fsm.replace_queue(self.new_tasks)
+            self.logger.info("new task queue: %s", self.new_tasks)
+            self.new_tasks = None
+        estimate = self.poses.get()
+        tracking = (
+            estimate is not None
+            and estimate.status == "tracking"
+            and scan.stamp - estimate.stamp <= self.settings.hospital.plan_timeout_s
+        )
+        pose = None if estimate is None else (estimate.x, estimate.y, estimate.a)
+        path = self.paths.get()
+        news = (
+            None
+            if path is None
+            else PathNews(path.goal_id, len(path.points) == 0, self.paths.count)
+        )
+        stops, self.seen_stops = self.stops.count - self.seen_stops, self.stops.count
+        before = len(self.fsm.transitions)
+        act = self.fsm.update(scan.stamp, pose, tracking, news, stops > 0)
+        for stamp, a, b, label in self.fsm.transitions[before:]:
+            self.transition_event(stamp, a, b, label)
+        if act.goal is not None:
+            goal_id, cabinet = act.goal
+            x, y, a = cabinet.target
+            self.publish_goal(
+                Goal(
+                    stamp=scan.stamp, id=goal_id, x=x, y=y, a=a, kind="cabinet", cabinet=cabinet.id
+                )
+            )
+        if act.replan_fine:
+            self._request("planner", {"cmd": "replan", "fine": True})
+        if act.repel_s:
+            self._request("controller", {"cmd": "repel", "seconds": act.repel_s})
+        if act.skipped is not None:
+            cabinet, reason = act.skipped
+            self.logger.warning("cabinet %d skipped: %s", cabinet, reason)
+            self._event(scan.stamp, "skipped", f"cabinet {cabinet} skipped: {reason}", cabinet)
+        if act.reached is not None:
+            self._arrived(scan, act.reached, act.speak or "")
+        self.publish_debug("fsm", {"stamp": scan.stamp, "seq": scan.seq, "state": self.fsm.state})
+
+    def _request(self, service: str, request: dict[str, Any]) -> None:
+        """A control request that does not wait for its answer."""
+        self.session.get(self.keys.control(service), payload=pack(request), timeout=1.0)
+
+    def _event(self, stamp: float, kind: str, text: str, cabinet: int) -> None:
+        event = Event(stamp=stamp, kind=kind, text=text, data={"cabinet": cabinet})
+        self.session.put(self.keys.event(kind), encode(event))
+
+    def _arrived(self, scan: Scan, cabinet: int, text: str) -> None:
+        self.put_speak(Speak(text=text))
+        self.logger.info("t=%.2f s: %s", scan.stamp, text)
+        self._event(scan.stamp, "reached", text, cabinet)
+        if self.snapshots is None:
+            return
+        points, _ = scan_points(
+            scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
+        )
+        estimate = self.poses.get()
+        pose = (
+            ""
+            if estimate is None
+            else f" at ({estimate.x:.2f}, {estimate.y:.2f}, {estimate.a:.2f})"
+        )
+        image = render_scan(points, f"cabinet {cabinet}, t={scan.stamp:.1f} s{pose}")
+        path = self.snapshots / f"cabinet{cabinet}_t{scan.stamp:07.2f}_{int(time.time())}.png"
+        cv2.imwrite(str(path), image)
+        self._event(scan.stamp, "snapshot", str(path), cabinet)
+
+    def state(self) -> dict[str, Any]:
+        return {
+            **super().state(),
+            "mission": self.mission,
+            "state": self.fsm.state,
+            "queue": self._queue(),
+            "current": self.fsm.current,
+            "goal": None if self.goal is None else self.goal.model_dump(),
+            "transitions": [list(t) for t in self.fsm.transitions],
+            "visited": [list(v) for v in self.fsm.visited],
+            "skipped": [list(v) for v in self.fsm.skipped],
         }

@@ -1,0 +1,78 @@
+"""The seed's rope: a target on the path a rope's length ahead of the robot (pure numpy).
+
+The robot is projected onto the path (the nearest point of any segment); the target lies
+``length`` metres further along it, or at its end. A long rope suits a coarse path (corners are
+cut, the repulsive field keeps the robot off walls), a short one a fine path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from common.config import StrictModel
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
+
+FloatArray = NDArray[np.float64]
+
+
+class RopeParams(StrictModel):
+    """Rope lengths and the safety thresholds of path following (metres, seconds)."""
+
+    coarse_length: float = Field(0.7, gt=0)
+    fine_length: float = Field(0.35, gt=0)
+    direct_radius: float = Field(0.4, gt=0)  # this near the goal, head for it and its heading
+    stale_s: float = Field(0.3, gt=0)  # no pose this fresh: stand still
+    stop_distance: float = Field(0.04, gt=0)  # anything this near the footprint ahead: stop
+    repel_speed: float = Field(0.25, gt=0)  # m/s while following the repulsive field
+
+
+def rope_target(
+    path: FloatArray, position: FloatArray, length: float
+) -> tuple[float, float, float]:
+    """``(x, y, heading)`` of the point ``length`` along ``path`` ``(N >= 2, 2)`` beyond the
+    robot's projection onto it; heading is the path's direction there."""
+    a, b = path[:-1], path[1:]
+    d = b - a
+    lengths = np.hypot(d[:, 0], d[:, 1])
+    safe = np.where(lengths > 0, lengths, 1.0)
+    t = np.clip(np.einsum("ij,ij->i", position - a, d) / safe**2, 0.0, 1.0)
+    nearest = a + t[:, None] * d
+    k = int(np.argmin(np.hypot(*(nearest - position).T)))
+    remaining = length + t[k] * lengths[k]  # measured from the start of segment k
+    for j in range(k, len(d)):
+        if remaining <= lengths[j] or j == len(d) - 1:
+            s = min(remaining, lengths[j]) / safe[j]
+            point = a[j] + s * d[j]
+            return float(point[0]), float(point[1]), math.atan2(d[j, 1], d[j, 0])
+        remaining -= lengths[j]
+    raise AssertionError("unreachable")
+
+
+def footprint_distance(points: FloatArray) -> FloatArray:
+    """Distance (m) of robot-frame points ``(N, 2)`` from the footprint box."""
+    dx = np.maximum(np.abs(points[:, 0]) - FOOTPRINT_HALF_LENGTH, 0.0)
+    dy = np.maximum(np.abs(points[:, 1]) - FOOTPRINT_HALF_WIDTH, 0.0)
+    return np.asarray(np.hypot(dx, dy))
+
+
+def blocked_ahead(points: FloatArray, velocity: tuple[float, float], stop_distance: float) -> bool:
+    """Whether a laser point lies within ``stop_distance`` of the footprint on the side the
+    robot is moving to."""
+    speed = math.hypot(*velocity)
+    if speed < 1e-6 or len(points) == 0:
+        return False
+    ahead = points @ (np.array(velocity) / speed) > 0
+    return bool(((footprint_distance(points) < stop_distance) & ahead).any())
+
+
+def away_from_nearest(points: FloatArray, speed: float) -> tuple[float, float]:
+    """A robot-frame velocity straight away from the nearest laser point."""
+    if len(points) == 0:
+        return (0.0, 0.0)
+    nearest = points[int(np.argmin(footprint_distance(points)))]
+    norm = float(np.hypot(*nearest))
+    return (-speed * nearest[0] / norm, -speed * nearest[1] / norm) if norm > 0 else (0.0, 0.0)

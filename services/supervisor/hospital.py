@@ -1,0 +1,220 @@
+"""The hospital mission's state machine, exactly the seed's (pure: no Zenoh, no clock).
+
+States IDLE, INITIALIZING, TASK_MANAGER, PLANNING, EXECUTING, POSITIONING, RECOVERING,
+FINISHED; transitions I to X as the seed numbers them:
+
+- I    IDLE -> INITIALIZING: the mission starts.
+- II   INITIALIZING -> TASK_MANAGER: the localizer tracks.
+- III  TASK_MANAGER -> PLANNING: the next cabinet of the queue becomes the goal.
+- IV   PLANNING -> EXECUTING: the planner's path for this goal arrived.
+- V    EXECUTING -> PLANNING: the planner reports no viable path any more.
+- VI   EXECUTING -> RECOVERING: an emergency stop, or no progress for ``no_progress_s``.
+- VII  RECOVERING -> PLANNING: after a fine replan (the first attempts) or, past
+  ``recovery_attempts``, after following the repulsive field for ``repel_s``.
+- VIII EXECUTING -> POSITIONING: within ``positioning_radius`` of the cabinet's target.
+- IX   POSITIONING -> TASK_MANAGER: inside the square in front of the cabinet, facing it within
+  ``yaw_tolerance``: announce, take the snapshot.
+- X    TASK_MANAGER -> FINISHED: the queue is empty.
+
+A cabinet whose plans keep failing (``max_plan_attempts`` empty paths, or no path within
+``plan_timeout_s`` that often) is skipped with its reason, and the mission goes on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from pydantic import Field
+
+from common.config import StrictModel
+from common.geometry import wrap_angle
+from common.world import Cabinet
+
+State = Literal[
+    "IDLE",
+    "INITIALIZING",
+    "TASK_MANAGER",
+    "PLANNING",
+    "EXECUTING",
+    "POSITIONING",
+    "RECOVERING",
+    "FINISHED",
+]
+Pose = tuple[float, float, float]
+
+
+class HospitalParams(StrictModel):
+    """Thresholds of the mission (metres, radians, seconds of simulated time)."""
+
+    positioning_radius: float = Field(0.4, gt=0)
+    yaw_tolerance: float = Field(0.1, gt=0)  # the contract allows 0.2
+    square_margin: float = Field(0.05, ge=0)  # stay this far inside the square
+    plan_timeout_s: float = Field(3.0, gt=0)
+    max_plan_attempts: int = Field(3, ge=1)
+    no_progress_s: float = Field(6.0, gt=0)
+    progress_m: float = Field(0.15, gt=0)
+    recovery_attempts: int = Field(2, ge=0)  # fine replans before the repulsive field
+    repel_s: float = Field(1.5, gt=0)
+    positioning_timeout_s: float = Field(20.0, gt=0)
+
+
+@dataclass
+class Actions:
+    """What the service must do after one update."""
+
+    goal: tuple[int, Cabinet] | None = None  # a new goal: its id and cabinet
+    speak: str | None = None
+    reached: int | None = None  # a cabinet reached: announce, snapshot, event
+    replan_fine: bool = False
+    repel_s: float = 0.0  # follow the repulsive field this long
+    skipped: tuple[int, str] | None = None
+
+
+@dataclass
+class PathNews:
+    """The newest path from the planner: its goal id, whether it has points, and how many paths
+    have arrived so far (tells a new path from the same one seen again)."""
+
+    goal_id: int
+    empty: bool
+    count: int
+
+
+@dataclass
+class HospitalFSM:
+    cabinets: dict[int, Cabinet]
+    queue: list[int]
+    params: HospitalParams = field(default_factory=HospitalParams)
+    state: State = "IDLE"
+    current: int | None = None
+    goal_id: int = 0
+    transitions: list[tuple[float, str, str, str]] = field(default_factory=list)
+    visited: list[tuple[int, float]] = field(default_factory=list)
+    skipped: list[tuple[int, str]] = field(default_factory=list)
+    plan_attempts: int = 0
+    recoveries: int = 0
+    since: float = 0.0  # when the current state was entered
+    anchor: tuple[float, float, float] | None = None  # (x, y, t) of the last progress
+    repel_until: float = -math.inf
+    seen_paths: int = 0
+
+    def _go(self, stamp: float, to: State, label: str) -> None:
+        self.transitions.append((stamp, self.state, to, label))
+        self.state, self.since = to, stamp
+
+    def replace_queue(self, queue: list[int]) -> None:
+        """A new task list while running (ids already checked): the current goal finishes."""
+        self.queue = list(queue)
+        if self.state == "FINISHED":
+            self.state = "TASK_MANAGER"
+
+    def at_target(self, pose: Pose) -> bool:
+        """Inside the square in front of the current cabinet (with a margin), facing it."""
+        assert self.current is not None
+        cabinet = self.cabinets[self.current]
+        tx, ty, ta = cabinet.target
+        n = cabinet.front_normal
+        dx, dy = pose[0] - tx, pose[1] - ty
+        half = cabinet.front_length / 2 - self.params.square_margin
+        inside = abs(dx * n[0] + dy * n[1]) <= half and abs(-dx * n[1] + dy * n[0]) <= half
+        return inside and abs(wrap_angle(pose[2] - ta)) <= self.params.yaw_tolerance
+
+    def update(
+        self,
+        stamp: float,
+        pose: Pose | None,
+        tracking: bool,
+        path: PathNews | None,
+        emergency_stop: bool,
+    ) -> Actions:
+        """One step: the time, the pose (if any) and whether the localizer tracks, the newest
+        path for the current goal, whether the controller stopped for an obstacle."""
+        act = Actions()
+        if self.state == "IDLE":
+            self._go(stamp, "INITIALIZING", "I")
+        if self.state == "INITIALIZING" and tracking:
+            self._go(stamp, "TASK_MANAGER", "II")
+        if self.state == "TASK_MANAGER":
+            self._next_task(stamp, act)
+        if pose is None or not tracking or self.state in ("FINISHED", "INITIALIZING"):
+            return act
+        assert self.current is not None
+        target = self.cabinets[self.current].target
+        distance = math.hypot(pose[0] - target[0], pose[1] - target[1])
+        ours = path is not None and path.goal_id == self.goal_id
+        new = ours and path is not None and path.count != self.seen_paths
+        if path is not None:
+            self.seen_paths = path.count
+        usable = ours and path is not None and not path.empty
+        if self.state == "PLANNING":
+            if usable:
+                self._go(stamp, "EXECUTING", "IV")
+                self.anchor = (pose[0], pose[1], stamp)
+            elif new or stamp - self.since > self.params.plan_timeout_s:
+                self.plan_attempts += 1
+                if self.plan_attempts >= self.params.max_plan_attempts:
+                    reason = "no path" if new else "no path in time"
+                    self._skip(stamp, act, f"{reason} after {self.plan_attempts} attempts")
+                else:
+                    self.since = stamp
+                    act.replan_fine = True
+        elif self.state == "EXECUTING":
+            if distance <= self.params.positioning_radius:
+                self._go(stamp, "POSITIONING", "VIII")
+            elif new and not usable:
+                self._go(stamp, "PLANNING", "V")
+            elif emergency_stop or self._stalled(stamp, pose):
+                self._go(stamp, "RECOVERING", "VI")
+                self.recoveries += 1
+                if self.recoveries > self.params.recovery_attempts:
+                    self.repel_until = stamp + self.params.repel_s
+                    act.repel_s = self.params.repel_s
+                else:
+                    act.replan_fine = True
+        elif self.state == "RECOVERING":
+            if stamp >= self.repel_until:
+                self._go(stamp, "PLANNING", "VII")
+                if self.recoveries > self.params.recovery_attempts:
+                    self.recoveries = 0
+                    act.replan_fine = True
+        elif self.state == "POSITIONING":
+            if self.at_target(pose):
+                self.visited.append((self.current, stamp))
+                act.reached = self.current
+                act.speak = f"I arrived at cabinet {self.current}"
+                self._go(stamp, "TASK_MANAGER", "IX")
+                self._next_task(stamp, act)
+            elif distance > 2 * self.params.positioning_radius:
+                self._go(stamp, "PLANNING", "V")  # pushed away (a person): plan again
+            elif stamp - self.since > self.params.positioning_timeout_s:
+                self._skip(stamp, act, "could not position in time")
+        return act
+
+    def _stalled(self, stamp: float, pose: Pose) -> bool:
+        if self.anchor is None:
+            self.anchor = (pose[0], pose[1], stamp)
+        if math.hypot(pose[0] - self.anchor[0], pose[1] - self.anchor[1]) >= self.params.progress_m:
+            self.anchor = (pose[0], pose[1], stamp)
+            return False
+        return stamp - self.anchor[2] > self.params.no_progress_s
+
+    def _skip(self, stamp: float, act: Actions, reason: str) -> None:
+        assert self.current is not None
+        self.skipped.append((self.current, reason))
+        act.skipped = (self.current, reason)
+        self._go(stamp, "TASK_MANAGER", "skip")
+        self._next_task(stamp, act)
+
+    def _next_task(self, stamp: float, act: Actions) -> None:
+        if not self.queue:
+            self.current = None
+            self._go(stamp, "FINISHED", "X")
+            return
+        self.current = self.queue.pop(0)
+        self.goal_id += 1
+        self.plan_attempts = self.recoveries = 0
+        self.anchor = None
+        act.goal = (self.goal_id, self.cabinets[self.current])
+        self._go(stamp, "PLANNING", "III")
