@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/pico demo
+	$(BIN)/pico run
 
 test: $(STAMP)
 	$(BIN)/ruff check .

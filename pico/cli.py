@@ -31,6 +31,12 @@ def _bench(args: argparse.Namespace) -> int:
 
     if args.suite == "escape":
         return run_escape_bench(args.rooms, args.seed, args.report or Path("bench-escape.json"))
+    if args.suite == "hospital":
+        from pico.hospital_bench import run_hospital_bench
+
+        return run_hospital_bench(
+            args.scenarios, args.seed, args.report or Path("bench-hospital.json")
+        )
     if args.suite in ("planner", "mapper"):
         from pico.nav_bench import run_mapper_bench, run_planner_bench
 
@@ -149,14 +155,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape (the mission)",
     )
     bench.add_argument(
-        "suite", choices=["sim", "escape", "localizer", "mapper", "planner"], help="which benchmark"
+        "suite",
+        choices=["sim", "escape", "hospital", "localizer", "mapper", "planner"],
+        help="which benchmark",
     )
     bench.add_argument("--rooms", type=int, default=50, help="escape: generated rooms (default 50)")
     bench.add_argument(
-        "--seed", type=int, default=0, help="escape: seed of the first generated room"
+        "--seed", type=int, default=0, help="escape, hospital: seed of the first generated world"
     )
     bench.add_argument(
         "--world", default=DEFAULT_WORLD, help="world of the micro-benchmarks (default: hospital)"
+    )
+    bench.add_argument(
+        "--scenarios", type=int, default=20, help="hospital: generated variants (default 20)"
     )
     bench.add_argument("--runs", type=int, default=3, help="localizer: scripted drives (default 3)")
     bench.add_argument(

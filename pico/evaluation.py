@@ -102,18 +102,25 @@ def escape_lower_bound(world: World) -> float:
     return length / REFERENCE_SPEED
 
 
-def hospital_lower_bound(world: World, cabinets: list[int]) -> float:
-    """Seconds at 0.5 m/s from the start through the targets of ``cabinets`` in order, along
-    shortest paths for a disc of the footprint's smallest half-extent around the walls,
-    cabinets, static objects and closed doors (movers ignored): a true lower bound."""
+def cabinet_legs(world: World, cabinets: list[int]) -> list[float]:
+    """Shortest path lengths (m) from the start through the targets of ``cabinets`` in order,
+    for a disc of the footprint's smallest half-extent around the walls, cabinets, static
+    objects and closed doors (movers ignored). An unreachable cabinet's leg is inf and the next
+    leg starts where the robot was."""
     assert world.sim.start is not None
     solid = np.vstack([world.static_segments(), *(world.doors[i] for i in world.sim.doors_closed)])
     radius = min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
     by_id = {c.id: c for c in world.cabinets}
     here = np.array([world.sim.start.x, world.sim.start.y])
-    total = 0.0
+    legs = []
     for cabinet in cabinets:
         target = np.array(by_id[cabinet].target[:2])
-        total += shortest_path(here, (target, target), solid, radius)
-        here = target
-    return total / REFERENCE_SPEED
+        legs.append(shortest_path(here, (target, target), solid, radius))
+        if math.isfinite(legs[-1]):
+            here = target
+    return legs
+
+
+def hospital_lower_bound(world: World, cabinets: list[int]) -> float:
+    """Seconds at 0.5 m/s along ``cabinet_legs`` to the reachable cabinets: a true lower bound."""
+    return sum(leg for leg in cabinet_legs(world, cabinets) if math.isfinite(leg)) / REFERENCE_SPEED

@@ -253,7 +253,7 @@ def run_mission(
             finally:
                 for subscription in subscriptions:
                     subscription.undeclare()
-        if success:
+        if success and not supervisor_state.get("skipped"):
             shutil.rmtree(stack.log_dir, ignore_errors=True)
         else:
             say(f"pico run: the services' logs are in {stack.log_dir}")

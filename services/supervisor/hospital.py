@@ -12,12 +12,14 @@ FINISHED; transitions I to X as the seed numbers them:
 - VII  RECOVERING -> PLANNING: after a fine replan (the first attempts) or, past
   ``recovery_attempts``, after following the repulsive field for ``repel_s``.
 - VIII EXECUTING -> POSITIONING: within ``positioning_radius`` of the cabinet's target.
-- IX   POSITIONING -> TASK_MANAGER: inside the square in front of the cabinet, facing it within
-  ``yaw_tolerance``: announce, take the snapshot.
+- IX   POSITIONING -> TASK_MANAGER: within ``position_tolerance`` of the centre of the square in
+  front of the cabinet (and inside it by ``square_margin``), facing it within ``yaw_tolerance``:
+  announce, take the snapshot.
 - X    TASK_MANAGER -> FINISHED: the queue is empty.
 
-A cabinet whose plans keep failing (``max_plan_attempts`` empty paths, or no path within
-``plan_timeout_s`` that often) is skipped with its reason, and the mission goes on.
+A cabinet whose plans keep failing is skipped with its reason, and the mission goes on: an
+attempt is an empty path (at most one per ``retry_s``, so that a person in a doorway can walk
+on) or no path within ``plan_timeout_s``; ``max_plan_attempts`` of them skip the cabinet.
 """
 
 from __future__ import annotations
@@ -49,10 +51,12 @@ class HospitalParams(StrictModel):
     """Thresholds of the mission (metres, radians, seconds of simulated time)."""
 
     positioning_radius: float = Field(0.4, gt=0)
-    yaw_tolerance: float = Field(0.1, gt=0)  # the contract allows 0.2
-    square_margin: float = Field(0.05, ge=0)  # stay this far inside the square
-    plan_timeout_s: float = Field(3.0, gt=0)
-    max_plan_attempts: int = Field(3, ge=1)
+    yaw_tolerance: float = Field(0.07, gt=0)  # the contract allows 0.2
+    position_tolerance: float = Field(0.06, gt=0)  # from the centre of the square
+    square_margin: float = Field(0.05, ge=0)  # and this far inside the square
+    plan_timeout_s: float = Field(3.0, gt=0)  # no path this long: another attempt
+    retry_s: float = Field(2.0, gt=0)  # empty paths count one attempt per this long
+    max_plan_attempts: int = Field(4, ge=1)
     no_progress_s: float = Field(6.0, gt=0)
     progress_m: float = Field(0.15, gt=0)
     recovery_attempts: int = Field(2, ge=0)  # fine replans before the repulsive field
@@ -119,7 +123,8 @@ class HospitalFSM:
         dx, dy = pose[0] - tx, pose[1] - ty
         half = cabinet.front_length / 2 - self.params.square_margin
         inside = abs(dx * n[0] + dy * n[1]) <= half and abs(-dx * n[1] + dy * n[0]) <= half
-        return inside and abs(wrap_angle(pose[2] - ta)) <= self.params.yaw_tolerance
+        centred = math.hypot(dx, dy) <= self.params.position_tolerance
+        return inside and centred and abs(wrap_angle(pose[2] - ta)) <= self.params.yaw_tolerance
 
     def update(
         self,
@@ -152,7 +157,9 @@ class HospitalFSM:
             if usable:
                 self._go(stamp, "EXECUTING", "IV")
                 self.anchor = (pose[0], pose[1], stamp)
-            elif new or stamp - self.since > self.params.plan_timeout_s:
+            elif (new and stamp - self.since >= self.params.retry_s) or (
+                stamp - self.since > self.params.plan_timeout_s
+            ):
                 self.plan_attempts += 1
                 if self.plan_attempts >= self.params.max_plan_attempts:
                     reason = "no path" if new else "no path in time"

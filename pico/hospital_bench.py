@@ -1,0 +1,96 @@
+"""``pico bench hospital``: the shipped hospital and N seeded variants, each a real lockstep
+``pico run`` with every service its own process."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import statistics
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from common.world import load_world
+from pico.evaluation import cabinet_legs
+from pico.run import DEFAULT_CABINETS, run_mission
+from pico.stack import StackError
+from worlds.hospital_variants import hospital_variant
+
+
+def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float = 400.0) -> int:
+    workdir = Path(tempfile.mkdtemp(prefix="pico-bench-hospital-"))
+    runs: list[tuple[str, list[int]]] = [("hospital", DEFAULT_CABINETS)]
+    for k in range(seed, seed + scenarios):
+        raw, cabinets = hospital_variant(k)
+        path = workdir / f"{raw['name']}.json"
+        path.write_text(json.dumps(raw))
+        runs.append((str(path), cabinets))
+    print(f"pico bench hospital: {len(runs)} scenarios in lockstep, {os.cpu_count()} cores")
+    print(
+        f"{'scenario':<22} {'ok':>3} {'cabinets':<16} {'time_s':>7} {'bound_s':>7} {'ratio':>6}"
+        f" {'coll':>4} {'clear_m':>7} {'pos_cm':>6} {'x_rt':>5} {'p50ms':>5} {'p99ms':>5}"
+    )
+    results: list[dict[str, Any]] = []
+    for world_path, cabinets in runs:
+        world = load_world(world_path)
+        legs = cabinet_legs(world, cabinets)
+        reachable = [c for c, leg in zip(cabinets, legs, strict=True) if math.isfinite(leg)]
+        try:
+            result = run_mission(
+                world_path, mission="hospital", cabinets=cabinets, timeout=timeout, quiet=True
+            )
+        except StackError as exc:
+            result = {
+                "world": world.name, "success": False, "reason": str(exc), "cabinets": [],
+                "sim_time_s": 0.0, "lower_bound_s": 0.0, "collisions": None,
+                "min_clearance_m": None, "realtime_factor": None, "latency_ms": {},
+            }  # fmt: skip
+        visited = [c["id"] for c in result["cabinets"] if c["reached"]]
+        result["reachable"] = reachable
+        result["all_reachable_visited"] = visited == reachable
+        bound = result["lower_bound_s"]
+        ratio = result["sim_time_s"] / bound if result["success"] and bound else math.inf
+        result["ratio"] = ratio
+        errors = [c["pos_err_m"] for c in result["cabinets"] if c["reached"]]
+        results.append(result)
+        marks = "".join(("+" if c["reached"] else "-") + str(c["id"]) for c in result["cabinets"])
+        latency = result.get("latency_ms") or {}
+        ok = result["success"] and result["all_reachable_visited"]
+        print(
+            f"{result['world']:<22} {'yes' if ok else 'NO':>3}"
+            f" {marks:<16} {result['sim_time_s']:7.1f} {bound:7.1f} {ratio:6.2f}"
+            f" {result['collisions'] or 0:>4} {result['min_clearance_m'] or 0.0:7.3f}"
+            f" {100 * max(errors, default=0.0):6.1f} {result['realtime_factor'] or 0:5.1f}"
+            f" {latency.get('p50', 0):5.1f} {latency.get('p99', 0):5.1f}",
+            flush=True,
+        )
+    good = [r for r in results if r["success"] and r["all_reachable_visited"]]
+    ratios = sorted(r["ratio"] for r in results)
+    worst = sorted(results, key=lambda r: -r["ratio"])[:3]
+    summary = {
+        "scenarios": len(results),
+        "succeeded": len(good),
+        "collisions": sum(r["collisions"] or 0 for r in results),
+        "median_ratio": statistics.median(ratios),
+        "max_ratio": ratios[-1],
+        "median_realtime_factor": statistics.median(r["realtime_factor"] or 0 for r in results),
+        "median_latency_p50_ms": statistics.median(
+            (r.get("latency_ms") or {}).get("p50", 0) for r in results
+        ),
+        "max_latency_p99_ms": max((r.get("latency_ms") or {}).get("p99", 0) for r in results),
+        "worst": [{"world": r["world"], "ratio": r["ratio"], "reason": r["reason"]} for r in worst],
+    }
+    print(
+        f"summary: {summary['succeeded']}/{summary['scenarios']} visited every reachable"
+        f" cabinet, {summary['collisions']} collisions, time/lower bound median"
+        f" {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f} ({worst[0]['world']});"
+        f" realtime x{summary['median_realtime_factor']:.1f} (median), latency p50"
+        f" {summary['median_latency_p50_ms']:.1f} ms (median),"
+        f" p99 {summary['max_latency_p99_ms']:.1f} ms (max)"
+    )
+    report.write_text(
+        json.dumps({"summary": summary, "runs": results}, indent=2, default=str) + "\n"
+    )
+    print(f"report written to {report}")
+    return 0 if summary["succeeded"] == summary["scenarios"] and summary["collisions"] == 0 else 1
