@@ -140,6 +140,16 @@ def _write_trace(path: Path, rec: Recording) -> None:
             )  # fmt: skip
 
 
+def _drain(rec: Recording, until: float, quiet_s: float = 0.2) -> None:
+    """Keep the truths up to ``until`` still on their way after the end (the supervisor's
+    last state can arrive before the truth of its tick)."""
+    with contextlib.suppress(queue.Empty):
+        while True:
+            truth = rec.truth.get(timeout=quiet_s)
+            if truth.stamp <= until:
+                rec.truths.append(truth)
+
+
 def _follow(
     done: Callable[[Pose], bool],
     stack: Stack,
@@ -247,6 +257,9 @@ def run_mission(
 
                 success, reason, finish_t = _follow(done, stack, rec, timeout, say)
                 _query(session, keys.sim_control, pack({"cmd": "pause"}))
+                if success and mission == "hospital":
+                    finish_t = max(rec.state) / RATE_HZ  # the tick of FINISHED
+                    _drain(rec, finish_t)
                 wall = time.monotonic() - wall_start
                 sim_state = _query(session, keys.state("sim"))
                 supervisor_state = _query(session, keys.state("supervisor"))

@@ -107,18 +107,18 @@ class Plan:
 
 
 def polyline_cells(cells: Cells) -> Cells:
-    """The cells the straight segments between consecutive cell centres ``(K, 2)`` pass through:
-    each segment sampled at a third of a cell, all segments at once; where a sample sits on a
-    cell border, both cells count."""
+    """The cells the straight segments between consecutive cell centres ``(K, 2)`` pass through,
+    each segment sampled at the middles of thirds of a cell, all segments at once. Middles never
+    fall on a cell corner, so a diagonal step between two free cells passes whichever way it
+    points (sampling at the corner would test the two corner cells for one diagonal and not for
+    the other)."""
     a, b = cells[:-1], cells[1:]
     counts = 3 * np.max(np.abs(b - a), axis=1) + 1
     segment = np.repeat(np.arange(len(a)), counts)
     first = np.cumsum(counts) - counts
-    t = (np.arange(int(counts.sum())) - first[segment]) / counts[segment]
+    t = (np.arange(int(counts.sum())) - first[segment] + 0.5) / counts[segment]
     points = a[segment] + t[:, None] * (b - a)[segment]
-    low = np.floor(points + 0.5 - 1e-9).astype(np.int64)
-    high = np.floor(points + 0.5 + 1e-9).astype(np.int64)
-    return np.vstack([low, high, cells[-1:]])
+    return np.vstack([np.floor(points + 0.5).astype(np.int64), cells[-1:]])
 
 
 def path_valid(blocked: NDArray[np.bool_], cells: Cells) -> bool:
@@ -226,7 +226,9 @@ def plan(
         cells = decompress(found, n, grid.blocked.shape)
         cells = np.vstack([[s], cells[1:-1], [g]]) if len(cells) > 1 else np.array([s, g])
         if not path_valid(grid.blocked, cells):
-            attempts.append(f"x{n}: blocked between nodes")
+            touched = polyline_cells(cells)
+            hit = touched[grid.blocked[touched[:, 0], touched[:, 1]]][0]
+            attempts.append(f"x{n}: blocked between nodes at cell {tuple(int(v) for v in hit)}")
             continue
         if n > 1:
             bound = engine(grid.compressed(n, optimistic=True), cs, cg, [None])

@@ -152,3 +152,16 @@ def test_shortcut_never_cuts_closer_to_walls_than_the_path_was():
     short = shortcut(grid, raw, comfort=0.4)
     assert len(short) < len(raw) / 5
     assert path_valid(grid.blocked, short)
+
+
+@pytest.mark.parametrize("step", [(1, 1), (1, -1), (-1, 1), (-1, -1)])
+def test_a_diagonal_step_between_free_cells_is_valid_whichever_way_it_points(step):
+    # the two corner cells of the step are blocked; the step itself touches them at a point
+    blocked = np.zeros((5, 5), dtype=bool)
+    a = np.array([2, 2])
+    b = a + step
+    blocked[a[0], b[1]] = blocked[b[0], a[1]] = True
+    assert path_valid(blocked, np.array([a, b]))
+    # a step onto a blocked cell is not
+    blocked[b[0], b[1]] = True
+    assert not path_valid(blocked, np.array([a, b]))
