@@ -66,6 +66,7 @@ class ControllerService(ScanService):
         self.repel_seconds = 0.0
         self.repel_until = -math.inf
         self.last_stop_event = -math.inf
+        self.fields: dict[str, Any] | None = None  # debug data of the last step, sent after it
         self.answered = 0
         self.emergency_stops = 0
         self.last: dict[str, Any] = {}
@@ -107,6 +108,9 @@ class ControllerService(ScanService):
             command = self._hospital(scan, odom, goal, points)
         vx, vy, va = command
         self.put_twist(Twist(stamp=scan.stamp, seq=scan.seq, vx=vx, vy=vy, va=va))
+        if self.fields is not None:  # after the answer: nothing waits for the debug data
+            self.publish_debug("fields", self.fields)
+            self.fields = None
         self.answered += 1
         self.last = {
             "seq": scan.seq,
@@ -122,16 +126,13 @@ class ControllerService(ScanService):
         points: Any,
     ) -> tuple[float, float, float]:
         command, fields = self.algorithm.step(scan.stamp, pose, target, points)
-        self.publish_debug(
-            "fields",
-            {
-                "stamp": scan.stamp,
-                "attractive": fields.attractive.tolist(),
-                "repulsive": fields.repulsive.tolist(),
-                "velocity": fields.velocity.tolist(),
-                "d_min": fields.d_min if math.isfinite(fields.d_min) else None,
-            },
-        )
+        self.fields = {
+            "stamp": scan.stamp,
+            "attractive": fields.attractive.tolist(),
+            "repulsive": fields.repulsive.tolist(),
+            "velocity": fields.velocity.tolist(),
+            "d_min": fields.d_min if math.isfinite(fields.d_min) else None,
+        }
         return command
 
     def _pose_now(self, scan: Scan, odom: Odometry) -> tuple[float, float, float] | None:

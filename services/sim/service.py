@@ -131,13 +131,11 @@ class SimService(Service):
 
     # --- publishing ---------------------------------------------------------------------
     def _publish(self, tick: Tick) -> None:
+        """Odometry, then the scan (services pair a scan with the odometry of its tick), then
+        what no service waits on: the truth and the events."""
         self.put_odom(
             Odometry(seq=tick.seq, stamp=tick.stamp, x=tick.odom[0], y=tick.odom[1], a=tick.odom[2])
         )
-        self.put_truth(Pose(stamp=tick.stamp, x=tick.truth[0], y=tick.truth[1], a=tick.truth[2]))
-        for event in tick.events:
-            message = Event(stamp=tick.stamp, kind=event.kind, text=event.text, data=event.data)
-            self.session.put(self.keys.event(event.kind), encode(message))
         with self._latency_lock:
             self._scan_sent[tick.seq] = time.perf_counter()
             if len(self._scan_sent) > 64:
@@ -154,6 +152,10 @@ class SimService(Service):
                 ranges=tick.ranges,
             )
         )
+        self.put_truth(Pose(stamp=tick.stamp, x=tick.truth[0], y=tick.truth[1], a=tick.truth[2]))
+        for event in tick.events:
+            message = Event(stamp=tick.stamp, kind=event.kind, text=event.text, data=event.data)
+            self.session.put(self.keys.event(event.kind), encode(message))
 
     def _advance(self) -> Tick:
         """Apply what arrived since the last tick, step once, publish."""

@@ -28,6 +28,7 @@ from services.supervisor.snapshot import render_scan
 from worlds import DEFAULT_WORLD
 
 GOAL_CHANGE_M = 0.01
+FSM_DEBUG_EVERY = 10  # scans between repeats of an unchanged hospital state
 GOAL_CHANGE_RAD = 0.1
 
 
@@ -266,7 +267,11 @@ class HospitalSupervisor(SupervisorService):
             self._event(scan.stamp, "skipped", f"cabinet {cabinet} skipped: {reason}", cabinet)
         if act.reached is not None:
             self._arrived(scan, act.reached, act.speak or "")
-        self.publish_debug("fsm", {"stamp": scan.stamp, "seq": scan.seq, "state": self.fsm.state})
+        if len(self.fsm.transitions) != before or scan.seq % FSM_DEBUG_EVERY == 0:
+            # the state holds between these: readers keep the last one (the run's trace does)
+            self.publish_debug(
+                "fsm", {"stamp": scan.stamp, "seq": scan.seq, "state": self.fsm.state}
+            )
 
     def _request(self, service: str, request: dict[str, Any]) -> None:
         """A control request that does not wait for its answer."""
