@@ -28,6 +28,8 @@ from common.config import StrictModel, did_you_mean, first_error, parse_json_obj
 from common.keys import Keys
 from common.messages import MessageError, Odometry, Scan, decode, encode, pack, unpack_map
 from common.session import SessionOptions, add_session_arguments, open_session, session_options
+from common.world import World, load_world
+from worlds import DEFAULT_WORLD
 
 ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
 SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
@@ -369,6 +371,28 @@ class ScanService(Service):
             except Exception as exc:  # one bad scan must not take the service down
                 self.errors += 1
                 self.log.warning("on_scan", f"scan {scan.seq} failed: {type(exc).__name__}: {exc}")
+
+
+class MapScanService(ScanService):
+    """A per-scan service that works on the robot's map, named by ``--world``."""
+
+    def __init__(
+        self, options: SessionOptions, config: StrictModel | None = None, *, world: World
+    ) -> None:
+        super().__init__(options, config)
+        self.world = world
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--world", default=DEFAULT_WORLD, help="map file or shipped name (default: hospital)"
+        )
+
+    @classmethod
+    def from_args(
+        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
+    ) -> Service:
+        return cls(options, config, world=load_world(args.world))
 
 
 class Placeholder(Service):

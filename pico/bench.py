@@ -241,8 +241,15 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         f"median {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f} "
         f"({worst[0]['world']}), min clearance {summary['min_clearance_m']:.3f} m"
     )
+    return finish_suite(report, summary, results, summary["rooms"])
+
+
+def finish_suite(
+    report: Path, summary: dict[str, Any], results: list[dict[str, Any]], total: int
+) -> int:
+    """Write a mission suite's report; exit code 0 only if every run succeeded untouched."""
     report.write_text(
         json.dumps({"summary": summary, "runs": results}, indent=2, default=str) + "\n"
     )
     print(f"report written to {report}")
-    return 0 if summary["succeeded"] == summary["rooms"] and summary["collisions"] == 0 else 1
+    return 0 if summary["succeeded"] == total and summary["collisions"] == 0 else 1

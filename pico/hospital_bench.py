@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from common.world import load_world
+from pico.bench import finish_suite
 from pico.evaluation import cabinet_legs
 from pico.run import DEFAULT_CABINETS, run_mission
 from pico.stack import StackError
@@ -89,8 +90,4 @@ def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float =
         f" {summary['median_latency_p50_ms']:.1f} ms (median),"
         f" p99 {summary['max_latency_p99_ms']:.1f} ms (max)"
     )
-    report.write_text(
-        json.dumps({"summary": summary, "runs": results}, indent=2, default=str) + "\n"
-    )
-    print(f"report written to {report}")
-    return 0 if summary["succeeded"] == summary["scenarios"] and summary["collisions"] == 0 else 1
+    return finish_suite(report, summary, results, summary["scenarios"])

@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 from collections import deque
 from typing import Any
 
-from common.config import StrictModel
 from common.messages import Odometry, PoseEstimate, Scan
-from common.service import ScanService, Service
+from common.service import MapScanService
 from common.session import SessionOptions
-from common.world import World, load_world
+from common.world import World
 from services.localizer.localizer import Localizer, LocalizerParams
 from services.localizer.search import LaserScan
-from worlds import DEFAULT_WORLD
 
 
-class LocalizerService(ScanService):
+class LocalizerService(MapScanService):
     name = "localizer"
     description = "PICO localizer: EKF on the map's corners and walls, search-based start."
     Config = LocalizerParams
@@ -26,24 +23,11 @@ class LocalizerService(ScanService):
     def __init__(
         self, options: SessionOptions, config: LocalizerParams | None = None, *, world: World
     ) -> None:
-        super().__init__(options, config)
+        super().__init__(options, config, world=world)
         self.localizer = Localizer(world, self.config)  # type: ignore[arg-type]
-        self.world = world
         self.put_pose = self.publisher(self.keys.pose)
         self.step_ms: deque[float] = deque(maxlen=300)
         self.published = 0
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument(
-            "--world", default=DEFAULT_WORLD, help="map file or shipped name (default: hospital)"
-        )
-
-    @classmethod
-    def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
-        return cls(options, config, world=load_world(args.world))  # type: ignore[arg-type]
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
         if odom is None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 from collections import deque
@@ -13,9 +12,9 @@ from pydantic import Field
 
 from common.config import StrictModel
 from common.messages import Grid, Odometry, PoseEstimate, Scan
-from common.service import ScanService, Service
+from common.service import MapScanService
 from common.session import SessionOptions
-from common.world import World, load_world
+from common.world import World
 from services.mapper.grid import (
     GridGeometry,
     GridParams,
@@ -24,7 +23,6 @@ from services.mapper.grid import (
     prior,
     update,
 )
-from worlds import DEFAULT_WORLD
 
 
 class MapperConfig(StrictModel):
@@ -37,7 +35,7 @@ class ControlRequest(StrictModel):
     cmd: Literal["reset"]
 
 
-class MapperService(ScanService):
+class MapperService(MapScanService):
     name = "mapper"
     description = "PICO mapper: a log-odds occupancy grid from the map and every scan."
     Config = MapperConfig
@@ -45,10 +43,9 @@ class MapperService(ScanService):
     def __init__(
         self, options: SessionOptions, config: MapperConfig | None = None, *, world: World
     ) -> None:
-        super().__init__(options, config)
+        super().__init__(options, config, world=world)
         self.settings: MapperConfig = self.config  # type: ignore[assignment]
         p = self.settings.grid
-        self.world = world
         self.geometry = GridGeometry.around(world, p.resolution, p.margin)
         self.prior = prior(world, self.geometry, p)
         self.reset()
@@ -61,18 +58,6 @@ class MapperService(ScanService):
         self.skipped = 0
         self.published = 0
         self.resets = 0
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument(
-            "--world", default=DEFAULT_WORLD, help="map file or shipped name (default: hospital)"
-        )
-
-    @classmethod
-    def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
-        return cls(options, config, world=load_world(args.world))  # type: ignore[arg-type]
 
     def reset(self) -> None:
         """Back to the prior: only the map's walls and cabinets are known."""

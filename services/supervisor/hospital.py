@@ -19,7 +19,11 @@ FINISHED; transitions I to X as the seed numbers them:
 
 A cabinet whose plans keep failing is skipped with its reason, and the mission goes on: an
 attempt is an empty path (at most one per ``retry_s``, so that a person in a doorway can walk
-on) or no path within ``plan_timeout_s``; ``max_plan_attempts`` of them skip the cabinet.
+on) or no path within ``plan_timeout_s``; ``max_plan_attempts`` of them skip the cabinet. The
+``reset_map_at``-th failure also resets the map to its prior (the seed's last resort): a person
+who walked through a doorway out of sight leaves a trail in the grid that nothing clears. From
+then on each failure also follows the repulsive field for ``repel_s``: a person in the way
+stands still while the robot is near (contract), and waits for the robot to step back.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ class HospitalParams(StrictModel):
     plan_timeout_s: float = Field(3.0, gt=0)  # no path this long: another attempt
     retry_s: float = Field(2.0, gt=0)  # empty paths count one attempt per this long
     max_plan_attempts: int = Field(4, ge=1)
+    reset_map_at: int = Field(2, ge=1)  # this failed attempt also resets the map to the prior
     no_progress_s: float = Field(6.0, gt=0)
     progress_m: float = Field(0.15, gt=0)
     recovery_attempts: int = Field(2, ge=0)  # fine replans before the repulsive field
@@ -72,6 +77,7 @@ class Actions:
     speak: str | None = None
     reached: int | None = None  # a cabinet reached: announce, snapshot, event
     replan_fine: bool = False
+    reset_map: bool = False  # forget what was mapped (a person's trail out of sight, say)
     repel_s: float = 0.0  # follow the repulsive field this long
     skipped: tuple[int, str] | None = None
 
@@ -167,6 +173,10 @@ class HospitalFSM:
                 else:
                     self.since = stamp
                     act.replan_fine = True
+                    act.reset_map = self.plan_attempts == self.params.reset_map_at
+                    if self.plan_attempts >= self.params.reset_map_at:
+                        # a person waits while the robot stands near: step away from it
+                        act.repel_s = self.params.repel_s
         elif self.state == "EXECUTING":
             if distance <= self.params.positioning_radius:
                 self._go(stamp, "POSITIONING", "VIII")

@@ -257,6 +257,9 @@ class HospitalSupervisor(SupervisorService):
                     stamp=scan.stamp, id=goal_id, x=x, y=y, a=a, kind="cabinet", cabinet=cabinet.id
                 )
             )
+        if act.reset_map:
+            self.logger.info("t=%.2f s: no path: the map goes back to its prior", scan.stamp)
+            self._request("mapper", {"cmd": "reset"})
         if act.replan_fine:
             self._request("planner", {"cmd": "replan", "fine": True})
         if act.repel_s:

@@ -76,6 +76,8 @@ def test_an_unreachable_cabinet_is_skipped_after_bounded_attempts_and_the_next_o
     _, actions = run(fsm, rows)
     counted = [k for k, a in enumerate(actions) if a.replan_fine]
     assert counted == [8, 16]  # at 2.0 s and 4.0 s
+    assert [k for k, a in enumerate(actions) if a.reset_map] == [16]  # the second failure
+    assert [k for k, a in enumerate(actions) if a.repel_s] == [16]  # and it steps back
     assert fsm.skipped == []
     act = fsm.update(6.0, FAR, True, PathNews(1, True, 30), False)
     assert fsm.skipped == [(5, "no path after 3 attempts")]
