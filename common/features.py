@@ -112,8 +112,27 @@ def fit_line(points: FloatArray) -> Line:
     return Line(centre, np.array([math.cos(angle), math.sin(angle)]))
 
 
-def _make_segment(points: FloatArray, first: int, last: int) -> Segment:
-    line = fit_line(points[first : last + 1])
+class _PrefixSums:
+    """Running sums of x, y, x^2, y^2 and xy over the points, so that the total-least-squares
+    line of any index range costs a handful of operations instead of a pass over its points."""
+
+    def __init__(self, points: FloatArray) -> None:
+        x, y = points[:, 0], points[:, 1]
+        columns = np.column_stack([x, y, x * x, y * y, x * y])
+        self.sums = np.vstack([np.zeros(5), np.cumsum(columns, axis=0)])
+
+    def fit(self, first: int, last: int) -> Line:
+        """The line ``fit_line(points[first : last + 1])`` would give."""
+        n = last - first + 1
+        sx, sy, sxx, syy, sxy = (self.sums[last + 1] - self.sums[first]).tolist()
+        mx, my = sx / n, sy / n
+        cxx, cyy, cxy = sxx - n * mx * mx, syy - n * my * my, sxy - n * mx * my
+        angle = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)
+        return Line(np.array([mx, my]), np.array([math.cos(angle), math.sin(angle)]))
+
+
+def _make_segment(points: FloatArray, first: int, last: int, sums: _PrefixSums) -> Segment:
+    line = sums.fit(first, last)
     ends = line.project(points[[first, last]])
     return Segment(first, last, line, ends[0], ends[1])
 
@@ -170,16 +189,18 @@ def split_and_merge(
     whose fitted lines are collinear, and drops segments of fewer than ``min_points`` points.
     """
     segments: list[Segment] = []
+    sums = _PrefixSums(points) if len(points) else None
     for run_first, run_last in _runs(points, beams, params):
+        assert sums is not None
         pieces = _split(points, run_first, run_last, params.split_threshold)
         merged: list[tuple[int, int]] = []
         for first, last in pieces:
-            if merged and _collinear(points, merged[-1], (first, last), params):
+            if merged and _collinear(points, merged[-1], (first, last), params, sums):
                 merged[-1] = (merged[-1][0], last)
             else:
                 merged.append((first, last))
         segments += [
-            _make_segment(points, first, last)
+            _make_segment(points, first, last, sums)
             for first, last in merged
             if last - first + 1 >= params.min_points
         ]
@@ -187,12 +208,16 @@ def split_and_merge(
 
 
 def _collinear(
-    points: FloatArray, a: tuple[int, int], b: tuple[int, int], params: FeatureParams
+    points: FloatArray,
+    a: tuple[int, int],
+    b: tuple[int, int],
+    params: FeatureParams,
+    sums: _PrefixSums,
 ) -> bool:
     if a[1] - a[0] < 1 or b[1] - b[0] < 1:
         return False
-    joined = fit_line(points[a[0] : b[1] + 1])
-    la, lb = fit_line(points[a[0] : a[1] + 1]), fit_line(points[b[0] : b[1] + 1])
+    joined = sums.fit(a[0], b[1])
+    la, lb = sums.fit(a[0], a[1]), sums.fit(b[0], b[1])
     angle = math.acos(min(1.0, abs(float(la.direction @ lb.direction))))
     return (
         angle <= params.merge_angle

@@ -65,6 +65,7 @@ class Recording:
     pose: dict[int, PoseEstimate] = field(default_factory=dict)
     state: dict[int, str] = field(default_factory=dict)
     reached: list[Event] = field(default_factory=list)
+    last_state: str = ""
     truths: list[Pose] = field(default_factory=list)
     quiet_s: float = 0.0
 
@@ -96,7 +97,7 @@ def _listen(session: Any, keys: Keys, rec: Recording) -> list[Any]:
     def on_state(sample: Any) -> None:
         try:
             data = unpack_map(sample.payload.to_bytes())
-            rec.state[int(data["seq"])] = str(data["state"])
+            rec.state[int(data["seq"])] = rec.last_state = str(data["state"])
         except (MessageError, KeyError, TypeError, ValueError):
             return
 
@@ -253,7 +254,7 @@ def run_mission(
                 def done(truth: Pose) -> bool:
                     if mission == "escape":
                         return past_finish(world, (truth.x, truth.y, truth.a))
-                    return rec.state.get(max(rec.state, default=-1)) == "FINISHED"
+                    return rec.last_state == "FINISHED"
 
                 success, reason, finish_t = _follow(done, stack, rec, timeout, say)
                 _query(session, keys.sim_control, pack({"cmd": "pause"}))

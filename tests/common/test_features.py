@@ -2,9 +2,12 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common.features import (
     FeatureParams,
+    _PrefixSums,
     corner_kind,
     corners_and_edges,
     fit_line,
@@ -92,3 +95,15 @@ def test_intersect_of_two_fitted_lines_and_parallel_lines():
     b = fit_line(np.array([[0.0, 2.0], [2.0, 0.0]]))
     np.testing.assert_allclose(intersect(a, b), [1.0, 1.0], atol=1e-12)
     assert intersect(a, fit_line(np.array([[0.0, 1.0], [1.0, 2.0]]))) is None
+
+
+@given(seed=st.integers(0, 10_000))
+@settings(max_examples=50)
+def test_the_running_sums_fit_the_same_line_as_a_direct_fit(seed):
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(-8, 8, size=(2, 2)).mean(axis=0) + rng.normal(0, [1.0, 0.05], (60, 2))
+    first, last = sorted(rng.choice(60, size=2, replace=False).tolist())
+    direct = fit_line(points[first : last + 1])
+    summed = _PrefixSums(points).fit(first, last)
+    np.testing.assert_allclose(summed.point, direct.point, atol=1e-9)
+    assert abs(float(summed.direction @ direct.direction)) == pytest.approx(1.0, abs=1e-9)
