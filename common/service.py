@@ -110,6 +110,11 @@ class RecentOdometry:
                 del self._by_seq[min(self._by_seq)]
             self._cond.notify_all()
 
+    def at_stamp(self, stamp: float) -> Odometry | None:
+        """The kept reading taken at ``stamp`` (the tick of a pose estimate, say), if any."""
+        with self._cond:
+            return next((o for o in self._by_seq.values() if o.stamp == stamp), None)
+
     def for_tick(self, seq: int, timeout: float) -> Odometry | None:
         """The reading of tick ``seq``, waiting up to ``timeout`` s; else the newest one."""
         with self._cond:

@@ -24,7 +24,6 @@ from common.service import ScanService, Service
 from common.session import SessionOptions
 from services.controller.potential_field import CONTROLLERS, FieldParams
 from services.controller.rope import RopeParams, away_from_nearest, blocked_ahead, rope_target
-from services.sim.core import RATE_HZ
 
 STOP_EVENT_EVERY_S = 1.0
 
@@ -141,7 +140,7 @@ class ControllerService(ScanService):
         rope = self.settings.rope
         if pose is None or pose.status != "tracking" or scan.stamp - pose.stamp > rope.stale_s:
             return None
-        then = self.odometry.for_tick(round(pose.stamp * RATE_HZ), 0.0)
+        then = self.odometry.at_stamp(pose.stamp)
         estimate = (pose.x, pose.y, pose.a)
         if then is None or then.seq == odom.seq:
             return estimate

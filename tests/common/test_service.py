@@ -9,8 +9,8 @@ import msgpack
 import pytest
 
 from common.keys import Keys
-from common.messages import Twist, encode, unpack_map
-from common.service import Latest, RateLimitedLog, Service
+from common.messages import Odometry, Twist, encode, unpack_map
+from common.service import Latest, RateLimitedLog, RecentOdometry, Service
 from common.session import SessionOptions
 from pico.stack import alive_services
 from tests.conftest import wait_until
@@ -88,3 +88,15 @@ def test_keys_follow_the_namespace_and_refuse_wildcards():
     for bad in ("", "pico/*", "a//b", "/pico", "pico/"):
         with pytest.raises(ValueError, match="namespace"):
             Keys(bad)
+
+
+def test_recent_odometry_pairs_by_tick_and_by_stamp_and_forgets_on_a_reset():
+    recent = RecentOdometry(keep=3)
+    for seq in range(5):
+        recent.put(Odometry(seq=seq, stamp=seq / 30, x=float(seq), y=0.0, a=0.0))
+    assert recent.for_tick(4, timeout=0.0).x == 4.0
+    assert recent.for_tick(1, timeout=0.0).x == 4.0  # gone: the newest instead
+    assert recent.at_stamp(3 / 30).x == 3.0
+    assert recent.at_stamp(1 / 30) is None
+    recent.put(Odometry(seq=0, stamp=0.0, x=9.0, y=0.0, a=0.0))  # the simulator was reset
+    assert recent.at_stamp(3 / 30) is None and recent.for_tick(0, timeout=0.0).x == 9.0
