@@ -24,7 +24,7 @@ from common.session import SessionOptions
 from common.world import World, load_world
 from services.supervisor.escape import EscapeFSM, EscapeParams, ExitParams, mouth_blocked, perceive
 from services.supervisor.hospital import HospitalFSM, HospitalParams, PathNews
-from services.supervisor.snapshot import render_scan
+from services.viewer.render import Scene, render_pov
 from worlds import DEFAULT_WORLD
 
 GOAL_CHANGE_M = 0.01
@@ -299,7 +299,9 @@ class HospitalSupervisor(SupervisorService):
             if estimate is None
             else f" at ({estimate.x:.2f}, {estimate.y:.2f}, {estimate.a:.2f})"
         )
-        image = render_scan(points, f"cabinet {cabinet}, t={scan.stamp:.1f} s{pose}")
+        image = render_pov(
+            Scene(scan_points=points, stamp=scan.stamp, state=f"cabinet {cabinet}{pose}")
+        )
         path = self.snapshots / f"cabinet{cabinet}_t{scan.stamp:07.2f}_{int(time.time())}.png"
         cv2.imwrite(str(path), image)
         self._event(scan.stamp, "snapshot", str(path), cabinet)

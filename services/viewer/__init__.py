@@ -1,0 +1,1 @@
+"""The viewer: what PICO sees and thinks, drawn with OpenCV and served over HTTP."""

@@ -1,0 +1,80 @@
+"""The viewer over real Zenoh and HTTP in this process: router, sim, viewer, a client."""
+
+from __future__ import annotations
+
+import json
+import threading
+import urllib.error
+import urllib.request
+
+import cv2
+import numpy as np
+import pytest
+
+from common.keys import Keys
+from common.messages import Event, encode
+from common.session import SessionOptions
+from common.world import load_world
+from pico.stack import alive_services, free_port
+from services.sim.service import SimService
+from services.viewer.service import ViewerService
+from tests.conftest import wait_until
+
+KEYS = Keys()
+
+
+def fetch(port, route, limit=None):
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}{route}", timeout=5) as response:
+        return response.headers.get("Content-Type"), response.read(
+            limit
+        ) if limit else response.read()
+
+
+def test_the_viewer_serves_both_views_the_states_and_snapshots_at_a_cabinet(
+    router, client, tmp_path
+):
+    world = load_world("hospital")
+    options = SessionOptions(connect=(router,))
+    port = free_port()
+    sim = SimService(options, world=world, clock="realtime")
+    viewer = ViewerService(options, world=world, http=("127.0.0.1", port), snapshots=tmp_path)
+    threads = [threading.Thread(target=s.serve, daemon=True) for s in (sim, viewer)]
+    for thread in threads:
+        thread.start()
+    try:
+        wait_until(lambda: {"sim", "viewer"} <= alive_services(client, KEYS), what="the tokens")
+        wait_until(lambda: viewer.frames >= 3 and viewer.scene.truth is not None, what="frames")
+        kind, png = fetch(port, "/frame.png")
+        image = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+        assert kind == "image/png" and image.shape == (
+            viewer.frame.size[1],
+            viewer.frame.size[0],
+            3,
+        )
+        col, row = viewer.frame.px(np.array([0.0, 2.0]))  # on the west wall
+        assert max(image[row, col]) < 80
+        kind, page = fetch(port, "/")
+        assert kind.startswith("text/html") and b"/stream.mjpg" in page and b"http" not in page
+        wait_until(
+            lambda: "sim" in json.loads(fetch(port, "/state.json")[1])["services"], what="states"
+        )
+        states = json.loads(fetch(port, "/state.json")[1])
+        assert "sim" in states["alive"] and states["services"]["sim"]["world"] == "hospital"
+        kind, chunk = fetch(port, "/stream.mjpg", limit=64)
+        assert kind.startswith("multipart/x-mixed-replace") and chunk.startswith(b"--frame")
+        with pytest.raises(urllib.error.HTTPError, match="404"):
+            fetch(port, "/nothing")
+        event = Event(stamp=3.0, kind="reached", text="I arrived at cabinet 2", data={"cabinet": 2})
+        client.put(KEYS.event("reached"), encode(event))
+        wait_until(lambda: len(list(tmp_path.glob("*.png"))) == 2, what="the snapshot pair")
+        assert sorted(p.name for p in tmp_path.glob("*.png")) == [
+            "cabinet2_t0003.00_map.png",
+            "cabinet2_t0003.00_pov.png",
+        ]
+    finally:
+        for service in (sim, viewer):
+            service.stop()
+        for thread in threads:
+            thread.join(5)
+        for service in (sim, viewer):
+            service.close()
