@@ -9,6 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from common.world import WorldError, load_world, world_from_dict
+from pico import operator
+from pico.operator import NoRouter
 from worlds import DEFAULT_WORLD, shipped
 from worlds.escape import random_escape_room
 
@@ -69,39 +71,6 @@ def _world_generate(args: argparse.Namespace) -> int:
     else:
         args.out.write_text(text)
         print(f"wrote {args.out}", file=sys.stderr)
-    return 0
-
-
-def _state(args: argparse.Namespace) -> int:
-    import zenoh
-
-    from common.keys import Keys
-    from common.messages import MessageError, unpack_map
-    from common.session import SessionOptions, open_session
-
-    keys = Keys(args.namespace)
-    try:
-        session = open_session(
-            SessionOptions(namespace=args.namespace, connect=(args.endpoint,)), wait=False
-        )
-    except zenoh.ZError:
-        print(f"pico: no Zenoh router answers at {args.endpoint}", file=sys.stderr)
-        return 1
-    try:
-        replies = list(session.get(keys.all_states, timeout=args.timeout))
-    finally:
-        session.close()
-    for reply in replies:
-        if reply.ok is None:
-            continue
-        try:
-            state = unpack_map(reply.ok.payload.to_bytes())
-        except MessageError as exc:
-            state = {"error": str(exc)}
-        print(f"{reply.ok.key_expr}: {json.dumps(state, default=str)}")
-    if not replies:
-        print(f"no service answered on {args.endpoint} under '{args.namespace}'", file=sys.stderr)
-        return 1
     return 0
 
 
@@ -191,11 +160,31 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--out", type=Path, help="file to write (default: standard output)")
     generate.set_defaults(func=_world_generate)
 
-    state = sub.add_parser("state", help="print the live state of every service")
-    state.add_argument("--endpoint", default="tcp/127.0.0.1:7447")
-    state.add_argument("--namespace", default="pico")
+    state = sub.add_parser("state", help="a table of every service's state and liveliness")
+    state.add_argument("service", nargs="?", help="one service's whole state instead")
+    operator.add_connection_arguments(state)
     state.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for answers")
-    state.set_defaults(func=_state)
+    state.set_defaults(func=operator.state)
+
+    echo = sub.add_parser("echo", help="print the decoded messages on a key, arrays summarised")
+    echo.add_argument("key", help="under the namespace: pose, scan, debug/controller/fields, ...")
+    echo.add_argument("--count", type=int, default=0, help="stop after N messages (0: Ctrl-C)")
+    echo.add_argument("--timeout", type=float, default=10.0, help="give up after S s of silence")
+    operator.add_connection_arguments(echo)
+    echo.set_defaults(func=operator.echo)
+
+    tasks = sub.add_parser("tasks", help="replace the running mission's cabinet queue")
+    tasks.add_argument("cabinets", type=int, nargs="+", help="cabinet ids in order")
+    tasks.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the queue")
+    operator.add_connection_arguments(tasks)
+    tasks.set_defaults(func=operator.tasks)
+
+    up = sub.add_parser("up", help="the router and every service in the foreground; Ctrl-C stops")
+    up.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")
+    up.add_argument("--http", default="127.0.0.1:8080", help="where the viewer serves")
+    up.add_argument("--logs", type=Path, help="folder for the services' logs (default: a temp one)")
+    operator.add_connection_arguments(up)
+    up.set_defaults(func=operator.up)
     return parser
 
 
@@ -210,6 +199,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except WorldError as exc:
         print(f"pico: {exc}", file=sys.stderr)
         return 2
+    except NoRouter as exc:
+        print(f"pico: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("pico: interrupted", file=sys.stderr)
         return 130

@@ -219,6 +219,10 @@ class HospitalSupervisor(SupervisorService):
             self.reject(self.keys.supervisor_tasks, str(exc))
 
     def between_scans(self) -> None:
+        if self.new_tasks is not None:
+            self.fsm.replace_queue(self.new_tasks)
+            self.logger.info("new task queue: %s", self.new_tasks)
+            self.new_tasks = None
         while (query := self.tasks.try_recv()) is not None:
             query.reply(query.key_expr, pack({"queue": self._queue()}))
 
@@ -227,10 +231,6 @@ class HospitalSupervisor(SupervisorService):
         return current + list(self.fsm.queue)
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
-        if self.new_tasks is not None:
-            self.fsm.replace_queue(self.new_tasks)
-            self.logger.info("new task queue: %s", self.new_tasks)
-            self.new_tasks = None
         estimate = self.poses.get()
         tracking = (
             estimate is not None

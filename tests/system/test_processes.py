@@ -9,6 +9,8 @@ import queue
 import signal
 import subprocess
 import sys
+import urllib.error
+import urllib.request
 from pathlib import Path
 
 import msgpack
@@ -147,3 +149,36 @@ def test_unknown_config_key_exits_2_with_a_suggestion(tmp_path):
     config.write_text(json.dumps({"sim": {"lockstep_timeout": 2.0}}))
     line = refused(["-m", "services.sim", "--config", str(config), "--connect", "tcp/127.0.0.1:1"])
     assert str(config) in line and "did you mean 'lockstep_timeout_s'" in line
+
+
+def test_pico_up_starts_every_service_and_ctrl_c_stops_them_all(endpoint, tmp_path):
+    from pico.stack import free_port
+
+    http = f"127.0.0.1:{free_port()}"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pico.cli", "up", "--endpoint", endpoint, "--http", http,
+         "--logs", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    services = {"sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer"}
+    host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
+    try:
+        wait_until(lambda: port_open(host, int(port)), timeout=30, what="the router")
+        session = Stack(endpoint).session()
+        wait_until(lambda: services <= alive_services(session, KEYS), timeout=60, what="tokens")
+        session.close()
+
+        def frame_served() -> bool:
+            try:
+                with urllib.request.urlopen(f"http://{http}/frame.png", timeout=5) as response:
+                    return response.headers["Content-Type"] == "image/png"
+            except urllib.error.HTTPError:  # 503 until the first frame is drawn
+                return False
+
+        wait_until(frame_served, timeout=10, what="the viewer's first frame")
+    finally:
+        process.send_signal(signal.SIGINT)
+        output = process.communicate(timeout=30)[0].decode(errors="replace")
+    assert process.returncode == 0, output
+    assert "pico up: stopping" in output and "Traceback" not in output
+    assert not port_open(host, int(port))  # the router is gone with the rest

@@ -1,0 +1,77 @@
+"""Operator commands against real services in this process (router, sim, supervisor)."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from common.keys import Keys
+from common.session import SessionOptions
+from common.world import load_world
+from pico.cli import main
+from pico.stack import alive_services
+from services.sim.service import SimService
+from services.supervisor.service import HospitalSupervisor
+from tests.conftest import wait_until
+
+KEYS = Keys()
+
+
+@pytest.fixture
+def running(router, client):
+    world = load_world("hospital")
+    options = SessionOptions(connect=(router,))
+    services = [
+        SimService(options, world=world, clock="realtime"),
+        HospitalSupervisor(options, world=world, cabinets=[]),
+    ]
+    threads = [threading.Thread(target=s.serve, daemon=True) for s in services]
+    for thread in threads:
+        thread.start()
+    wait_until(lambda: {"sim", "supervisor"} <= alive_services(client, KEYS), what="the tokens")
+    yield services
+    for service in services:
+        service.stop()
+    for thread in threads:
+        thread.join(5)
+    for service in services:
+        service.close()
+
+
+def test_state_prints_a_table_and_one_service_in_full(router, running, capsys):
+    assert main(["state", "--endpoint", router]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["service", "alive", "state"]
+    rows = {line.split()[0]: line.split()[1] for line in lines[1:]}
+    assert rows == {"sim": "yes", "supervisor": "yes"}
+    assert main(["state", "supervisor", "--endpoint", router]) == 0
+    assert '"mission": "hospital"' in capsys.readouterr().out
+
+
+def test_echo_prints_decoded_messages_with_arrays_summarised(router, running, capsys):
+    assert main(["echo", "scan", "--count", "2", "--endpoint", router]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and lines[0].startswith("pico/scan: ")
+    assert '"ranges": "<float32[1000] ' in lines[0]
+
+
+def test_echo_gives_up_on_a_silent_key(router, running, capsys):
+    assert main(["echo", "nothing/here", "--timeout", "0.3", "--endpoint", router]) == 1
+    assert "nothing on pico/nothing/here for 0.3 s" in capsys.readouterr().err
+
+
+def test_tasks_replaces_the_queue_and_unknown_ids_are_refused(router, running, capsys):
+    assert main(["tasks", "3", "0", "5", "--endpoint", router]) == 0
+    assert capsys.readouterr().out.strip() == "queue: [3, 0, 5]"
+    assert main(["tasks", "2", "9", "--timeout", "1", "--endpoint", router]) == 1
+    assert "did not take [2, 9]" in capsys.readouterr().err
+    supervisor = running[1]
+    assert supervisor.rejected == {KEYS.supervisor_tasks: 1}
+
+
+def test_no_router_is_one_line_and_exit_1(capsys):
+    from pico.stack import free_port
+
+    assert main(["state", "--endpoint", f"tcp/127.0.0.1:{free_port()}"]) == 1
+    assert "no Zenoh router answers" in capsys.readouterr().err
