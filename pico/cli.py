@@ -114,9 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="simulator noise seed")
     run.add_argument("--endpoint", help="where the run's router listens (default: a free port)")
     run.add_argument(
-        "--snapshots", type=Path, help="hospital: a PNG of the scan at each cabinet, in this folder"
+        "--snapshots", type=Path, help="both views at each cabinet as PNGs, in this folder"
     )
-    run.add_argument("--video", type=Path, help="record the viewer as MP4 (needs the viewer)")
+    run.add_argument("--video", type=Path, help="record the world-map view to this MP4 file")
     run.set_defaults(func=_run)
 
     bench = sub.add_parser(

@@ -141,6 +141,15 @@ def _write_trace(path: Path, rec: Recording) -> None:
             )  # fmt: skip
 
 
+def _wait_for_snapshots(session: Any, keys: Keys, count: int, timeout: float = 5.0) -> None:
+    """Let the viewer save the views of the last cabinet before the stack stops."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if int(_query(session, keys.state("viewer")).get("snapshots", 0)) >= count:
+            return
+        time.sleep(0.1)
+
+
 def _drain(rec: Recording, until: float, quiet_s: float = 0.2) -> None:
     """Keep the truths up to ``until`` still on their way after the end (the supervisor's
     last state can arrive before the truth of its tick)."""
@@ -196,6 +205,7 @@ def run_mission(
     report: Path | None = None,
     trace: Path | None = None,
     snapshots: Path | None = None,
+    video: Path | None = None,
     quiet: bool = False,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given)."""
@@ -242,9 +252,13 @@ def run_mission(
         if mission == "hospital":
             assert cabinets is not None
             supervisor += ["--world", str(world.source), "--cabinets", *map(str, cabinets)]
-            if snapshots is not None:
-                supervisor += ["--snapshots", str(snapshots)]
         stack.start_service("supervisor", *supervisor)
+        viewer = snapshots is not None or video is not None
+        if viewer:
+            flags = ["--world", str(world.source), "--http", f"127.0.0.1:{free_port()}"]
+            flags += ["--snapshots", str(snapshots)] if snapshots is not None else []
+            flags += ["--video", str(video)] if video is not None else []
+            stack.start_service("viewer", *flags)
         with contextlib.closing(stack.session()) as session:
             subscriptions = _listen(session, keys, rec)
             try:
@@ -264,6 +278,8 @@ def run_mission(
                 wall = time.monotonic() - wall_start
                 sim_state = _query(session, keys.state("sim"))
                 supervisor_state = _query(session, keys.state("supervisor"))
+                if viewer and snapshots is not None:
+                    _wait_for_snapshots(session, keys, len(rec.reached))
             finally:
                 for subscription in subscriptions:
                     subscription.undeclare()
@@ -377,9 +393,6 @@ def _localization(rec: Recording) -> dict[str, float] | None:
 
 
 def main_run(args: Any) -> int:
-    if args.video:
-        print("pico: --video needs the viewer, which is not built yet", file=sys.stderr)
-        return 2
     try:
         result = run_mission(
             args.world,
@@ -393,6 +406,7 @@ def main_run(args: Any) -> int:
             report=args.report,
             trace=args.trace,
             snapshots=args.snapshots,
+            video=args.video,
         )
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)

@@ -67,6 +67,7 @@ class ViewerService(Service):
         world: World,
         http: tuple[str, int] | None = None,
         snapshots: Path | None = None,
+        video: Path | None = None,
     ) -> None:
         super().__init__(options, config)
         self.settings: ViewerConfig = self.config  # type: ignore[assignment]
@@ -76,6 +77,14 @@ class ViewerService(Service):
         self.snapshots = snapshots
         if snapshots is not None:
             snapshots.mkdir(parents=True, exist_ok=True)
+        self.video: cv2.VideoWriter | None = None
+        if video is not None:
+            video.parent.mkdir(parents=True, exist_ok=True)
+            fourcc = cv2.VideoWriter.fourcc(*"mp4v")
+            self.video = cv2.VideoWriter(str(video), fourcc, self.settings.fps, self.frame.size)
+            if not self.video.isOpened():
+                raise ValueError(f"--video: cannot write {video}")
+        self.wake = threading.Event()  # a reached event: draw (and snapshot) now
         k = self.keys
         self.scans = self.subscribe(k.scan, Scan)
         self.odoms = self.subscribe(k.odom, Odometry)
@@ -117,6 +126,7 @@ class ViewerService(Service):
         parser.add_argument("--http", default="127.0.0.1:8080", help="HOST:PORT to serve on")
         parser.add_argument("--world", default=DEFAULT_WORLD, help="the map to draw")
         parser.add_argument("--snapshots", type=Path, help="save both views at each cabinet here")
+        parser.add_argument("--video", type=Path, help="record the world map to this MP4 file")
 
     @classmethod
     def from_args(
@@ -131,6 +141,7 @@ class ViewerService(Service):
             world=load_world(args.world),
             http=(host, int(port)),
             snapshots=args.snapshots,
+            video=args.video,
         )
 
     # --- inputs ---------------------------------------------------------------------------
@@ -146,6 +157,7 @@ class ViewerService(Service):
     def _on_reached(self, event: Event) -> None:
         with self._reached_lock:
             self.reached.append(event)
+        self.wake.set()
 
     def _update_scene(self) -> None:
         scene = self.scene
@@ -212,6 +224,8 @@ class ViewerService(Service):
         ok_jpg, jpg = cv2.imencode(
             ".jpg", side_by_side(world_map, pov), [cv2.IMWRITE_JPEG_QUALITY, 80]
         )
+        if self.video is not None:
+            self.video.write(world_map)
         with self._views_lock:
             self.map_image, self.pov_image = world_map, pov
             if ok_png and ok_jpg:
@@ -235,7 +249,9 @@ class ViewerService(Service):
     def run(self) -> None:
         period = 1.0 / self.settings.fps
         next_state = 0.0
-        while not self.stopping.wait(period):
+        while not self.stopping.is_set():
+            self.wake.wait(period)
+            self.wake.clear()
             try:
                 if time.monotonic() >= next_state:
                     next_state = time.monotonic() + self.settings.state_every_s
@@ -246,6 +262,8 @@ class ViewerService(Service):
                 self.log.warning("draw", f"drawing failed: {type(exc).__name__}: {exc}")
 
     def close(self) -> None:
+        if self.video is not None:
+            self.video.release()
         if self.http is not None:
             self.http.shutdown()
             self.http.server_close()

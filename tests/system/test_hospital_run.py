@@ -6,6 +6,8 @@ import math
 import subprocess
 import sys
 
+import cv2
+
 from common.geometry import wrap_angle
 from common.world import load_world
 from tests.conftest import refused
@@ -16,7 +18,7 @@ def test_pico_run_visits_two_cabinets_in_lockstep(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0", "3",
          "--timeout", "120", "--report", str(report), "--trace", str(trace),
-         "--snapshots", str(snapshots)],
+         "--snapshots", str(snapshots), "--video", str(tmp_path / "run.mp4")],
         capture_output=True, text=True, timeout=180,
     )  # fmt: skip
     assert result.returncode == 0, result.stdout + result.stderr
@@ -40,7 +42,14 @@ def test_pico_run_visits_two_cabinets_in_lockstep(tmp_path):
         assert abs(-(x - tx) * n[1] + (y - ty) * n[0]) <= half
         assert abs(wrap_angle(a - ta)) <= 0.2
         assert abs(math.hypot(x - tx, y - ty) - entry["pos_err_m"]) < 1e-3
-    assert sorted(p.name.split("_")[0] for p in snapshots.glob("*.png")) == ["cabinet0", "cabinet3"]
+    # one pair of views per reached cabinet, and a video of the whole run
+    names = sorted(p.name for p in snapshots.glob("*.png"))
+    assert [n.split("_")[0] + "_" + n.rsplit("_", 1)[1] for n in names] == [
+        "cabinet0_map.png", "cabinet0_pov.png", "cabinet3_map.png", "cabinet3_pov.png",
+    ]  # fmt: skip
+    video = cv2.VideoCapture(str(tmp_path / "run.mp4"))
+    frames = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
+    assert frames >= 10 and video.read()[0]
     assert "cabinet 0: reached" in result.stdout and "SUCCESS" in result.stdout
 
 
