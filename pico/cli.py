@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from common.world import WorldError, load_world, world_from_dict
-from pico import operator
+from pico import operator, recording
 from pico.operator import NoRouter
 from worlds import DEFAULT_WORLD, shipped
 from worlds.escape import random_escape_room
@@ -178,6 +178,19 @@ def build_parser() -> argparse.ArgumentParser:
     tasks.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the queue")
     operator.add_connection_arguments(tasks)
     tasks.set_defaults(func=operator.tasks)
+
+    record = sub.add_parser("record", help="every message under the namespace to an MCAP file")
+    record.add_argument("file", type=Path, help="the .mcap file to write")
+    record.add_argument("--duration", type=float, default=0.0, help="stop after S s (0: Ctrl-C)")
+    record.add_argument("--count", type=int, default=0, help="stop after N messages (0: no limit)")
+    operator.add_connection_arguments(record)
+    record.set_defaults(func=recording.record)
+
+    replay = sub.add_parser("replay", help="publish a recording again, with its timing")
+    replay.add_argument("file", type=Path, help="the .mcap file to read")
+    replay.add_argument("--speed", type=float, default=1.0, help="faster (2) or slower (0.5)")
+    operator.add_connection_arguments(replay)
+    replay.set_defaults(func=recording.replay)
 
     up = sub.add_parser("up", help="the router and every service in the foreground; Ctrl-C stops")
     up.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")

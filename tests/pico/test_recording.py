@@ -1,0 +1,71 @@
+"""Record a short run to MCAP and replay it: the same messages come out."""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+
+import msgpack
+import numpy as np
+from mcap.reader import make_reader
+
+from common.keys import Keys
+from common.messages import PoseEstimate, Scan, decode, encode
+from common.session import SessionOptions
+from common.world import load_world
+from pico.cli import main
+from pico.recording import from_json, to_json
+from pico.stack import alive_services
+from services.sim.service import SimService
+from tests.conftest import wait_until
+
+KEYS = Keys()
+
+
+def test_json_form_round_trips_to_the_same_msgpack_bytes():
+    value = {"a": [1, 2.5, {"data": b"\x00\xff", "dtype": "<f4", "shape": [0]}], "s": "x"}
+    assert from_json(json.loads(json.dumps(to_json(value)))) == value
+    pose = PoseEstimate(stamp=0.1, x=1.0, y=2.0, a=0.3, cov=np.eye(3) * 0.01, status="tracking")
+    payload = encode(pose)
+    back = msgpack.packb(from_json(json.loads(json.dumps(to_json(msgpack.unpackb(payload))))))
+    assert back == payload
+
+
+def test_record_then_replay_gives_the_same_messages(router, client, tmp_path):
+    world = load_world("hospital")
+    sim = SimService(SessionOptions(connect=(router,)), world=world, clock="realtime", speed=2.0)
+    thread = threading.Thread(target=sim.serve, daemon=True)
+    thread.start()
+    path = tmp_path / "run.mcap"
+    try:
+        wait_until(lambda: "sim" in alive_services(client, KEYS), what="the sim")
+        assert main(["record", str(path), "--count", "40", "--endpoint", router]) == 0
+    finally:
+        sim.stop()
+        thread.join(5)
+        sim.close()
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        topics = {c.topic for c in summary.channels.values()}
+        schemas = {s.name: s.encoding for s in summary.schemas.values()}
+        recorded = [(c.topic, m.data) for _, c, m in reader.iter_messages(log_time_order=True)]
+    assert {"pico/scan", "pico/odom", "pico/truth"} <= topics
+    assert schemas["pico.Scan"] == "jsonschema" and len(recorded) == 40
+    # replay into a listener: every scan comes back and decodes to the recorded one
+    got: queue.Queue[bytes] = queue.Queue()
+    subscriber = client.declare_subscriber(KEYS.scan, lambda s: got.put(s.payload.to_bytes()))
+    assert main(["replay", str(path), "--speed", "4", "--endpoint", router]) == 0
+    scans = [json.loads(data) for topic, data in recorded if topic == "pico/scan"]
+    for original in scans:
+        replayed = decode(got.get(timeout=5), Scan)
+        assert replayed.seq == original["seq"] and replayed.stamp == original["stamp"]
+        expected = from_json(original["ranges"])
+        assert replayed.ranges.tobytes() == expected["data"]
+    subscriber.undeclare()
+
+
+def test_replay_of_a_missing_file_is_one_line(router, capsys):
+    assert main(["replay", "/nonexistent/run.mcap", "--endpoint", router]) == 2
+    assert "no such recording" in capsys.readouterr().err
