@@ -10,7 +10,7 @@ from common.keys import Keys
 from common.session import SessionOptions
 from common.world import load_world
 from pico.cli import main
-from pico.stack import alive_services
+from pico.stack import alive_services, free_port
 from services.sim.service import SimService
 from services.supervisor.service import HospitalSupervisor
 from tests.conftest import wait_until
@@ -71,7 +71,5 @@ def test_tasks_replaces_the_queue_and_unknown_ids_are_refused(router, running, c
 
 
 def test_no_router_is_one_line_and_exit_1(capsys):
-    from pico.stack import free_port
-
     assert main(["state", "--endpoint", f"tcp/127.0.0.1:{free_port()}"]) == 1
     assert "no Zenoh router answers" in capsys.readouterr().err

@@ -19,7 +19,7 @@ import pytest
 
 from common.keys import Keys
 from common.messages import Pose, Scan, Twist, decode, encode, pack, unpack_map
-from pico.stack import Stack, alive_services, port_open
+from pico.stack import Stack, alive_services, free_port, port_open
 from tests.common.test_raycast import BEAM_ANGLES, square_range
 from tests.conftest import refused, square_room, wait_until
 
@@ -92,7 +92,8 @@ def test_bad_world_exits_2_with_one_line_naming_the_file(tmp_path):
 def test_procfile_starts_every_service(endpoint):
     # the procfile says "python", as a user with the project's venv activated would run it
     path = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"
-    env = {**os.environ, "PICO_ENDPOINT": endpoint, "PATH": path}
+    env = {**os.environ, "PICO_ENDPOINT": endpoint, "PICO_HTTP": f"127.0.0.1:{free_port()}"}
+    env["PATH"] = path
     procfile = str(ROOT / "deploy/procfile")
     process = subprocess.Popen(
         [sys.executable, "-m", "honcho", "start", "-f", procfile, "-d", str(ROOT)],
@@ -101,7 +102,7 @@ def test_procfile_starts_every_service(endpoint):
         stderr=subprocess.STDOUT,
         start_new_session=True,
     )
-    services = {"sim", "localizer", "mapper", "planner", "controller", "supervisor"}
+    services = {"sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer"}
     host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
     try:
         wait_until(lambda: port_open(host, int(port)), timeout=30, what="the router")
@@ -152,8 +153,6 @@ def test_unknown_config_key_exits_2_with_a_suggestion(tmp_path):
 
 
 def test_pico_up_starts_every_service_and_ctrl_c_stops_them_all(endpoint, tmp_path):
-    from pico.stack import free_port
-
     http = f"127.0.0.1:{free_port()}"
     process = subprocess.Popen(
         [sys.executable, "-m", "pico.cli", "up", "--endpoint", endpoint, "--http", http,
