@@ -34,7 +34,8 @@ class DriveResult:
 
     position_errors: list[float] = field(default_factory=list)
     yaw_errors: list[float] = field(default_factory=list)
-    step_ms: list[float] = field(default_factory=list)
+    step_ms: list[float] = field(default_factory=list)  # scans used for a correction
+    scan_ms: list[float] = field(default_factory=list)  # every tracking scan
     statuses: dict[str, int] = field(default_factory=dict)
     tracking_from: float | None = None  # simulated time of the first tracking estimate
     finished: bool = False
@@ -50,6 +51,8 @@ class DriveResult:
             "max_yaw_rad": float(y.max()) if len(y) else None,
             "step_ms_p50": statistics.median(self.step_ms) if self.step_ms else None,
             "step_ms_p99": float(np.percentile(self.step_ms, 99)) if self.step_ms else None,
+            "scan_ms_mean": statistics.fmean(self.scan_ms) if self.scan_ms else None,
+            "corrected_share": len(self.step_ms) / len(self.scan_ms) if self.scan_ms else None,
             "statuses": self.statuses,
             "tracking_from_s": self.tracking_from,
             "finished": self.finished,
@@ -85,7 +88,9 @@ def drive(
             if result.tracking_from is None:
                 result.tracking_from = tick.stamp
             else:
-                result.step_ms.append(ms)
+                result.scan_ms.append(ms)
+                if estimate.corrected:
+                    result.step_ms.append(ms)
             result.position_errors.append(
                 math.hypot(estimate.mu[0] - tick.truth[0], estimate.mu[1] - tick.truth[1])
             )
@@ -139,7 +144,10 @@ def initialize(world: World, start: Pose, seed: int, timeout: float = 3.0) -> tu
 def run_localizer_bench(world_name: str, runs: int, starts: int, report: Path | None) -> int:
     world = load_world(world_name)
     print(f"pico bench localizer: {world.name}, scripted drive of {len(HOSPITAL_ROUTE)} waypoints")
-    print("run | sim s | rms xy cm | max xy cm | rms yaw deg | step p50 ms | p99 ms | collisions")
+    print(
+        "run | sim s | rms xy cm | max xy cm | rms yaw deg | correction p50 ms | p99 ms"
+        " | corrected | mean ms/scan | collisions"
+    )
     drives = []
     for k in range(runs):
         result = drive(world, seed=k + 1)
@@ -148,7 +156,8 @@ def run_localizer_bench(world_name: str, runs: int, starts: int, report: Path | 
         print(
             f"{k + 1:3d} | {s['sim_seconds']:5.1f} | {s['rms_xy_m'] * 100:9.2f} |"
             f" {s['max_xy_m'] * 100:9.2f} | {math.degrees(s['rms_yaw_rad']):11.3f} |"
-            f" {s['step_ms_p50']:11.2f} | {s['step_ms_p99']:6.2f} | {s['collisions']}",
+            f" {s['step_ms_p50']:17.2f} | {s['step_ms_p99']:6.2f} |"
+            f" {s['corrected_share'] * 100:8.0f}% | {s['scan_ms_mean']:12.2f} | {s['collisions']}",
             flush=True,
         )
     inits = []
@@ -165,7 +174,7 @@ def run_localizer_bench(world_name: str, runs: int, starts: int, report: Path | 
     ok = [i for i in inits if i["seconds"] <= 3.0 and i["error_xy_m"] < 0.05]
     median = {
         key: statistics.median(d[key] for d in drives)
-        for key in ("rms_xy_m", "max_xy_m", "rms_yaw_rad", "step_ms_p50")
+        for key in ("rms_xy_m", "max_xy_m", "rms_yaw_rad", "step_ms_p50", "scan_ms_mean")
     }
     print(
         f"initialization: {len(ok)}/{len(inits)} within 3 s, slowest"
@@ -175,8 +184,9 @@ def run_localizer_bench(world_name: str, runs: int, starts: int, report: Path | 
     print(
         f"summary: median of {runs} drives: rms {median['rms_xy_m'] * 100:.2f} cm,"
         f" max {median['max_xy_m'] * 100:.2f} cm, rms yaw"
-        f" {math.degrees(median['rms_yaw_rad']):.3f} deg, {median['step_ms_p50']:.2f} ms per scan"
-        " (targets: 3 cm, 10 cm, 1 deg, 3 ms)"
+        f" {math.degrees(median['rms_yaw_rad']):.3f} deg,"
+        f" {median['step_ms_p50']:.2f} ms per correction,"
+        f" {median['scan_ms_mean']:.2f} ms per scan on average (targets: 3 cm, 10 cm, 1 deg, 3 ms)"
     )
     if report is not None:
         report.write_text(

@@ -6,9 +6,13 @@ pose estimate with its status:
 - ``initializing``: no pose yet. The scan is searched for in the start area (any heading),
   then, if that does not fit with confidence (a localizer restarted mid-mission), over the
   whole map. Searches that are not sure are retried every ``retry_s``.
-- ``tracking``: the EKF. Odometry predicts; lines are matched and fused first (they fix the
-  heading and the distance to walls), then corners and wall ends, each matched to the most
-  likely visible landmark of its signature inside the Mahalanobis gate.
+- ``tracking``: the EKF. Odometry predicts every scan; lines are matched and fused first (they
+  fix the heading and the distance to walls), then corners and wall ends, each matched to the
+  most likely visible landmark of its signature inside the Mahalanobis gate. Like AMCL's
+  ``update_min_d``/``update_min_a``, a scan is only used for a correction once the robot has
+  moved ``correct_distance`` or turned ``correct_angle`` since the last one, or
+  ``correct_interval`` has passed: scans a few millimetres apart add little but cost most of
+  the localizer's time; in between, the estimate is the odometry prediction.
 - ``lost``: the scan has stopped fitting the map at the estimate for ``lost_after_s`` (few
   points near a wall), or the covariance has outgrown its bound. The estimate then runs on
   odometry alone, marked lost, while a search around the last good pose, widening with the
@@ -85,6 +89,9 @@ class LocalizerParams(StrictModel):
     global_retry_s: float = Field(1.0, ge=0)
     weak_margin: float = Field(0.02, ge=0)  # a lead this small must hold for `confirm` searches
     confirm: int = Field(3, ge=1)
+    correct_distance: float = Field(0.05, ge=0)  # m driven since the last correction ...
+    correct_angle: float = Field(0.05, ge=0)  # ... or rad turned ...
+    correct_interval: float = Field(0.2, ge=0)  # ... or s passed: correct on this scan
 
 
 @dataclass
@@ -96,6 +103,7 @@ class Estimate:
     matched_lines: int = 0
     matched_points: int = 0
     inliers: float = 0.0
+    corrected: bool = False  # False: the odometry prediction alone (or a search that failed)
     debug: dict[str, Any] = field(default_factory=dict)
 
 
@@ -121,6 +129,8 @@ class Localizer:
         self.last_search: SearchResult | None = None
         self.start_area_failed = False
         self.pending: tuple[Pose, Pose, int] | None = None  # a weak winner, its odometry, count
+        self.last_correction: tuple[float, Pose] | None = None  # stamp and odometry
+        self.corrections = 0
 
     # --- hand-over between search and EKF ---------------------------------------------
     def _start_tracking(self, pose: Pose) -> None:
@@ -304,17 +314,30 @@ class Localizer:
             self.driven_since_good = 0.0
         return inliers
 
+    def _correction_due(self, stamp: float, odom: Pose) -> bool:
+        if self.last_correction is None:
+            return True
+        then, before = self.last_correction
+        p = self.params
+        return (
+            math.hypot(odom[0] - before[0], odom[1] - before[1]) >= p.correct_distance
+            or abs(wrap_angle(odom[2] - before[2])) >= p.correct_angle
+            or stamp - then >= p.correct_interval - 1e-9  # (stamps are multiples of 1/30 s)
+        )
+
     def step(self, stamp: float, scan: LaserScan, odom: Pose) -> Estimate:
         """Handle one scan and the odometry reading of its tick."""
-        points, beams = scan_points(
-            scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
-        )
         previous, self.odom = self.odom, odom
         if previous is not None and self.status != "initializing":
             self.driven_since_good += math.hypot(odom[0] - previous[0], odom[1] - previous[1])
             self.mu, self.sigma = ekf.predict(
                 self.mu, self.sigma, previous, odom, self.params.motion
             )
+        if self.status == "tracking" and not self._correction_due(stamp, odom):
+            return Estimate(stamp, self.mu.copy(), self.sigma.copy(), self.status)
+        points, beams = scan_points(
+            scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
+        )
         if self.status != "tracking":
             found = self._search(scan, points, stamp, odom)
             if found is None:
@@ -322,6 +345,8 @@ class Localizer:
                     self.mu = np.array(self.last_search.pose)  # the best guess, not trusted
                 return Estimate(stamp, self.mu.copy(), self.sigma.copy(), self.status)
             self._start_tracking(found)
+        self.last_correction = (stamp, odom)
+        self.corrections += 1
         obs = observe(
             points,
             beams,
@@ -349,6 +374,7 @@ class Localizer:
             matched_lines=int((lines >= 0).sum()),
             matched_points=int((matched >= 0).sum()),
             inliers=inliers,
+            corrected=True,
             debug=debug,
         )
 
@@ -369,4 +395,5 @@ class Localizer:
                 "candidates": last.candidates,
             },
             "times_lost": self.times_lost,
+            "corrections": self.corrections,
         }

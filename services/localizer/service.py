@@ -42,7 +42,7 @@ class LocalizerService(MapScanService):
             scan.range_max,
         )
         estimate = self.localizer.step(scan.stamp, laser, (odom.x, odom.y, odom.a))
-        if estimate.status == "tracking" and before == "tracking":
+        if estimate.corrected and before == "tracking":
             self.step_ms.append((time.perf_counter() - started) * 1000)
         if estimate.status != before:
             self.logger.info("t=%.2f s: %s -> %s", scan.stamp, before, estimate.status)
@@ -58,6 +58,8 @@ class LocalizerService(MapScanService):
             )
         )
         self.published += 1
+        if not estimate.corrected:
+            return  # the features of the last correction still hold
         self.publish_debug(
             "features",
             {
@@ -78,5 +80,5 @@ class LocalizerService(MapScanService):
             **self.localizer.state(),
             "world": self.world.name,
             "published": self.published,
-            "step_ms_p50": round(statistics.median(times), 3) if times else None,
+            "correction_ms_p50": round(statistics.median(times), 3) if times else None,
         }

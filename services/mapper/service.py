@@ -1,4 +1,9 @@
-"""The mapper's Zenoh shell: folds every scan into the grid at its pose, publishes the grid."""
+"""The mapper's Zenoh shell: folds scans into the grid at their poses, publishes the grid.
+
+Scans are folded in at ``integrate_hz`` (simulated time), not all 30 per second: neighbouring
+scans see the same thing from nearly the same place, so counting each as independent evidence
+would only make the grid overconfident, and three in four would cost time for nothing.
+"""
 
 from __future__ import annotations
 
@@ -28,6 +33,7 @@ from services.mapper.grid import (
 class MapperConfig(StrictModel):
     grid: GridParams = GridParams()
     publish_hz: float = Field(4.0, ge=2.0, le=5.0)  # in simulated time
+    integrate_hz: float = Field(10.0, gt=0)  # scans folded in per simulated second, at most
     pose_wait_s: float = Field(0.1, ge=0)  # how long a scan waits for the pose of its tick
 
 
@@ -54,6 +60,7 @@ class MapperService(MapScanService):
         self.control = self.requests(self.keys.control(self.name))
         self.update_ms: deque[float] = deque(maxlen=300)
         self.last_publish = -np.inf
+        self.last_update = -np.inf
         self.updates = 0
         self.skipped = 0
         self.published = 0
@@ -67,7 +74,7 @@ class MapperService(MapScanService):
     def _handle(self, request: ControlRequest) -> dict[str, Any]:
         self.reset()
         self.resets += 1
-        self.last_publish = -np.inf  # the next scan publishes the fresh grid
+        self.last_publish = self.last_update = -np.inf  # the next scan publishes the fresh grid
         return {"ok": True, "resets": self.resets}
 
     def between_scans(self) -> None:
@@ -76,6 +83,14 @@ class MapperService(MapScanService):
         )
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        if _due(scan.stamp, self.last_update, self.settings.integrate_hz):
+            self.integrate(scan)
+        if _due(scan.stamp, self.last_publish, self.settings.publish_hz):
+            self.last_publish = scan.stamp
+            self.publish(scan.stamp)
+
+    def integrate(self, scan: Scan) -> None:
+        """Fold ``scan`` in at the localizer's pose of its tick (skipped without one)."""
         pose = self.poses.wait_for(lambda p: p.stamp >= scan.stamp, self.settings.pose_wait_s)
         if pose is None or pose.stamp != scan.stamp or pose.status != "tracking":
             self.skipped += 1
@@ -91,13 +106,11 @@ class MapperService(MapScanService):
             self.settings.grid.no_return_clear,
         )
         update(self.logodds, free, occupied, self.settings.grid)
+        self.last_update = scan.stamp
         self.seen[free] = True
         self.seen[occupied] = True
         self.update_ms.append((time.perf_counter() - started) * 1000)
         self.updates += 1
-        if scan.stamp - self.last_publish >= 1.0 / self.settings.publish_hz - 1e-9:
-            self.last_publish = scan.stamp
-            self.publish(scan.stamp)
 
     def publish(self, stamp: float) -> None:
         g = self.geometry
@@ -128,3 +141,10 @@ class MapperService(MapScanService):
             "resets": self.resets,
             "update_ms_p50": round(statistics.median(times), 3) if times else None,
         }
+
+
+def _due(stamp: float, last: float, hz: float) -> bool:
+    """True once ``1/hz`` s of simulated time have passed since ``last`` (or time went back:
+    the simulator restarted)."""
+    gap = stamp - last
+    return gap < 0 or gap >= 1.0 / hz - 1e-9

@@ -2,7 +2,7 @@
 
 import math
 
-from common.geometry import compose, wrap_angle
+from common.geometry import compose, relative, wrap_angle
 from common.world import load_world
 from pico.localizer_bench import drive, localize_tick
 from pico.route import HOSPITAL_ROUTE, RouteFollower
@@ -70,3 +70,40 @@ def test_a_localizer_started_in_the_middle_of_a_drive_finds_the_pose_without_the
     )
     assert error(estimate, tick.truth) < 0.03
     assert fresh.start_area_failed  # it had to search the whole map
+
+
+def test_scans_correct_only_after_enough_motion_or_time_and_predict_in_between():
+    core, localizer = SimCore(HOSPITAL, seed=4), Localizer(HOSPITAL)
+    p = localizer.params
+    follower = RouteFollower(HOSPITAL_ROUTE[:2])
+    tick = core.observe()
+    last_fix, previous = None, None  # (stamp, odometry) of the last correction; last estimate
+    gaps = []
+    while not follower.done and tick.stamp < 30.0:
+        estimate, _ = localize_tick(localizer, tick)
+        assert estimate.status == "tracking"
+        if last_fix is not None:
+            stamp, odom = last_fix
+            moved = math.hypot(tick.odom[0] - odom[0], tick.odom[1] - odom[1])
+            turned = abs(wrap_angle(tick.odom[2] - odom[2]))
+            due = (
+                moved >= p.correct_distance
+                or turned >= p.correct_angle
+                or tick.stamp - stamp >= p.correct_interval - 1e-9
+            )
+            assert estimate.corrected == due
+        if estimate.corrected:
+            if last_fix is not None:
+                gaps.append(tick.stamp - last_fix[0])
+            last_fix = (tick.stamp, tick.odom)
+        else:  # the prediction alone: the last estimate moved by the odometry step
+            pose, odom_before = previous
+            expected = compose(pose, relative(odom_before, tick.odom))
+            assert math.hypot(expected[0] - estimate.mu[0], expected[1] - estimate.mu[1]) < 1e-9
+            assert abs(wrap_angle(expected[2] - estimate.mu[2])) < 1e-9
+        previous = (tuple(estimate.mu), tick.odom)
+        core.set_command(*follower.command(tick.truth))
+        tick = core.step()
+    assert follower.done
+    assert 0 < len(gaps) < 0.8 * tick.stamp * 30  # well under one correction per scan
+    assert max(gaps) <= p.correct_interval + 1e-9

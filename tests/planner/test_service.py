@@ -16,7 +16,7 @@ from common.session import SessionOptions
 from common.world import load_world
 from pico.stack import alive_services
 from services.localizer.service import LocalizerService
-from services.mapper.service import MapperService
+from services.mapper.service import MapperConfig, MapperService
 from services.planner.service import PlannerService
 from services.sim.service import SimService
 from tests.conftest import record_truth_and_poses, wait_until
@@ -97,7 +97,9 @@ def test_grid_and_path_over_zenoh_with_replies_to_control_requests(router, clien
             what="the rejected grid",
         )
         mapper = ask(client, KEYS.state("mapper"))
-        assert mapper["rejected"] == {KEYS.control("mapper"): 1} and mapper["updates"] >= 80
+        folded = 3.0 * MapperConfig().integrate_hz  # 3 s of scans, folded in at integrate_hz
+        assert mapper["rejected"] == {KEYS.control("mapper"): 1}
+        assert folded - 2 <= mapper["updates"] <= folded + 1
     finally:
         for service in services:
             service.stop()
