@@ -214,9 +214,9 @@ class Service:
             except (MessageError, ValidationError) as exc:
                 reason = str(exc) if isinstance(exc, MessageError) else ": ".join(first_error(exc))
                 self.reject(key, reason)
-                query.reply(query.key_expr, pack({"ok": False, "error": reason}))
+                query.reply(key, pack({"ok": False, "error": reason}))
                 continue
-            query.reply(query.key_expr, pack(handle(request)))
+            query.reply(key, pack(handle(request)))
 
     # --- state ----------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
@@ -235,7 +235,8 @@ class Service:
             payload = pack(self.state())
         except Exception as exc:  # a state bug must not take the service down
             payload = pack({"service": self.name, "error": f"state failed: {exc}"})
-        query.reply(query.key_expr, payload)
+        # on its own key, not the query's: replies to `<ns>/*/state` are consolidated by key
+        query.reply(self.keys.state(self.name), payload)
 
     # --- life cycle -----------------------------------------------------------------------
     def serve(self) -> None:

@@ -117,6 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--snapshots", type=Path, help="both views at each cabinet as PNGs, in this folder"
     )
     run.add_argument("--video", type=Path, help="record the world-map view to this MP4 file")
+    run.add_argument(
+        "--http", metavar="HOST:PORT", help="serve the viewer's live page here during the run"
+    )
+    run.add_argument("--record", type=Path, help="record every message to this MCAP file")
     run.set_defaults(func=_run)
 
     bench = sub.add_parser(

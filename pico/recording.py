@@ -15,6 +15,7 @@ import base64
 import json
 import queue
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -81,49 +82,87 @@ def schema_of(relative_key: str) -> tuple[str, dict[str, Any]]:
     return f"pico.{name}", {"type": "object", "title": f"pico.{name}", "properties": fields}
 
 
+class Recorder:
+    """Every message under ``namespace`` into the MCAP file ``path``, from now until ``stop()``.
+
+    The subscriber only queues what arrives; a thread of its own converts and writes it.
+    """
+
+    def __init__(self, session: Any, namespace: str, path: Path, limit: int = 0) -> None:
+        self.prefix = f"{namespace}/"
+        self.limit = limit  # stop after this many messages (0: no limit)
+        self.full = threading.Event()
+        self.written = 0
+        self._samples: queue.Queue[tuple[str, bytes, int]] = queue.Queue()
+        self._stream = Path(path).open("wb")  # noqa: SIM115 (closed by stop())
+        self._writer = Writer(self._stream)
+        self._writer.start(profile="", library="pico")
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._stopping = threading.Event()
+        self._subscriber = session.declare_subscriber(
+            f"{namespace}/**",
+            lambda s: self._samples.put((str(s.key_expr), s.payload.to_bytes(), time.time_ns())),
+        )
+        self._thread = threading.Thread(target=self._write_all, daemon=True)
+        self._thread.start()
+
+    @property
+    def channels(self) -> int:
+        return len(self._channels)
+
+    def _write_all(self) -> None:
+        while not (self._stopping.is_set() and self._samples.empty()):
+            try:
+                self._write(*self._samples.get(timeout=0.1))
+            except queue.Empty:
+                continue
+
+    def _write(self, key: str, payload: bytes, stamp: int) -> None:
+        if self.full.is_set():
+            return
+        try:
+            data = json.dumps(to_json(msgpack.unpackb(payload))).encode()
+        except (ValueError, TypeError, msgpack.UnpackException):
+            return  # not msgpack: not one of ours
+        if key not in self._channels:
+            name, schema = schema_of(key.removeprefix(self.prefix))
+            if name not in self._schemas:
+                self._schemas[name] = self._writer.register_schema(
+                    name=name, encoding="jsonschema", data=json.dumps(schema).encode()
+                )
+            self._channels[key] = self._writer.register_channel(
+                topic=key, message_encoding="json", schema_id=self._schemas[name]
+            )
+        self._writer.add_message(self._channels[key], log_time=stamp, data=data, publish_time=stamp)
+        self.written += 1
+        if self.written == self.limit:
+            self.full.set()
+
+    def stop(self) -> int:
+        """Stop listening, write what is still queued, close the file; the message count."""
+        self._subscriber.undeclare()
+        self._stopping.set()
+        self._thread.join()
+        self._writer.finish()
+        self._stream.close()
+        return self.written
+
+
 def record(args: argparse.Namespace) -> int:
     """Write every message under the namespace to ``args.file`` until Ctrl-C, ``--duration``
     seconds or ``--count`` messages."""
-    samples: queue.Queue[tuple[str, bytes, int]] = queue.Queue()
-    prefix = f"{args.namespace}/"
-    written = 0
-    with connected(args) as session, Path(args.file).open("wb") as stream:
-        writer = Writer(stream)
-        writer.start(profile="", library="pico")
-        channels: dict[str, int] = {}
-        schemas: dict[str, int] = {}
-        subscriber = session.declare_subscriber(
-            f"{args.namespace}/**",
-            lambda s: samples.put((str(s.key_expr), s.payload.to_bytes(), time.time_ns())),
-        )
+    with connected(args) as session:
+        recorder = Recorder(session, args.namespace, Path(args.file), limit=args.count)
         end = time.monotonic() + args.duration if args.duration else float("inf")
         try:
-            while time.monotonic() < end and (args.count == 0 or written < args.count):
-                try:
-                    key, payload, stamp = samples.get(timeout=0.1)
-                except queue.Empty:
-                    continue
-                try:
-                    data = json.dumps(to_json(msgpack.unpackb(payload))).encode()
-                except (ValueError, TypeError, msgpack.UnpackException):
-                    continue  # not msgpack: not one of ours
-                if key not in channels:
-                    name, schema = schema_of(key.removeprefix(prefix))
-                    if name not in schemas:
-                        schemas[name] = writer.register_schema(
-                            name=name, encoding="jsonschema", data=json.dumps(schema).encode()
-                        )
-                    channels[key] = writer.register_channel(
-                        topic=key, message_encoding="json", schema_id=schemas[name]
-                    )
-                writer.add_message(channels[key], log_time=stamp, data=data, publish_time=stamp)
-                written += 1
+            while time.monotonic() < end and not recorder.full.wait(0.05):
+                pass
         except KeyboardInterrupt:
             pass
         finally:
-            subscriber.undeclare()
-            writer.finish()
-    print(f"pico record: {written} messages on {len(channels)} keys in {args.file}")
+            written = recorder.stop()
+    print(f"pico record: {written} messages on {recorder.channels} keys in {args.file}")
     return 0 if written else 1
 
 

@@ -41,6 +41,7 @@ from common.messages import (
 )
 from common.world import World, load_world
 from pico.evaluation import escape_lower_bound, hospital_lower_bound, past_finish
+from pico.recording import Recorder
 from pico.stack import Stack, StackError, free_port
 from services.sim.core import RATE_HZ
 
@@ -206,6 +207,8 @@ def run_mission(
     trace: Path | None = None,
     snapshots: Path | None = None,
     video: Path | None = None,
+    http: str | None = None,
+    record: Path | None = None,
     quiet: bool = False,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given)."""
@@ -253,14 +256,18 @@ def run_mission(
             assert cabinets is not None
             supervisor += ["--world", str(world.source), "--cabinets", *map(str, cabinets)]
         stack.start_service("supervisor", *supervisor)
-        viewer = snapshots is not None or video is not None
+        viewer = snapshots is not None or video is not None or http is not None
         if viewer:
-            flags = ["--world", str(world.source), "--http", f"127.0.0.1:{free_port()}"]
+            address = http or f"127.0.0.1:{free_port()}"
+            flags = ["--world", str(world.source), "--http", address]
             flags += ["--snapshots", str(snapshots)] if snapshots is not None else []
             flags += ["--video", str(video)] if video is not None else []
             stack.start_service("viewer", *flags)
+            if http is not None:
+                say(f"pico run: the live view is at http://{address}/")
         with contextlib.closing(stack.session()) as session:
             subscriptions = _listen(session, keys, rec)
+            recorder = None if record is None else Recorder(session, keys.namespace, record)
             try:
                 wall_start = time.monotonic()
                 _query(session, keys.sim_control, pack({"cmd": "resume"}))
@@ -283,6 +290,8 @@ def run_mission(
             finally:
                 for subscription in subscriptions:
                     subscription.undeclare()
+                if recorder is not None:
+                    say(f"pico run: {recorder.stop()} messages recorded in {record}")
         if success and not supervisor_state.get("skipped"):
             shutil.rmtree(stack.log_dir, ignore_errors=True)
         else:
@@ -407,6 +416,8 @@ def main_run(args: Any) -> int:
             trace=args.trace,
             snapshots=args.snapshots,
             video=args.video,
+            http=args.http,
+            record=args.record,
         )
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)

@@ -224,7 +224,7 @@ class HospitalSupervisor(SupervisorService):
             self.logger.info("new task queue: %s", self.new_tasks)
             self.new_tasks = None
         while (query := self.tasks.try_recv()) is not None:
-            query.reply(query.key_expr, pack({"queue": self._queue()}))
+            query.reply(self.keys.supervisor_tasks, pack({"queue": self._queue()}))
 
     def _queue(self) -> list[int]:
         current = [] if self.fsm.current is None else [self.fsm.current]
@@ -273,7 +273,13 @@ class HospitalSupervisor(SupervisorService):
         if len(self.fsm.transitions) != before or scan.seq % FSM_DEBUG_EVERY == 0:
             # the state holds between these: readers keep the last one (the run's trace does)
             self.publish_debug(
-                "fsm", {"stamp": scan.stamp, "seq": scan.seq, "state": self.fsm.state}
+                "fsm",
+                {
+                    "stamp": scan.stamp,
+                    "seq": scan.seq,
+                    "state": self.fsm.state,
+                    "queue": self._queue(),
+                },
             )
 
     def _request(self, service: str, request: dict[str, Any]) -> None:

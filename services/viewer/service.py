@@ -7,12 +7,18 @@ listens and queries states; it never publishes a command. Pages (no external scr
   (from ``<ns>/*/state``) and liveliness, polled from ``/state.json``;
 - ``/frame.png``: the latest world-map view; ``/pov.png``: the point of view;
 - ``/stream.mjpg``: both views side by side as an MJPEG stream.
+
+The live page shows the newest of everything. The video (``--video``, ``video_fps`` frames per
+second of *simulated* time, so it plays at the robot's speed) and the snapshots (``--snapshots``,
+at each ``reached`` event) are drawn on the ``Timeline`` instead: each frame shows exactly the
+messages stamped up to its time, so a replayed recording gives the same frames as the live run.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -25,8 +31,6 @@ import zenoh
 from pydantic import Field
 
 from common.config import StrictModel
-from common.features import scan_points
-from common.geometry import compose, relative
 from common.messages import (
     Event,
     Goal,
@@ -42,14 +46,18 @@ from common.messages import Path as PathMessage
 from common.service import SERVICE_NAMES, Service
 from common.session import SessionOptions
 from common.world import World, load_world
-from services.viewer.render import MapFrame, Scene, render_map, render_pov, side_by_side
+from services.viewer.render import MapFrame, render_map, render_pov, side_by_side
+from services.viewer.timeline import SceneState, Timeline
 from worlds import DEFAULT_WORLD
 
 PAGE = (Path(__file__).with_name("page.html")).read_bytes()  # no external scripts or fonts
 
 
 class ViewerConfig(StrictModel):
-    fps: float = Field(10.0, gt=0, le=30)  # drawing rate, wall clock
+    fps: float = Field(10.0, gt=0, le=30)  # the live page's drawing rate, wall clock
+    video_fps: float = Field(10.0, gt=0, le=30)  # video frames per second of simulated time
+    lag_s: float = Field(2.0, ge=0)  # simulated time the video and snapshots stay behind ...
+    quiet_s: float = Field(0.5, gt=0)  # ... or wall time without messages before they catch up
     width_px: int = Field(720, ge=200, le=2000)  # the world map's width
     state_every_s: float = Field(1.0, gt=0)  # how often the states are asked for
 
@@ -73,7 +81,6 @@ class ViewerService(Service):
         self.settings: ViewerConfig = self.config  # type: ignore[assignment]
         self.world = world
         self.frame = MapFrame.around(world, self.settings.width_px)
-        self.scene = Scene(world=world)
         self.snapshots = snapshots
         if snapshots is not None:
             snapshots.mkdir(parents=True, exist_ok=True)
@@ -81,22 +88,32 @@ class ViewerService(Service):
         if video is not None:
             video.parent.mkdir(parents=True, exist_ok=True)
             fourcc = cv2.VideoWriter.fourcc(*"mp4v")
-            self.video = cv2.VideoWriter(str(video), fourcc, self.settings.fps, self.frame.size)
+            self.video = cv2.VideoWriter(
+                str(video), fourcc, self.settings.video_fps, self.frame.size
+            )
             if not self.video.isOpened():
                 raise ValueError(f"--video: cannot write {video}")
-        self.wake = threading.Event()  # a reached event: draw (and snapshot) now
+        self.live = SceneState(world)  # the newest of everything: the live page
+        self.timeline = Timeline()  # in simulated time: the video and the snapshots
+        self.timed = SceneState(world)
+        self.next_frame: float | None = None  # the simulated time of the next video frame
+        self.video_frames = 0
+        self._inbox: list[tuple[str, Any]] = []
+        self._inbox_lock = threading.Lock()
+        self.last_input = time.monotonic()
         k = self.keys
-        self.scans = self.subscribe(k.scan, Scan)
-        self.odoms = self.subscribe(k.odom, Odometry)
-        self.truths = self.subscribe(k.truth, Pose)
-        self.poses = self.subscribe(k.pose, PoseEstimate)
-        self.grids = self.subscribe(k.grid, Grid)
-        self.paths = self.subscribe(k.path, PathMessage)
-        self.goals = self.subscribe(k.goal, Goal)
-        self.reached: list[Event] = []
-        self._reached_lock = threading.Lock()
-        self.subscribe(k.event("reached"), Event, on_message=self._on_reached)
-        self.debug: dict[str, dict[str, Any]] = {}
+        inputs: list[tuple[str, str, Any]] = [
+            ("scan", k.scan, Scan),
+            ("odom", k.odom, Odometry),
+            ("truth", k.truth, Pose),
+            ("pose", k.pose, PoseEstimate),
+            ("grid", k.grid, Grid),
+            ("path", k.path, PathMessage),
+            ("goal", k.goal, Goal),
+            ("reached", k.event("reached"), Event),
+        ]
+        for kind, key, model in inputs:
+            self.subscribe(key, model, on_message=self._receiver(kind))
         for service, topic in (
             ("localizer", "features"),
             ("controller", "fields"),
@@ -107,7 +124,6 @@ class ViewerService(Service):
                     k.debug(service, topic), self._debug_callback(service)
                 )
             )
-        self.anchor: tuple[Pose, Pose] | None = None  # (estimate, odometry) where tracking began
         self.views: tuple[bytes, bytes] | None = None  # (map PNG, combined JPEG)
         self.map_image: np.ndarray | None = None
         self.pov_image: np.ndarray | None = None
@@ -145,55 +161,63 @@ class ViewerService(Service):
         )
 
     # --- inputs ---------------------------------------------------------------------------
+    def _receiver(self, kind: str) -> Any:
+        def receive(message: Any) -> None:
+            with self._inbox_lock:
+                self._inbox.append((kind, message))
+
+        return receive
+
     def _debug_callback(self, service: str) -> Any:
+        receive = self._receiver(f"debug/{service}")
+
         def callback(sample: zenoh.Sample) -> None:
             try:
-                self.debug[service] = unpack_map(sample.payload.to_bytes())
+                receive(unpack_map(sample.payload.to_bytes()))
             except MessageError as exc:
                 self.reject(self.keys.debug(service, "*"), str(exc))
 
         return callback
 
-    def _on_reached(self, event: Event) -> None:
-        with self._reached_lock:
-            self.reached.append(event)
-        self.wake.set()
+    def _take_inputs(self) -> None:
+        """Fold what arrived into the live scene, and queue it on the timeline."""
+        with self._inbox_lock:
+            inbox, self._inbox = self._inbox, []
+        if inbox:
+            self.last_input = time.monotonic()
+        for kind, message in inbox:
+            last_odom = self.live.latest.get("odom")
+            if kind == "odom" and last_odom is not None and message.seq < last_odom.seq:
+                self._follow_timeline(flush=True)  # the simulator restarted: time begins again
+                self.timeline.clear()
+                self.next_frame = None
+                self.live, self.timed = SceneState(self.world), SceneState(self.world)
+            self.live.apply(kind, message)
+            self.timeline.add(kind, message)
 
-    def _update_scene(self) -> None:
-        scene = self.scene
-        scan, odom, pose = self.scans.get(), self.odoms.get(), self.poses.get()
-        truth, grid, path, goal = (
-            self.truths.get(),
-            self.grids.get(),
-            self.paths.get(),
-            self.goals.get(),
-        )
-        if scan is not None:
-            scene.scan_points = scan_points(
-                scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
-            )[0]
-            scene.stamp = scan.stamp
-        if pose is not None:
-            scene.estimate, scene.status = (pose.x, pose.y, pose.a), pose.status
-            if self.anchor is None and pose.status == "tracking" and odom is not None:
-                self.anchor = ((pose.x, pose.y, pose.a), (odom.x, odom.y, odom.a))
-        if odom is not None and self.anchor is not None:
-            estimate, odometry = self.anchor
-            scene.odometry = compose(estimate, relative(odometry, (odom.x, odom.y, odom.a)))
-        if truth is not None:
-            scene.truth = (truth.x, truth.y, truth.a)
-        if grid is not None:
-            scene.occupancy = grid.occupancy
-            scene.grid_origin, scene.grid_resolution = (
-                (grid.origin_x, grid.origin_y),
-                grid.resolution,
-            )
-        scene.path = None if path is None or len(path.points) < 2 else path.points
-        scene.goal = None if goal is None else (goal.x, goal.y, goal.a)
-        scene.features = self.debug.get("localizer", {})
-        scene.fields = self.debug.get("controller", {})
-        supervisor = self.debug.get("supervisor", {})
-        scene.state = str(supervisor.get("state", ""))
+    def _follow_timeline(self, flush: bool) -> None:
+        """Draw the video frames and snapshots whose simulated time has come: frame t once
+        messages ``lag_s`` past t have arrived (or, with ``flush``, everything queued)."""
+        timeline = self.timeline
+        horizon = timeline.newest if flush else timeline.newest - self.settings.lag_s
+        period = 1.0 / self.settings.video_fps
+        while True:
+            upcoming = timeline.next_stamp()
+            if self.next_frame is None and upcoming is not None:
+                self.next_frame = math.ceil(upcoming / period - 1e-9) * period
+            frame = self.next_frame
+            if frame is not None and frame <= horizon and (upcoming is None or upcoming > frame):
+                if self.video is not None:
+                    self.video.write(render_map(self.timed.scene(), self.frame))
+                    self.video_frames += 1
+                self.next_frame = frame + period
+            elif upcoming is not None and upcoming <= horizon:
+                for _, kind, message in timeline.pop_until(upcoming):
+                    self.timed.apply(kind, message)
+                    if kind == "reached":
+                        self._snapshot(message)
+            else:
+                return
 
     def _ask_states(self) -> None:
         states: dict[str, Any] = {}
@@ -205,53 +229,49 @@ class ViewerService(Service):
             except MessageError:
                 continue
             states[str(data.get("service", reply.ok.key_expr))] = data
-        alive = []
+        alive = set()  # (its own token can come back twice: from its session and the router)
         for reply in self.session.liveliness().get(self.keys.all_alive, timeout=0.5):
             if reply.ok is not None:
-                alive.append(str(reply.ok.key_expr).rsplit("/", 1)[-1])
-        supervisor = states.get("supervisor", {})
-        if isinstance(supervisor.get("queue"), list):
-            self.scene.queue = [int(c) for c in supervisor["queue"]]
+                alive.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
         with self._views_lock:
             self.states = {"services": states, "alive": sorted(alive), "known": list(SERVICE_NAMES)}
 
     # --- loop -------------------------------------------------------------------------------
     def draw(self) -> None:
-        """Render both views from the newest inputs, keep them encoded for the web page."""
-        self._update_scene()
-        world_map, pov = render_map(self.scene, self.frame), render_pov(self.scene)
+        """Take the new inputs, render both live views for the web page, then whatever the
+        timeline has made due (video frames, snapshots)."""
+        self._take_inputs()
+        scene = self.live.scene()
+        world_map, pov = render_map(scene, self.frame), render_pov(scene)
         ok_png, png = cv2.imencode(".png", world_map)
         ok_jpg, jpg = cv2.imencode(
             ".jpg", side_by_side(world_map, pov), [cv2.IMWRITE_JPEG_QUALITY, 80]
         )
-        if self.video is not None:
-            self.video.write(world_map)
         with self._views_lock:
             self.map_image, self.pov_image = world_map, pov
             if ok_png and ok_jpg:
                 self.views = (png.tobytes(), jpg.tobytes())
             self.frames += 1
             self._views_lock.notify_all()
-        with self._reached_lock:
-            reached, self.reached = self.reached, []
-        for event in reached:
-            self._snapshot(event, world_map, pov)
+        quiet = time.monotonic() - self.last_input >= self.settings.quiet_s
+        self._follow_timeline(flush=quiet)
 
-    def _snapshot(self, event: Event, world_map: np.ndarray, pov: np.ndarray) -> None:
+    def _snapshot(self, event: Event) -> None:
+        """Both views at the tick of a ``reached`` event."""
         if self.snapshots is None:
             return
+        scene = self.timed.scene()
         cabinet = event.data.get("cabinet", "x")
         stem = self.snapshots / f"cabinet{cabinet}_t{event.stamp:07.2f}"
-        cv2.imwrite(f"{stem}_map.png", world_map)
-        cv2.imwrite(f"{stem}_pov.png", pov)
+        cv2.imwrite(f"{stem}_map.png", render_map(scene, self.frame))
+        cv2.imwrite(f"{stem}_pov.png", render_pov(scene))
         self.snapshots_taken += 1
 
     def run(self) -> None:
         period = 1.0 / self.settings.fps
         next_state = 0.0
         while not self.stopping.is_set():
-            self.wake.wait(period)
-            self.wake.clear()
+            self.stopping.wait(period)
             try:
                 if time.monotonic() >= next_state:
                     next_state = time.monotonic() + self.settings.state_every_s
@@ -262,6 +282,8 @@ class ViewerService(Service):
                 self.log.warning("draw", f"drawing failed: {type(exc).__name__}: {exc}")
 
     def close(self) -> None:
+        self._take_inputs()
+        self._follow_timeline(flush=True)
         if self.video is not None:
             self.video.release()
         if self.http is not None:
@@ -278,6 +300,7 @@ class ViewerService(Service):
             **super().state(),
             "http": address,
             "frames": self.frames,
+            "video_frames": self.video_frames,
             "snapshots": self.snapshots_taken,
             "world": self.world.name,
         }

@@ -52,6 +52,34 @@ def test_state_liveliness_and_rejections_over_zenoh(router, client):
     wait_until(lambda: "echo" not in alive_services(client, keys), what="the token to go")
 
 
+class Other(Echo):
+    name = "other"
+
+
+def test_a_wildcard_state_query_gets_one_reply_per_service(router, client):
+    keys = Keys()
+    services = [cls(SessionOptions(connect=(router,))) for cls in (Echo, Other)]
+    threads = [threading.Thread(target=s.serve) for s in services]
+    for thread in threads:
+        thread.start()
+    try:
+        wait_until(lambda: {"echo", "other"} <= alive_services(client, keys), what="the tokens")
+        replies = list(client.get(keys.all_states, timeout=5.0))  # default consolidation
+        assert sorted(str(r.ok.key_expr) for r in replies) == [
+            "pico/echo/state",
+            "pico/other/state",
+        ]
+        assert sorted(unpack_map(r.ok.payload.to_bytes())["service"] for r in replies) == [
+            "echo",
+            "other",
+        ]
+    finally:
+        for service, thread in zip(services, threads, strict=True):
+            service.stop()
+            thread.join(5)
+            service.close()
+
+
 def test_latest_keeps_the_newest_and_waits_for_an_accepted_value():
     holder: Latest[int] = Latest()  # type: ignore[type-var]
     assert holder.take(0) == (0, None)

@@ -43,7 +43,9 @@ def test_the_viewer_serves_both_views_the_states_and_snapshots_at_a_cabinet(
         thread.start()
     try:
         wait_until(lambda: {"sim", "viewer"} <= alive_services(client, KEYS), what="the tokens")
-        wait_until(lambda: viewer.frames >= 3 and viewer.scene.truth is not None, what="frames")
+        wait_until(
+            lambda: viewer.frames >= 3 and viewer.live.scene().truth is not None, what="frames"
+        )
         kind, png = fetch(port, "/frame.png")
         image = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
         assert kind == "image/png" and image.shape == (
