@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -205,8 +207,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_on(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)  # unwinds like Ctrl-C does: every started process is stopped
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(signum, _exit_on)
     speed = getattr(args, "speed", 1.0)
     if speed is not None and speed <= 0:
         print("pico: --speed must be positive", file=sys.stderr)

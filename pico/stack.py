@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import signal
 import socket
 import subprocess
 import sys
@@ -18,6 +20,7 @@ from common.keys import Keys
 from common.session import SessionOptions, open_session
 
 READY_TIMEOUT_S = 20.0
+PR_SET_PDEATHSIG = 1  # prctl(2)
 
 
 def free_port() -> int:
@@ -40,6 +43,13 @@ def alive_services(session: zenoh.Session, keys: Keys) -> set[str]:
         for reply in session.liveliness().get(keys.all_alive, timeout=1.0)
         if reply.ok is not None
     }
+
+
+def _die_with_parent() -> None:
+    """In the child, before it runs: a SIGTERM when the parent dies, even by SIGKILL (Linux;
+    elsewhere only a clean exit of the parent stops its processes)."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 class StackError(RuntimeError):
@@ -73,7 +83,10 @@ class Stack:
     def _spawn(self, name: str, args: Sequence[str]) -> subprocess.Popen[bytes]:
         with self.log_path(name).open("wb") as log:
             process = subprocess.Popen(
-                [sys.executable, *args], stdout=log, stderr=subprocess.STDOUT
+                [sys.executable, *args],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                preexec_fn=_die_with_parent,
             )
         self.processes[name] = process
         return process

@@ -181,3 +181,36 @@ def test_pico_up_starts_every_service_and_ctrl_c_stops_them_all(endpoint, tmp_pa
     assert process.returncode == 0, output
     assert "pico up: stopping" in output and "Traceback" not in output
     assert not port_open(host, int(port))  # the router is gone with the rest
+
+
+def processes_on(endpoint: str) -> list[int]:
+    """Pids of the processes whose command line names ``endpoint``: the run's router and
+    services."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        try:
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        ours = "services." in command or "common.router" in command
+        if entry.name.isdigit() and endpoint in command and ours:
+            pids.append(int(entry.name))
+    return pids
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_pico_run_leaves_no_service_running(signum):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "pico.cli", "run", "--endpoint", endpoint],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        wait_until(lambda: len(processes_on(endpoint)) >= 3, timeout=30, what="services started")
+        run.send_signal(signum)
+        run.wait(30)
+        wait_until(lambda: not processes_on(endpoint), timeout=15, what="every service to exit")
+    finally:
+        run.kill()
+        for pid in processes_on(endpoint):
+            os.kill(pid, signal.SIGKILL)
