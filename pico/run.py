@@ -36,6 +36,7 @@ from common.messages import (
     PoseEstimate,
     Twist,
     decode,
+    encode,
     pack,
     unpack_map,
 )
@@ -54,6 +55,7 @@ DEFAULT_CABINETS = [0, 3, 1]
 STALL_S = 15.0
 CHECK_S = 0.5
 PROGRESS_EVERY_S = 5.0
+MAX_RESTARTS = 3  # per service and run
 
 
 @dataclass
@@ -167,13 +169,25 @@ def _follow(
     rec: Recording,
     timeout: float,
     say: Callable[[str], None],
+    session: Any,
 ) -> tuple[bool, str, float | None]:
-    """Watch the truth until ``done``, the timeout, a stall or a service dying."""
+    """Watch the truth until ``done``, the timeout, a stall or a service dying for good (a
+    service that exits is started again, up to ``MAX_RESTARTS`` times; the router and the
+    simulator, which is the world, are not)."""
     next_progress = PROGRESS_EVERY_S
     while True:
-        dead = [name for name, process in stack.processes.items() if process.poll() is not None]
-        if dead:
-            return False, f"{', '.join(dead)} exited (log: {stack.log_path(dead[0])})", None
+        for name in stack.dead():
+            if name in ("router", "sim") or stack.restarts.get(name, 0) >= MAX_RESTARTS:
+                return False, f"{name} exited (log: {stack.log_path(name)})", None
+            stamp = rec.truths[-1].stamp if rec.truths else 0.0
+            say(f"  t={stamp:6.1f} s  {name} exited: starting it again")
+            try:
+                stack.restart(name)
+            except StackError as exc:
+                return False, str(exc), None
+            text = f"{name} restarted ({stack.restarts[name]} of at most {MAX_RESTARTS})"
+            event = Event(stamp=stamp, kind="restart", text=text, data={"service": name})
+            session.put(Keys(stack.namespace).event("restart"), encode(event))
         try:
             truth = rec.truth.get(timeout=CHECK_S)
         except queue.Empty:
@@ -255,6 +269,7 @@ def run_mission(
         if mission == "hospital":
             assert cabinets is not None
             supervisor += ["--world", str(world.source), "--cabinets", *map(str, cabinets)]
+            supervisor += ["--progress", str(stack.log_dir / "supervisor-progress.json")]
         stack.start_service("supervisor", *supervisor)
         viewer = snapshots is not None or video is not None or http is not None
         if viewer:
@@ -277,12 +292,13 @@ def run_mission(
                         return past_finish(world, (truth.x, truth.y, truth.a))
                     return rec.last_state == "FINISHED"
 
-                success, reason, finish_t = _follow(done, stack, rec, timeout, say)
+                success, reason, finish_t = _follow(done, stack, rec, timeout, say, session)
                 _query(session, keys.sim_control, pack({"cmd": "pause"}))
                 if success and mission == "hospital":
                     finish_t = max(rec.state) / RATE_HZ  # the tick of FINISHED
                     _drain(rec, finish_t)
                 wall = time.monotonic() - wall_start
+                restarts = dict(stack.restarts)
                 sim_state = _query(session, keys.state("sim"))
                 supervisor_state = _query(session, keys.state("supervisor"))
                 if viewer and snapshots is not None:
@@ -322,7 +338,7 @@ def run_mission(
         "escape": {"finish_t": finish_t} if mission == "escape" else None,
         "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
-        "restarts": {},
+        "restarts": restarts,
     }
     if report is not None:
         report.write_text(json.dumps(result, indent=2) + "\n")
@@ -348,6 +364,7 @@ def run_mission(
         f"pico run: {verdict} ({reason}) in {sim_time:.2f} s sim / {wall:.1f} s wall; lower bound "
         f"{result['lower_bound_s']:.2f} s (ratio {ratio:.2f}); collisions {result['collisions']}; "
         f"min clearance {result['min_clearance_m'] or 0:.3f} m"
+        + "".join(f"; {name} restarted {n}x" for name, n in restarts.items())
     )
     if report is not None:
         say(f"report written to {report}")

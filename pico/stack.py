@@ -21,6 +21,7 @@ from common.session import SessionOptions, open_session
 
 READY_TIMEOUT_S = 20.0
 PR_SET_PDEATHSIG = 1  # prctl(2)
+RESTART_BACKOFF_S = 0.5
 
 
 def free_port() -> int:
@@ -68,6 +69,8 @@ class Stack:
         self.log_dir = log_dir or Path(tempfile.mkdtemp(prefix="pico-logs-"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.processes: dict[str, subprocess.Popen[bytes]] = {}
+        self.flags: dict[str, tuple[str, ...]] = {}
+        self.restarts: dict[str, int] = {}
 
     def __enter__(self) -> Stack:
         return self
@@ -111,6 +114,7 @@ class Stack:
 
     def start_service(self, name: str, *flags: str) -> None:
         """Start ``python -m services.<name>`` and wait for its liveliness token."""
+        self.flags[name] = flags
         self._spawn(
             name,
             [
@@ -124,6 +128,21 @@ class Stack:
             ],
         )
         self.wait_alive([name])
+
+    def dead(self) -> list[str]:
+        """The services (and router) that have exited."""
+        return [name for name, process in self.processes.items() if process.poll() is not None]
+
+    def restart(self, name: str) -> None:
+        """Start an exited service again with the flags it had, after a back-off that doubles
+        with each restart of it (0.5 s, 1 s, 2 s, ...); its old log is kept beside the new."""
+        count = self.restarts.get(name, 0)
+        time.sleep(RESTART_BACKOFF_S * 2**count)
+        self.restarts[name] = count + 1
+        old = self.log_path(name)
+        if old.exists():
+            old.rename(self.log_dir / f"{name}.{count + 1}.log")
+        self.start_service(name, *self.flags[name])
 
     def session(self) -> zenoh.Session:
         """A client session on this stack's router."""

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -120,3 +121,18 @@ def wait_until(
         if time.monotonic() > deadline:
             pytest.fail(f"timed out after {timeout} s waiting for {what}")
         time.sleep(0.01)
+
+
+def processes_on(endpoint: str, name: str = "") -> list[int]:
+    """Pids of the processes whose command line names ``endpoint``: the run's router and
+    services (only ``services.<name>`` if a name is given)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        try:
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        ours = f"services.{name}" in command or (not name and "common.router" in command)
+        if entry.name.isdigit() and endpoint in command and ours:
+            pids.append(int(entry.name))
+    return pids

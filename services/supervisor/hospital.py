@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field
 
@@ -113,6 +113,39 @@ class HospitalFSM:
     def _go(self, stamp: float, to: State, label: str) -> None:
         self.transitions.append((stamp, self.state, to, label))
         self.state, self.since = to, stamp
+
+    def shift(self, seconds: float) -> None:
+        """Move the clocks of the current state on by ``seconds`` (a fault it waited out), so
+        that the wait counts neither as time to plan nor as time without progress."""
+        self.since += seconds
+        self.repel_until += seconds
+        if self.anchor is not None:
+            self.anchor = (self.anchor[0], self.anchor[1], self.anchor[2] + seconds)
+
+    def progress(self) -> dict[str, Any]:
+        """What a restarted supervisor needs to go on: the queue (the current cabinet first),
+        what was visited and skipped, and the last goal id (new goals must be newer)."""
+        current = [] if self.current is None else [self.current]
+        return {
+            "queue": current + list(self.queue),
+            "visited": [list(v) for v in self.visited],
+            "skipped": [list(v) for v in self.skipped],
+            "goal_id": self.goal_id,
+        }
+
+    @classmethod
+    def resumed(
+        cls, cabinets: dict[int, Cabinet], progress: dict[str, Any], params: HospitalParams
+    ) -> HospitalFSM:
+        """A machine that goes on from ``progress`` (as ``progress()`` wrote it)."""
+        return cls(
+            cabinets,
+            [int(c) for c in progress["queue"]],
+            params,
+            goal_id=int(progress["goal_id"]),
+            visited=[(int(c), float(t)) for c, t in progress["visited"]],
+            skipped=[(int(c), str(r)) for c, r in progress["skipped"]],
+        )
 
     def replace_queue(self, queue: list[int]) -> None:
         """A new task list while running (ids already checked): the current goal finishes."""

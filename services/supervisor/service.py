@@ -7,7 +7,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
 import time
 from pathlib import Path as FilePath
 from typing import Any
@@ -30,6 +32,7 @@ from worlds import DEFAULT_WORLD
 GOAL_CHANGE_M = 0.01
 FSM_DEBUG_EVERY = 10  # scans between repeats of an unchanged hospital state
 GOAL_CHANGE_RAD = 0.1
+NEEDED = frozenset({"sim", "localizer", "mapper", "planner", "controller"})  # hospital
 
 
 class SupervisorConfig(StrictModel):
@@ -78,6 +81,11 @@ class SupervisorService(ScanService):
         parser.add_argument(
             "--snapshots", type=FilePath, help="hospital: save a PNG at each cabinet here"
         )
+        parser.add_argument(
+            "--progress",
+            type=FilePath,
+            help="hospital: keep the queue and progress in this JSON file, and go on from it",
+        )
 
     @classmethod
     def from_args(
@@ -92,6 +100,7 @@ class SupervisorService(ScanService):
             world=world,
             cabinets=check_cabinets(args.cabinets, world),
             snapshots=args.snapshots,
+            progress=args.progress,
         )
 
     def transition_event(self, stamp: float, before: str, after: str, label: str = "") -> None:
@@ -188,11 +197,28 @@ class HospitalSupervisor(SupervisorService):
         world: World,
         cabinets: list[int],
         snapshots: FilePath | None = None,
+        progress: FilePath | None = None,
     ) -> None:
         super().__init__(options, config)
         self.world = world
-        self.fsm = HospitalFSM(
-            {c.id: c for c in world.cabinets}, list(cabinets), self.settings.hospital
+        by_id = {c.id: c for c in world.cabinets}
+        self.progress_file = progress
+        if progress is not None and progress.exists():
+            saved = json.loads(progress.read_text())
+            self.fsm = HospitalFSM.resumed(by_id, saved, self.settings.hospital)
+            self.logger.info("going on from %s: queue %s", progress, self.fsm.queue)
+        else:
+            self.fsm = HospitalFSM(by_id, list(cabinets), self.settings.hospital)
+        self.saved_progress: dict[str, Any] | None = None
+        self._save_progress()
+        self.alive: set[str] = set()
+        self.seen_alive: set[str] = set()
+        self.fault_since: float | None = None
+        self.faults = 0
+        self._declared.append(
+            self.session.liveliness().declare_subscriber(
+                self.keys.all_alive, self._on_token, history=True
+            )
         )
         self.snapshots = snapshots
         if snapshots is not None:
@@ -207,6 +233,44 @@ class HospitalSupervisor(SupervisorService):
         )
         self.new_tasks: list[int] | None = None
         self.put_speak = self.publisher(self.keys.speak)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.add(name)
+            self.seen_alive.add(name)
+        else:
+            self.alive.discard(name)
+
+    def _save_progress(self) -> None:
+        """Write the progress when it changed, atomically (a crash leaves the old or the new)."""
+        progress = self.fsm.progress()
+        if self.progress_file is None or progress == self.saved_progress:
+            return
+        partial = self.progress_file.with_suffix(".partial")
+        partial.write_text(json.dumps(progress))
+        os.replace(partial, self.progress_file)
+        self.saved_progress = progress
+
+    def _missing(self, stamp: float) -> bool:
+        """Whether a service the mission needs has lost its token: then the mission waits (the
+        controller stops the robot without a fresh pose or path). When it is back, the wait is
+        taken off the state's clocks, the goal goes out again and a new plan is asked for."""
+        missing = sorted((self.seen_alive & NEEDED) - self.alive)
+        if missing and self.fault_since is None:
+            self.fault_since = stamp
+            self.faults += 1
+            text = f"{', '.join(missing)} gone: waiting"
+            self.logger.warning("t=%.2f s: %s", stamp, text)
+            self._event(stamp, "fault", text, -1 if self.fsm.current is None else self.fsm.current)
+        elif not missing and self.fault_since is not None:
+            self.fsm.shift(stamp - self.fault_since)
+            self.logger.info("t=%.2f s: every service is back", stamp)
+            self.fault_since = None
+            if self.goal is not None:
+                self.publish_goal(self.goal)
+                self._request("planner", {"cmd": "replan"})
+        return bool(missing)
 
     def _on_tasks(self, sample: zenoh.Sample) -> None:
         """A put of a list of cabinet ids replaces the queue (checked here, applied in the loop)."""
@@ -231,6 +295,10 @@ class HospitalSupervisor(SupervisorService):
         return current + list(self.fsm.queue)
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        if self._missing(scan.stamp):
+            if scan.seq % FSM_DEBUG_EVERY == 0:
+                self._publish_fsm(scan)
+            return
         estimate = self.poses.get()
         tracking = (
             estimate is not None
@@ -270,17 +338,22 @@ class HospitalSupervisor(SupervisorService):
             self._event(scan.stamp, "skipped", f"cabinet {cabinet} skipped: {reason}", cabinet)
         if act.reached is not None:
             self._arrived(scan, act.reached, act.speak or "")
+        self._save_progress()
         if len(self.fsm.transitions) != before or scan.seq % FSM_DEBUG_EVERY == 0:
-            # the state holds between these: readers keep the last one (the run's trace does)
-            self.publish_debug(
-                "fsm",
-                {
-                    "stamp": scan.stamp,
-                    "seq": scan.seq,
-                    "state": self.fsm.state,
-                    "queue": self._queue(),
-                },
-            )
+            self._publish_fsm(scan)
+
+    def _publish_fsm(self, scan: Scan) -> None:
+        # the state holds between these: readers keep the last one (the run's trace does)
+        self.publish_debug(
+            "fsm",
+            {
+                "stamp": scan.stamp,
+                "seq": scan.seq,
+                "state": self.fsm.state,
+                "queue": self._queue(),
+                "waiting_for": sorted((self.seen_alive & NEEDED) - self.alive),
+            },
+        )
 
     def _request(self, service: str, request: dict[str, Any]) -> None:
         """A control request that does not wait for its answer."""
@@ -323,4 +396,6 @@ class HospitalSupervisor(SupervisorService):
             "transitions": [list(t) for t in self.fsm.transitions],
             "visited": [list(v) for v in self.fsm.visited],
             "skipped": [list(v) for v in self.fsm.skipped],
+            "faults": self.faults,
+            "waiting_for": sorted((self.seen_alive & NEEDED) - self.alive),
         }

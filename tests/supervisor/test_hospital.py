@@ -161,3 +161,33 @@ def test_emergency_stop_sees_only_what_is_close_on_the_side_of_motion():
     assert blocked_ahead(points, (-0.3, 0.0), 0.04)  # 3 cm behind, backing up
     assert not blocked_ahead(points[2:], (0.0, 0.3), 0.04)  # 30 cm to the left
     assert not blocked_ahead(points, (0.0, 0.0), 0.04)  # standing still
+
+
+def test_a_resumed_machine_goes_on_with_the_rest_of_the_queue_and_newer_goal_ids():
+    fsm = HospitalFSM(CABINETS, [0, 3, 1])
+    run(
+        fsm,
+        [
+            (0.1, FAR, True, None, False),  # goal 1: cabinet 0
+            (0.2, FAR, True, PathNews(1, False, 1), False),
+            (5.0, at(0, dy=0.3), True, PathNews(1, False, 1), False),
+            (6.0, at(0), True, PathNews(1, False, 1), False),  # reached; goal 2: cabinet 3
+        ],
+    )
+    progress = fsm.progress()
+    assert progress == {"queue": [3, 1], "visited": [[0, 6.0]], "skipped": [], "goal_id": 2}
+    again = HospitalFSM.resumed(CABINETS, progress, HospitalParams())
+    _, actions = run(again, [(7.0, at(0), True, None, False)])
+    assert actions[0].goal is not None and actions[0].goal[0] == 3  # newer than goal 2
+    assert actions[0].goal[1].id == 3 and again.queue == [1] and again.visited == [(0, 6.0)]
+
+
+def test_a_fault_waited_out_counts_neither_as_planning_time_nor_as_no_progress():
+    params = HospitalParams(plan_timeout_s=1.0)
+    fsm = HospitalFSM(CABINETS, [0], params)
+    run(fsm, [(0.0, FAR, True, None, False)])  # PLANNING since t = 0
+    fsm.shift(5.0)  # the planner was gone from t = 0.5 to t = 5.5
+    _, actions = run(fsm, [(5.6, FAR, True, None, False)])
+    assert fsm.state == "PLANNING" and fsm.plan_attempts == 0 and not actions[0].replan_fine
+    _, actions = run(fsm, [(6.1, FAR, True, None, False)])  # 1.1 s of planning time: too long
+    assert fsm.plan_attempts == 1 and actions[0].replan_fine

@@ -21,7 +21,7 @@ from common.keys import Keys
 from common.messages import Pose, Scan, Twist, decode, encode, pack, unpack_map
 from pico.stack import Stack, alive_services, free_port, port_open
 from tests.common.test_raycast import BEAM_ANGLES, square_range
-from tests.conftest import refused, square_room, wait_until
+from tests.conftest import processes_on, refused, square_room, wait_until
 
 KEYS = Keys()
 ROOT = Path(__file__).resolve().parents[2]
@@ -181,21 +181,6 @@ def test_pico_up_starts_every_service_and_ctrl_c_stops_them_all(endpoint, tmp_pa
     assert process.returncode == 0, output
     assert "pico up: stopping" in output and "Traceback" not in output
     assert not port_open(host, int(port))  # the router is gone with the rest
-
-
-def processes_on(endpoint: str) -> list[int]:
-    """Pids of the processes whose command line names ``endpoint``: the run's router and
-    services."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        try:
-            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        ours = "services." in command or "common.router" in command
-        if entry.name.isdigit() and endpoint in command and ours:
-            pids.append(int(entry.name))
-    return pids
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
