@@ -1,3 +1,4 @@
+import contextlib
 import math
 
 import msgpack
@@ -188,3 +189,57 @@ def test_grid_shape_and_values_are_checked():
 def test_values_msgpack_cannot_hold_give_a_message_error():
     with pytest.raises(MessageError, match="cannot encode"):
         encode(Event(stamp=0.0, kind="x", text="", data={"n": 2**70}))
+
+
+SAMPLES = [
+    Scan(seq=1, stamp=0.1, angle_min=-2.0, angle_max=2.0, angle_increment=0.004,
+         range_min=0.01, range_max=10.0, ranges=np.ones(1000, np.float32)),
+    Odometry(seq=1, stamp=0.1, x=0.0, y=0.0, a=0.0),
+    Pose(stamp=0.1, x=1.0, y=2.0, a=0.5),
+    PoseEstimate(stamp=0.1, x=1.0, y=2.0, a=0.5, cov=np.eye(3), status="tracking"),
+    Grid(stamp=0.1, resolution=0.05, origin_x=0.0, origin_y=0.0, width=3, height=2,
+         occupancy=np.zeros((2, 3), np.uint8)),
+    Goal(stamp=0.1, id=1, x=1.0, y=2.0, a=0.0, kind="cabinet", cabinet=0),
+    Path(stamp=0.1, goal_id=1, points=np.zeros((2, 2)), fine=False, compression=2),
+    Twist(stamp=0.1, seq=1, vx=0.1, vy=0.0, va=0.0),
+    Event(stamp=0.1, kind="fault", text="x", data={}),
+]  # fmt: skip
+LEAVES = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8)
+ANYTHING = st.recursive(
+    LEAVES | st.binary(max_size=16),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
+
+
+def decodes_or_refuses(payload, model):
+    """Only a valid message or a ``MessageError``: nothing else may come out of a decoder."""
+    with contextlib.suppress(MessageError):
+        decode(payload, model)
+
+
+@given(st.binary(max_size=256), st.sampled_from(SAMPLES))
+def test_random_bytes_never_raise_anything_but_a_message_error(payload, sample):
+    decodes_or_refuses(payload, type(sample))
+
+
+@given(st.sampled_from(SAMPLES), st.data())
+def test_mangled_messages_never_raise_anything_but_a_message_error(sample, data):
+    fields = msgpack.unpackb(encode(sample))
+    key = data.draw(st.sampled_from(sorted(fields)))
+    how = data.draw(st.sampled_from(["drop", "replace", "extra", "array"]))
+    if how == "drop":
+        del fields[key]
+    elif how == "replace":
+        fields[key] = data.draw(ANYTHING)
+    elif how == "extra":
+        fields[data.draw(st.text(max_size=6).filter(lambda k: k not in fields))] = 0
+    else:  # a wire array with a random dtype, shape and data (huge shapes included)
+        fields[key] = {
+            "dtype": data.draw(st.sampled_from(["<f4", "<f8", "|u1", ">f4", "<i8", "x"])),
+            "shape": data.draw(st.lists(st.integers(-1, 10**7), max_size=3)),
+            "data": data.draw(st.binary(max_size=64)),
+        }
+    decodes_or_refuses(msgpack.packb(fields, use_bin_type=True), type(sample))

@@ -1,10 +1,11 @@
 """Faults during a lockstep hospital mission, every service its own process: ``kill -9`` the
-localizer, then the planner, then the supervisor; ``pico run`` starts each again and the
-mission completes."""
+localizer, then the planner, then the supervisor (``pico run`` starts each again); ten thousand
+malformed messages from an outside client. The mission completes."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import queue
 import signal
@@ -12,13 +13,18 @@ import subprocess
 import sys
 import threading
 
+import msgpack
+import numpy as np
+from zenoh import CongestionControl
+
 from common.keys import Keys
-from common.messages import Event, Pose, decode
+from common.messages import Event, Pose, decode, unpack_map
 from common.session import SessionOptions, open_session
-from pico.stack import free_port, port_open
+from pico.stack import alive_services, free_port, port_open
 from tests.conftest import processes_on, wait_until
 
 KEYS = Keys()
+BLOCK = CongestionControl.BLOCK
 
 
 def test_the_mission_survives_kill_9_of_localizer_planner_and_supervisor(tmp_path):
@@ -60,3 +66,81 @@ def test_the_mission_survives_kill_9_of_localizer_planner_and_supervisor(tmp_pat
     assert data["success"] and data["collisions"] == 0
     assert data["restarts"] == {"localizer": 1, "planner": 1, "supervisor": 1}
     assert [c["id"] for c in data["cabinets"] if c["reached"]] == [0, 3, 1]
+
+
+def malformed(rng: np.random.Generator, sample: dict) -> bytes:
+    """A payload that no decoder may accept, built one of five ways."""
+    fields = dict(sample)
+    how = rng.integers(5)
+    if how == 0:
+        return b"\xc1" + rng.bytes(int(rng.integers(0, 64)))  # 0xc1 is never valid msgpack
+    if how == 1:
+        return msgpack.packb(["x", 1.5])  # not a map (nor a list of cabinet ids)
+    if how == 2:
+        fields["stamp"] = float(rng.choice([math.nan, math.inf, -math.inf]))
+    elif how == 3:
+        fields["unexpected"] = rng.bytes(8)
+    else:  # an array that claims far more elements than it carries
+        fields["stamp"] = {"dtype": "<f4", "shape": [10**9], "data": b""}
+    return msgpack.packb(fields, use_bin_type=True)
+
+
+def test_ten_thousand_malformed_messages_during_a_mission_are_counted_and_survived(tmp_path):
+    port = free_port()
+    endpoint, report = f"tcp/127.0.0.1:{port}", tmp_path / "report.json"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0", "3",
+         "--endpoint", endpoint, "--report", str(report)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        wait_until(lambda: port_open("127.0.0.1", port), timeout=30, what="the run's router")
+        session = open_session(SessionOptions(connect=(endpoint,)), wait=False)
+        stamps: queue.Queue[float] = queue.Queue()
+        truths = session.declare_subscriber(
+            KEYS.truth, lambda s: stamps.put(decode(s.payload.to_bytes(), Pose).stamp)
+        )
+        while stamps.get(timeout=60) < 3.0:
+            pass
+        truths.undeclare()  # (it would hear the malformed truths too)
+        keys = [KEYS.scan, KEYS.odom, KEYS.truth, KEYS.pose, KEYS.grid, KEYS.goal, KEYS.path,
+                KEYS.cmd_vel, KEYS.open_door, KEYS.supervisor_tasks, KEYS.event("emergency_stop"),
+                KEYS.event("reached"), KEYS.debug("supervisor", "fsm")]  # fmt: skip
+        sample = {"stamp": 1.0, "seq": 1, "x": 0.0, "y": 0.0, "a": 0.0}
+        rng, sent = np.random.default_rng(7), dict.fromkeys(keys, 0)
+        for k in range(10_000):
+            key = keys[k % len(keys)]
+            # blocking, not dropping when the link is busy: every one of them arrives
+            session.put(key, malformed(rng, sample), congestion_control=BLOCK)
+            sent[key] += 1
+        expected = {"sim": KEYS.cmd_vel, "localizer": KEYS.scan, "mapper": KEYS.pose,
+                    "planner": KEYS.grid, "controller": KEYS.path,
+                    "supervisor": KEYS.supervisor_tasks}  # fmt: skip
+        states: dict[str, dict] = {}
+
+        def all_counted() -> bool:
+            states.clear()
+            for reply in session.get(KEYS.all_states, timeout=5.0):
+                state = unpack_map(reply.ok.payload.to_bytes())
+                states[state["service"]] = state
+            return all(
+                states.get(name, {}).get("rejected", {}).get(key) == sent[key]
+                for name, key in expected.items()
+            )
+
+        wait_until(all_counted, timeout=20, what="every malformed message counted")
+        alive = alive_services(session, KEYS)
+        session.close()
+        assert run.wait(180) == 0, run.stdout.read()
+    finally:
+        if run.poll() is None:
+            run.send_signal(signal.SIGINT)
+            run.wait(30)
+    assert {"sim", "localizer", "mapper", "planner", "controller", "supervisor"} <= alive
+    data = json.loads(report.read_text())
+    assert data["success"] and data["collisions"] == 0 and data["restarts"] == {}
+    # (every malformed message to a key a service listens on was counted there: all_counted)
+    assert all(s["errors"] == 0 for s in states.values())
+    total = sum(s["rejected_total"] for s in states.values())
+    print(f"rejections counted: {total}, by service:",
+          {n: s["rejected_total"] for n, s in sorted(states.items())})  # fmt: skip
