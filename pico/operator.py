@@ -183,9 +183,11 @@ def up(args: argparse.Namespace) -> int:
         )
         try:
             while True:
-                dead = [n for n, p in stack.processes.items() if p.poll() is not None]
-                if dead:
-                    print(f"pico: {', '.join(dead)} exited (log: {stack.log_path(dead[0])})")
+                restarted, failure = stack.revive()
+                for name in restarted:
+                    print(f"pico up: {name} exited and was started again", flush=True)
+                if failure is not None:
+                    print(f"pico: {failure}", file=sys.stderr)
                     return 1
                 time.sleep(0.5)
         except KeyboardInterrupt:

@@ -43,7 +43,7 @@ from common.messages import (
 from common.world import World, load_world
 from pico.evaluation import escape_lower_bound, hospital_lower_bound, past_finish
 from pico.recording import Recorder
-from pico.stack import Stack, StackError, free_port
+from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
 from services.sim.core import RATE_HZ
 
 M = TypeVar("M", bound=BaseModel)
@@ -55,7 +55,6 @@ DEFAULT_CABINETS = [0, 3, 1]
 STALL_S = 15.0
 CHECK_S = 0.5
 PROGRESS_EVERY_S = 5.0
-MAX_RESTARTS = 3  # per service and run
 
 
 @dataclass
@@ -176,18 +175,15 @@ def _follow(
     simulator, which is the world, are not)."""
     next_progress = PROGRESS_EVERY_S
     while True:
-        for name in stack.dead():
-            if name in ("router", "sim") or stack.restarts.get(name, 0) >= MAX_RESTARTS:
-                return False, f"{name} exited (log: {stack.log_path(name)})", None
-            stamp = rec.truths[-1].stamp if rec.truths else 0.0
-            say(f"  t={stamp:6.1f} s  {name} exited: starting it again")
-            try:
-                stack.restart(name)
-            except StackError as exc:
-                return False, str(exc), None
-            text = f"{name} restarted ({stack.restarts[name]} of at most {MAX_RESTARTS})"
+        restarted, failure = stack.revive(fixed=("router", "sim"))
+        stamp = rec.truths[-1].stamp if rec.truths else 0.0
+        for name in restarted:
+            text = f"{name} exited and was started again ({stack.restarts[name]} of {MAX_RESTARTS})"
+            say(f"  t={stamp:6.1f} s  {text}")
             event = Event(stamp=stamp, kind="restart", text=text, data={"service": name})
             session.put(Keys(stack.namespace).event("restart"), encode(event))
+        if failure is not None:
+            return False, failure, None
         try:
             truth = rec.truth.get(timeout=CHECK_S)
         except queue.Empty:

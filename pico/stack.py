@@ -22,6 +22,7 @@ from common.session import SessionOptions, open_session
 READY_TIMEOUT_S = 20.0
 PR_SET_PDEATHSIG = 1  # prctl(2)
 RESTART_BACKOFF_S = 0.5
+MAX_RESTARTS = 3  # per service
 
 
 def free_port() -> int:
@@ -143,6 +144,21 @@ class Stack:
         if old.exists():
             old.rename(self.log_dir / f"{name}.{count + 1}.log")
         self.start_service(name, *self.flags[name])
+
+    def revive(self, fixed: Sequence[str] = ("router",)) -> tuple[list[str], str | None]:
+        """Restart every exited service: the names restarted, and why the stack cannot go on
+        (a process in ``fixed`` exited, one failed to start again, or one ran out of its
+        ``MAX_RESTARTS``), else None."""
+        restarted: list[str] = []
+        for name in self.dead():
+            if name in fixed or self.restarts.get(name, 0) >= MAX_RESTARTS:
+                return restarted, f"{name} exited (log: {self.log_path(name)})"
+            try:
+                self.restart(name)
+            except StackError as exc:
+                return restarted, str(exc)
+            restarted.append(name)
+        return restarted, None
 
     def session(self) -> zenoh.Session:
         """A client session on this stack's router."""

@@ -9,6 +9,7 @@ import queue
 import signal
 import subprocess
 import sys
+import threading
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -159,13 +160,14 @@ def test_pico_up_starts_every_service_and_ctrl_c_stops_them_all(endpoint, tmp_pa
          "--logs", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
+    lines: list[bytes] = []
+    threading.Thread(target=lambda: lines.extend(process.stdout), daemon=True).start()
     services = {"sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer"}
     host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
     try:
         wait_until(lambda: port_open(host, int(port)), timeout=30, what="the router")
         session = Stack(endpoint).session()
         wait_until(lambda: services <= alive_services(session, KEYS), timeout=60, what="tokens")
-        session.close()
 
         def frame_served() -> bool:
             try:
@@ -175,11 +177,21 @@ def test_pico_up_starts_every_service_and_ctrl_c_stops_them_all(endpoint, tmp_pa
                 return False
 
         wait_until(frame_served, timeout=10, what="the viewer's first frame")
+        (mapper,) = processes_on(endpoint, "mapper")
+        os.kill(mapper, signal.SIGKILL)  # pico up starts it again
+        wait_until(
+            lambda: b"pico up: mapper exited and was started again\n" in lines,
+            timeout=30,
+            what="the mapper started again",
+        )
+        assert "mapper" in alive_services(session, KEYS)
+        session.close()
     finally:
         process.send_signal(signal.SIGINT)
-        output = process.communicate(timeout=30)[0].decode(errors="replace")
-    assert process.returncode == 0, output
-    assert "pico up: stopping" in output and "Traceback" not in output
+        process.wait(30)
+    wait_until(lambda: b"pico up: stopping\n" in lines, timeout=5, what="the last line")
+    output = b"".join(lines).decode(errors="replace")
+    assert process.returncode == 0 and "Traceback" not in output, output
     assert not port_open(host, int(port))  # the router is gone with the rest
 
 
