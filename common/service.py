@@ -99,6 +99,7 @@ class RecentOdometry:
     def __init__(self, keep: int = 64) -> None:
         self._by_seq: dict[int, Odometry] = {}
         self._keep = keep
+        self.late = False  # the last scan's own reading had not come
         self._cond = threading.Condition()
 
     def put(self, odom: Odometry) -> None:
@@ -116,11 +117,18 @@ class RecentOdometry:
             return next((o for o in self._by_seq.values() if o.stamp == stamp), None)
 
     def for_tick(self, seq: int, timeout: float) -> Odometry | None:
-        """The reading of tick ``seq``, waiting up to ``timeout`` s; else the newest one."""
+        """The reading of tick ``seq``, waiting up to ``timeout`` s; else the newest one.
+
+        Once a wait has run out (odometry that comes late, over a slow link), the next scans
+        do not wait but take the newest reading, until one finds its own tick's reading there.
+        """
         with self._cond:
-            self._cond.wait_for(lambda: seq in self._by_seq, timeout)
+            if not self.late:
+                self._cond.wait_for(lambda: seq in self._by_seq, timeout)
             if seq in self._by_seq:
+                self.late = False
                 return self._by_seq[seq]
+            self.late = True
             return self._by_seq[max(self._by_seq)] if self._by_seq else None
 
 

@@ -123,6 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--http", metavar="HOST:PORT", help="serve the viewer's live page here during the run"
     )
     run.add_argument("--record", type=Path, help="record every message to this MCAP file")
+    run.add_argument(
+        "--config", type=Path, help="the stack's config file (a section per service), for all"
+    )
     run.set_defaults(func=_run)
 
     bench = sub.add_parser(

@@ -219,6 +219,7 @@ def run_mission(
     video: Path | None = None,
     http: str | None = None,
     record: Path | None = None,
+    config: Path | None = None,
     quiet: bool = False,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given)."""
@@ -248,7 +249,10 @@ def run_mission(
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
     rec = Recording()
     clock = ["--clock", "lockstep"] if lockstep else ["--clock", "realtime", "--speed", str(speed)]
-    with Stack(endpoint, log_dir=Path(tempfile.mkdtemp(prefix="pico-run-"))) as stack:
+    if config is not None and not config.is_file():  # (each service checks its section)
+        raise ValueError(f"--config: {config}: no such file")
+    log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
+    with Stack(endpoint, log_dir=log_dir, config=config) as stack:
         pace = "lockstep" if lockstep else f"realtime x{speed}"
         say(f"pico run: {world.name}, mission {mission}, {pace}, router {endpoint}")
         stack.start_router()
@@ -335,6 +339,10 @@ def run_mission(
         "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
         "restarts": restarts,
+        "link": {
+            "dropped_scans": sim_state.get("dropped_scans", 0),
+            "odom_delay_s": sim_state.get("odom_delay_s", 0.0),
+        },
     }
     if report is not None:
         report.write_text(json.dumps(result, indent=2) + "\n")
@@ -431,6 +439,7 @@ def main_run(args: Any) -> int:
             video=args.video,
             http=args.http,
             record=args.record,
+            config=args.config,
         )
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)

@@ -64,8 +64,15 @@ class Stack:
     Everything started is terminated on exit, also when starting fails half-way.
     """
 
-    def __init__(self, endpoint: str, namespace: str = "pico", log_dir: Path | None = None) -> None:
+    def __init__(
+        self,
+        endpoint: str,
+        namespace: str = "pico",
+        log_dir: Path | None = None,
+        config: Path | None = None,
+    ) -> None:
         self.endpoint = endpoint
+        self.config = config  # the stack's config file, given to every service
         self.namespace = namespace
         self.log_dir = log_dir or Path(tempfile.mkdtemp(prefix="pico-logs-"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -115,6 +122,8 @@ class Stack:
 
     def start_service(self, name: str, *flags: str) -> None:
         """Start ``python -m services.<name>`` and wait for its liveliness token."""
+        if self.config is not None and "--config" not in flags:
+            flags = (*flags, "--config", str(self.config))
         self.flags[name] = flags
         self._spawn(
             name,

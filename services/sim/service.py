@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import threading
 import time
+from collections import deque
 from typing import Any, Literal
 
 import numpy as np
@@ -43,6 +44,10 @@ MAX_LAG_S = 0.25
 
 class SimConfig(StrictModel):
     lockstep_timeout_s: float = Field(1.0, gt=0, description="wall seconds to wait for a Twist")
+    # a lossy link, for testing: scans that never go out, odometry that comes late
+    drop_scans: float = Field(0.0, ge=0.0, lt=1.0)  # probability per tick
+    odom_delay_s: float = Field(0.0, ge=0.0, le=1.0)  # simulated seconds
+    link_seed: int = 0
 
 
 class ControlRequest(StrictModel):
@@ -90,6 +95,10 @@ class SimService(Service):
         self.control = self.requests(self.keys.sim_control)
         self._seen_command = 0
         self._seen_door = 0
+        self._link = np.random.default_rng(self.sim_config.link_seed)
+        self._late_odometry: deque[Odometry] = deque()
+        self.dropped_scans = 0
+        self.dropped_seq = -1  # the last scan that did not go out: nothing answers it
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -132,10 +141,26 @@ class SimService(Service):
     # --- publishing ---------------------------------------------------------------------
     def _publish(self, tick: Tick) -> None:
         """Odometry, then the scan (services pair a scan with the odometry of its tick), then
-        what no service waits on: the truth and the events."""
-        self.put_odom(
+        what no service waits on: the truth and the events. A lossy link (``drop_scans``,
+        ``odom_delay_s``) holds odometry back and leaves scans out."""
+        self._late_odometry.append(
             Odometry(seq=tick.seq, stamp=tick.stamp, x=tick.odom[0], y=tick.odom[1], a=tick.odom[2])
         )
+        while self._late_odometry[0].stamp <= tick.stamp - self.sim_config.odom_delay_s + 1e-9:
+            self.put_odom(self._late_odometry.popleft())
+            if not self._late_odometry:
+                break
+        if self._link.random() < self.sim_config.drop_scans:
+            self.dropped_scans += 1
+            self.dropped_seq = tick.seq
+        else:
+            self._put_scan(tick)
+        self.put_truth(Pose(stamp=tick.stamp, x=tick.truth[0], y=tick.truth[1], a=tick.truth[2]))
+        for event in tick.events:
+            message = Event(stamp=tick.stamp, kind=event.kind, text=event.text, data=event.data)
+            self.session.put(self.keys.event(event.kind), encode(message))
+
+    def _put_scan(self, tick: Tick) -> None:
         with self._latency_lock:
             self._scan_sent[tick.seq] = time.perf_counter()
             if len(self._scan_sent) > 64:
@@ -152,10 +177,6 @@ class SimService(Service):
                 ranges=tick.ranges,
             )
         )
-        self.put_truth(Pose(stamp=tick.stamp, x=tick.truth[0], y=tick.truth[1], a=tick.truth[2]))
-        for event in tick.events:
-            message = Event(stamp=tick.stamp, kind=event.kind, text=event.text, data=event.data)
-            self.session.put(self.keys.event(event.kind), encode(message))
 
     def _advance(self) -> Tick:
         """Apply what arrived since the last tick, step once, publish."""
@@ -173,6 +194,7 @@ class SimService(Service):
         return tick
 
     def _restart(self) -> Tick:
+        self._late_odometry.clear()
         with self._core_lock:
             tick = self.core.observe()
         self._publish(tick)
@@ -227,6 +249,8 @@ class SimService(Service):
     # --- loop -----------------------------------------------------------------------------
     def _wait_for_answer(self, seq: int) -> bool:
         """Lockstep: wait for a Twist answering scan ``seq``; False on timeout or restart."""
+        if seq == self.dropped_seq:
+            return True  # the scan never went out: the last command holds for this tick
         deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
         while not self.stopping.is_set():
             if self.commands.wait_for(lambda twist: twist.seq == seq, WAIT_SLICE_S) is not None:
@@ -279,6 +303,8 @@ class SimService(Service):
             "paused": self.paused,
             "lockstep_timeouts": self.lockstep_timeouts,
             "commands_applied": self.commands_applied,
+            "dropped_scans": self.dropped_scans,
+            "odom_delay_s": self.sim_config.odom_delay_s,
             "latency_ms": _percentiles(self.latencies_ms),
         }
 

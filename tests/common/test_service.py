@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 
 import msgpack
 import pytest
@@ -128,3 +129,17 @@ def test_recent_odometry_pairs_by_tick_and_by_stamp_and_forgets_on_a_reset():
     assert recent.at_stamp(1 / 30) is None
     recent.put(Odometry(seq=0, stamp=0.0, x=9.0, y=0.0, a=0.0))  # the simulator was reset
     assert recent.at_stamp(3 / 30) is None and recent.for_tick(0, timeout=0.0).x == 9.0
+
+
+def test_late_odometry_is_waited_for_once_then_the_newest_reading_is_taken():
+    recent = RecentOdometry()
+    for seq in range(3):
+        recent.put(Odometry(seq=seq, stamp=seq / 30, x=float(seq), y=0.0, a=0.0))
+    started = time.monotonic()
+    assert recent.for_tick(4, timeout=0.2).x == 2.0 and recent.late  # waited, then the newest
+    assert time.monotonic() - started >= 0.2
+    started = time.monotonic()
+    assert recent.for_tick(5, timeout=5.0).x == 2.0  # late already: no wait
+    assert time.monotonic() - started < 1.0
+    recent.put(Odometry(seq=6, stamp=6 / 30, x=6.0, y=0.0, a=0.0))
+    assert recent.for_tick(6, timeout=5.0).x == 6.0 and not recent.late  # on time again

@@ -144,3 +144,21 @@ def test_ten_thousand_malformed_messages_during_a_mission_are_counted_and_surviv
     total = sum(s["rejected_total"] for s in states.values())
     print(f"rejections counted: {total}, by service:",
           {n: s["rejected_total"] for n, s in sorted(states.items())})  # fmt: skip
+
+
+def test_a_lossy_link_drops_a_tenth_of_the_scans_and_delays_odometry_and_the_mission_completes(
+    tmp_path,
+):
+    lossy, report = tmp_path / "lossy.json", tmp_path / "report.json"
+    lossy.write_text(json.dumps({"sim": {"drop_scans": 0.1, "odom_delay_s": 0.05, "link_seed": 3}}))
+    result = subprocess.run(
+        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0", "3",
+         "--config", str(lossy), "--report", str(report), "--timeout", "150"],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    data = json.loads(report.read_text())
+    assert data["success"] and data["collisions"] == 0
+    assert 0.07 < data["link"]["dropped_scans"] / (data["sim_time_s"] * 30) < 0.13
+    assert data["link"]["odom_delay_s"] == 0.05
+    assert data["localization"]["rms_xy_m"] < 0.15  # usually ~1 mm; once 9.8 cm (see README)
