@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import signal
 import sys
 import threading
@@ -314,8 +315,8 @@ class Service:
         try:
             service = cls.from_args(args, options, config)
         except (ValueError, OSError) as exc:
-            print(f"{cls.name}: {exc}", file=sys.stderr)
-            return 2
+            print(f"{cls.name}: {exc}", file=sys.stderr, flush=True)
+            os._exit(2)  # a session the half-made service opened must not keep the process up
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: service.stop())
         try:

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import os
 import signal
 import socket
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -47,11 +48,17 @@ def alive_services(session: zenoh.Session, keys: Keys) -> set[str]:
     }
 
 
-def _die_with_parent() -> None:
-    """In the child, before it runs: a SIGTERM when the parent dies, even by SIGKILL (Linux;
+def _die_with(parent: int) -> Callable[[], None]:
+    """For the child, before it runs: a SIGTERM when ``parent`` dies, even by SIGKILL (Linux;
     elsewhere only a clean exit of the parent stops its processes)."""
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+    def arrange() -> None:
+        if sys.platform.startswith("linux"):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+            if os.getppid() != parent:  # it died before the line above: no signal will come
+                os._exit(1)
+
+    return arrange
 
 
 class StackError(RuntimeError):
@@ -97,7 +104,7 @@ class Stack:
                 [sys.executable, *args],
                 stdout=log,
                 stderr=subprocess.STDOUT,
-                preexec_fn=_die_with_parent,
+                preexec_fn=_die_with(os.getpid()),
             )
         self.processes[name] = process
         return process

@@ -77,6 +77,11 @@ class ViewerService(Service):
         snapshots: Path | None = None,
         video: Path | None = None,
     ) -> None:
+        # the port first: a port in use fails here, before a Zenoh session is open
+        self.http: ThreadingHTTPServer | None = None
+        if http is not None:
+            self.http = ThreadingHTTPServer(http, self._handler())
+            self.http.daemon_threads = True
         super().__init__(options, config)
         self.settings: ViewerConfig = self.config  # type: ignore[assignment]
         self.world = world
@@ -131,10 +136,7 @@ class ViewerService(Service):
         self.snapshots_taken = 0
         self.states: dict[str, Any] = {"services": {}, "alive": []}
         self._views_lock = threading.Condition()
-        self.http: ThreadingHTTPServer | None = None
-        if http is not None:
-            self.http = ThreadingHTTPServer(http, self._handler())
-            self.http.daemon_threads = True
+        if self.http is not None:
             threading.Thread(target=self.http.serve_forever, daemon=True).start()
 
     @classmethod
