@@ -136,3 +136,13 @@ def processes_on(endpoint: str, name: str = "") -> list[int]:
         if entry.name.isdigit() and endpoint in command and ours:
             pids.append(int(entry.name))
     return pids
+
+
+def stop_services(services: list[Any], threads: list[Any]) -> None:
+    """Stop in-process services, wait for their loops, close their sessions."""
+    for service in services:
+        service.stop()
+    for thread in threads:
+        thread.join(5)
+    for service in services:
+        service.close()

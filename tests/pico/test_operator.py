@@ -13,7 +13,7 @@ from pico.cli import main
 from pico.stack import alive_services, free_port
 from services.sim.service import SimService
 from services.supervisor.service import HospitalSupervisor
-from tests.conftest import wait_until
+from tests.conftest import stop_services, wait_until
 
 KEYS = Keys()
 
@@ -31,12 +31,7 @@ def running(router, client):
         thread.start()
     wait_until(lambda: {"sim", "supervisor"} <= alive_services(client, KEYS), what="the tokens")
     yield services
-    for service in services:
-        service.stop()
-    for thread in threads:
-        thread.join(5)
-    for service in services:
-        service.close()
+    stop_services(services, threads)
 
 
 def test_state_prints_a_table_and_one_service_in_full(router, running, capsys):

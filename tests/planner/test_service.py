@@ -19,7 +19,7 @@ from services.localizer.service import LocalizerService
 from services.mapper.service import MapperConfig, MapperService
 from services.planner.service import PlannerService
 from services.sim.service import SimService
-from tests.conftest import record_truth_and_poses, wait_until
+from tests.conftest import record_truth_and_poses, stop_services, wait_until
 
 KEYS = Keys()
 
@@ -101,9 +101,4 @@ def test_grid_and_path_over_zenoh_with_replies_to_control_requests(router, clien
         assert mapper["rejected"] == {KEYS.control("mapper"): 1}
         assert folded - 2 <= mapper["updates"] <= folded + 1
     finally:
-        for service in services:
-            service.stop()
-        for thread in threads:
-            thread.join(5)
-        for service in services:
-            service.close()
+        stop_services(services, threads)

@@ -16,7 +16,7 @@ from pico.evaluation import past_finish
 from services.controller.service import ControllerService
 from services.sim.service import SimService
 from services.supervisor.service import EscapeSupervisor
-from tests.conftest import wait_until
+from tests.conftest import stop_services, wait_until
 
 ROBOTS = {"ward/pico1": "escape_small_exit", "ward/pico2": "escape_large_parallel_exit"}
 
@@ -69,12 +69,7 @@ def test_two_robots_in_two_namespaces_escape_without_hearing_each_other(router, 
     finally:
         for subscriber in subscribers:
             subscriber.undeclare()
-        for service in services:
-            service.stop()
-        for thread in threads:
-            thread.join(5)
-        for service in services:
-            service.close()
+        stop_services(services, threads)
     # every message on the router was under one robot's namespace
     mine = {
         ns: {k.removeprefix(f"{ns}/") for k in heard if k.startswith(f"{ns}/")} for ns in ROBOTS
