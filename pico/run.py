@@ -220,9 +220,11 @@ def run_mission(
     http: str | None = None,
     record: Path | None = None,
     config: Path | None = None,
+    prefixes: dict[str, list[str]] | None = None,
     quiet: bool = False,
 ) -> dict[str, Any]:
-    """Run one mission and return its report (also written to ``report`` if given)."""
+    """Run one mission and return its report (also written to ``report`` if given).
+    ``prefixes`` run processes by name under a command (``Stack``'s)."""
     world: World = load_world(world_name)
     mission = mission or ("escape" if world.sim.finish is not None else "hospital")
     if mission == "escape":
@@ -252,7 +254,7 @@ def run_mission(
     if config is not None and not config.is_file():  # (each service checks its section)
         raise ValueError(f"--config: {config}: no such file")
     log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
-    with Stack(endpoint, log_dir=log_dir, config=config) as stack:
+    with Stack(endpoint, log_dir=log_dir, config=config, prefixes=prefixes) as stack:
         pace = "lockstep" if lockstep else f"realtime x{speed}"
         say(f"pico run: {world.name}, mission {mission}, {pace}, router {endpoint}")
         stack.start_router()

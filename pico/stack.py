@@ -77,9 +77,13 @@ class Stack:
         namespace: str = "pico",
         log_dir: Path | None = None,
         config: Path | None = None,
+        prefixes: dict[str, Sequence[str]] | None = None,
     ) -> None:
         self.endpoint = endpoint
         self.config = config  # the stack's config file, given to every service
+        # a command line to run a process under, by name: ["ip", "netns", "exec", "hostA"] puts
+        # it on another (network namespace) host, ["taskset", "-c", "1"] on one core
+        self.prefixes = {name: list(prefix) for name, prefix in (prefixes or {}).items()}
         self.namespace = namespace
         self.log_dir = log_dir or Path(tempfile.mkdtemp(prefix="pico-logs-"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -101,7 +105,7 @@ class Stack:
     def _spawn(self, name: str, args: Sequence[str]) -> subprocess.Popen[bytes]:
         with self.log_path(name).open("wb") as log:
             process = subprocess.Popen(
-                [sys.executable, *args],
+                [*self.prefixes.get(name, []), sys.executable, *args],
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 preexec_fn=_die_with(os.getpid()),
