@@ -7,17 +7,39 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import zenoh
 
+from common.config import parse_json_object, read_text
 from common.session import DEFAULT_ENDPOINT, zenoh_config
 
+AUTH_FILE = "transport/auth/usrpwd/dictionary_file"
 
-def open_router(listen: Sequence[str], *, multicast_scouting: bool = False) -> zenoh.Session:
-    """Open a router session listening on ``listen``; raises ``zenoh.ZError`` if a port is taken."""
+
+def open_router(
+    listen: Sequence[str], *, multicast_scouting: bool = False, extra: dict[str, Any] | None = None
+) -> zenoh.Session:
+    """Open a router session listening on ``listen``, with ``extra`` Zenoh config keys (the
+    secure profile's authentication and access control, say); raises ``zenoh.ZError`` if a port
+    is taken."""
     return zenoh.open(
-        zenoh_config(mode="router", listen=listen, multicast_scouting=multicast_scouting)
+        zenoh_config(
+            mode="router", listen=listen, multicast_scouting=multicast_scouting, extra=extra
+        )
     )
+
+
+def load_router_config(path: Path) -> dict[str, Any]:
+    """Zenoh config keys from a JSON file; a relative ``dictionary_file`` (the user/password
+    list) is taken from the file's own folder."""
+    data = parse_json_object(
+        read_text(path, "router config", ValueError), str(path), "router config", ValueError
+    )
+    if isinstance(data.get(AUTH_FILE), str) and not Path(data[AUTH_FILE]).is_absolute():
+        data[AUTH_FILE] = str((path.parent / data[AUTH_FILE]).resolve())
+    return data
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -29,10 +51,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})",
     )
     parser.add_argument("--scout", action="store_true", help="turn on multicast scouting")
+    parser.add_argument(
+        "--config", type=Path, help="JSON of Zenoh config keys (deploy/secure/router.json)"
+    )
     args = parser.parse_args(argv)
     listen = args.listen or [DEFAULT_ENDPOINT]
     try:
-        router = open_router(listen, multicast_scouting=args.scout)
+        extra = None if args.config is None else load_router_config(args.config)
+    except ValueError as exc:
+        print(f"router: {exc}", file=sys.stderr)
+        return 2
+    try:
+        router = open_router(listen, multicast_scouting=args.scout, extra=extra)
     except zenoh.ZError as exc:
         print(f"router: cannot listen on {', '.join(listen)}: {exc}", file=sys.stderr)
         return 1

@@ -1,0 +1,72 @@
+"""The secure profile of ``deploy/secure/``: a router that asks for a user and password and
+applies access control, with the services' identities (in-process, over real Zenoh)."""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from common.keys import Keys
+from common.messages import Scan, Twist, decode, encode
+from common.router import load_router_config, open_router
+from common.session import SessionOptions, open_session
+from common.world import load_world
+from pico.stack import free_port
+from services.sim.service import SimService
+from tests.conftest import stop_services, wait_until
+
+SECURE = Path(__file__).resolve().parents[2] / "deploy" / "secure"
+KEYS = Keys()
+
+
+def identity(name: str, endpoint: str) -> SessionOptions:
+    zenoh_keys = json.loads((SECURE / f"{name}.json").read_text())["zenoh"]
+    return SessionOptions(connect=(endpoint,), zenoh_config=zenoh_keys)
+
+
+@pytest.fixture
+def secure_router():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = open_router([endpoint], extra=load_router_config(SECURE / "router.json"))
+    yield endpoint
+    router.close()
+
+
+@pytest.mark.parametrize("password", ["wrong", None])
+def test_a_client_without_the_right_password_cannot_connect(secure_router, password):
+    keys = {} if password is None else {"transport/auth/usrpwd/user": "viewer",
+                                        "transport/auth/usrpwd/password": password}  # fmt: skip
+    with pytest.raises(zenoh.ZError):
+        open_session(SessionOptions(connect=(secure_router,), zenoh_config=keys), wait=False)
+
+
+def test_only_the_controller_moves_the_robot_and_the_viewer_may_only_listen(secure_router):
+    sim = SimService(identity("sim", secure_router), world=load_world("hospital"))
+    thread = threading.Thread(target=sim.serve, daemon=True)
+    thread.start()
+    controller = open_session(identity("controller", secure_router), wait=False)
+    viewer = open_session(identity("viewer", secure_router), wait=False)
+    try:
+        scans: list[Scan] = []
+        viewer.declare_subscriber(
+            KEYS.scan, lambda s: scans.append(decode(s.payload.to_bytes(), Scan))
+        )
+        wait_until(lambda: len(scans) >= 3, what="scans at the viewer")  # it may listen
+        twist = Twist(stamp=0.0, seq=0, vx=0.3, vy=0.0, va=0.0)
+        controller.put(KEYS.cmd_vel, encode(twist))
+        wait_until(lambda: sim.commands.count == 1, what="the controller's command")
+        viewer.put(KEYS.cmd_vel, encode(twist.model_copy(update={"vx": -0.3})))  # denied
+        controller.put(KEYS.cmd_vel, encode(twist.model_copy(update={"seq": 1})))
+        wait_until(lambda: sim.commands.count >= 2, what="the controller's second command")
+        (reply,) = viewer.get(KEYS.state("sim"), timeout=5.0)  # it may query
+        assert reply.ok is not None
+        assert sim.commands.count == 2 and sim.commands.get().vx == 0.3
+        assert sim.rejected == {}  # not dropped as malformed: it never arrived
+    finally:
+        controller.close()
+        viewer.close()
+        stop_services([sim], [thread])
