@@ -126,6 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--config", type=Path, help="the stack's config file (a section per service), for all"
     )
+    run.add_argument(
+        "--secure",
+        type=Path,
+        metavar="DIR",
+        help="run under the secure profile of DIR (deploy/secure): passwords, access control",
+    )
     run.set_defaults(func=_run)
 
     bench = sub.add_parser(

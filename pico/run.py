@@ -221,6 +221,7 @@ def run_mission(
     record: Path | None = None,
     config: Path | None = None,
     prefixes: dict[str, list[str]] | None = None,
+    secure: Path | None = None,
     quiet: bool = False,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given).
@@ -254,7 +255,7 @@ def run_mission(
     if config is not None and not config.is_file():  # (each service checks its section)
         raise ValueError(f"--config: {config}: no such file")
     log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
-    with Stack(endpoint, log_dir=log_dir, config=config, prefixes=prefixes) as stack:
+    with Stack(endpoint, log_dir=log_dir, config=config, prefixes=prefixes, secure=secure) as stack:
         pace = "lockstep" if lockstep else f"realtime x{speed}"
         say(f"pico run: {world.name}, mission {mission}, {pace}, router {endpoint}")
         stack.start_router()
@@ -442,6 +443,7 @@ def main_run(args: Any) -> int:
             http=args.http,
             record=args.record,
             config=args.config,
+            secure=args.secure,
         )
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import json
 import os
 import signal
 import socket
@@ -14,6 +15,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import zenoh
 
@@ -78,9 +80,13 @@ class Stack:
         log_dir: Path | None = None,
         config: Path | None = None,
         prefixes: dict[str, Sequence[str]] | None = None,
+        secure: Path | None = None,
     ) -> None:
+        if secure is not None and config is not None:
+            raise StackError("--secure: each service takes its identity as its --config file")
         self.endpoint = endpoint
         self.config = config  # the stack's config file, given to every service
+        self.secure = secure  # a folder like deploy/secure: the router's and every identity's
         # a command line to run a process under, by name: ["ip", "netns", "exec", "hostA"] puts
         # it on another (network namespace) host, ["taskset", "-c", "1"] on one core
         self.prefixes = {name: list(prefix) for name, prefix in (prefixes or {}).items()}
@@ -122,7 +128,8 @@ class Stack:
         host, port = self.endpoint.removeprefix("tcp/").rsplit(":", 1)
         if port_open(host, int(port)):
             raise StackError(f"cannot start the router: {self.endpoint} is already in use")
-        self._spawn("router", ["-m", "common.router", "--listen", self.endpoint])
+        secure = [] if self.secure is None else ["--config", str(self.secure / "router.json")]
+        self._spawn("router", ["-m", "common.router", "--listen", self.endpoint, *secure])
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not port_open(host, int(port)):
             if self.processes["router"].poll() is not None:
@@ -133,8 +140,9 @@ class Stack:
 
     def start_service(self, name: str, *flags: str) -> None:
         """Start ``python -m services.<name>`` and wait for its liveliness token."""
-        if self.config is not None and "--config" not in flags:
-            flags = (*flags, "--config", str(self.config))
+        config = self.config if self.secure is None else self.secure / f"{name}.json"
+        if config is not None and "--config" not in flags:
+            flags = (*flags, "--config", str(config))
         self.flags[name] = flags
         self._spawn(
             name,
@@ -182,9 +190,13 @@ class Stack:
 
     def session(self) -> zenoh.Session:
         """A client session on this stack's router."""
-        return open_session(
-            SessionOptions(namespace=self.namespace, connect=(self.endpoint,)), wait=False
+        identity: dict[str, Any] = {}
+        if self.secure is not None:
+            identity = json.loads((self.secure / "operator.json").read_text())["zenoh"]
+        options = SessionOptions(
+            namespace=self.namespace, connect=(self.endpoint,), zenoh_config=identity
         )
+        return open_session(options, wait=False)
 
     def wait_alive(self, names: Sequence[str]) -> None:
         keys = Keys(self.namespace)

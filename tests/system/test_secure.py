@@ -1,9 +1,12 @@
 """The secure profile of ``deploy/secure/``: a router that asks for a user and password and
-applies access control, with the services' identities (in-process, over real Zenoh)."""
+applies access control, with the services' identities (in-process, over real Zenoh), and a
+whole mission under it (``pico run --secure``, every service its own process)."""
 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -15,7 +18,7 @@ from common.messages import Scan, Twist, decode, encode
 from common.router import load_router_config, open_router
 from common.session import SessionOptions, open_session
 from common.world import load_world
-from pico.stack import free_port
+from pico.stack import free_port, port_open
 from services.sim.service import SimService
 from tests.conftest import stop_services, wait_until
 
@@ -70,3 +73,24 @@ def test_only_the_controller_moves_the_robot_and_the_viewer_may_only_listen(secu
         controller.close()
         viewer.close()
         stop_services([sim], [thread])
+
+
+def test_a_mission_runs_under_the_secure_profile_and_strangers_stay_out(tmp_path):
+    port = free_port()
+    endpoint, report = f"tcp/127.0.0.1:{port}", tmp_path / "report.json"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0",
+         "--secure", str(SECURE), "--endpoint", endpoint, "--report", str(report)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        wait_until(lambda: port_open("127.0.0.1", port), timeout=30, what="the run's router")
+        with pytest.raises(zenoh.ZError):  # no password: no session with this run
+            open_session(SessionOptions(connect=(endpoint,)), wait=False)
+        output = run.communicate(timeout=120)[0]
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 0, output
+    data = json.loads(report.read_text())
+    assert data["success"] and data["collisions"] == 0 and data["cabinets"][0]["reached"]
