@@ -37,6 +37,16 @@ SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervi
 M = TypeVar("M", bound=BaseModel)
 
 
+def read_request(payload: bytes, model: type[M]) -> M | str:
+    """A control request (a msgpack map) validated as ``model``, or why it is refused."""
+    try:
+        return model.model_validate(unpack_map(payload))
+    except MessageError as exc:
+        return str(exc)
+    except ValidationError as exc:
+        return ": ".join(first_error(exc))
+
+
 class ConfigError(ValueError):
     """A config file that cannot be used; one line naming file and key."""
 
@@ -217,13 +227,10 @@ class Service:
         passed to ``handle``, whose map is the reply; a bad request is counted and answered with
         ``{"ok": False, "error": ...}``."""
         while (query := queryable.try_recv()) is not None:
-            try:
-                payload = query.payload.to_bytes() if query.payload else b"\x80"
-                request = model.model_validate(unpack_map(payload))
-            except (MessageError, ValidationError) as exc:
-                reason = str(exc) if isinstance(exc, MessageError) else ": ".join(first_error(exc))
-                self.reject(key, reason)
-                query.reply(key, pack({"ok": False, "error": reason}))
+            request = read_request(query.payload.to_bytes() if query.payload else b"\x80", model)
+            if isinstance(request, str):
+                self.reject(key, request)
+                query.reply(key, pack({"ok": False, "error": request}))
                 continue
             query.reply(key, pack(handle(request)))
 

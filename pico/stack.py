@@ -125,7 +125,7 @@ class Stack:
         return StackError(f"{name} did not start: {last} (log: {self.log_path(name)})")
 
     def start_router(self) -> None:
-        host, port = self.endpoint.removeprefix("tcp/").rsplit(":", 1)
+        host, port = self.endpoint.split("/", 1)[-1].rsplit(":", 1)  # tcp/ or tls/
         if port_open(host, int(port)):
             raise StackError(f"cannot start the router: {self.endpoint} is already in use")
         secure = [] if self.secure is None else ["--config", str(self.secure / "router.json")]

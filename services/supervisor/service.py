@@ -53,6 +53,18 @@ def check_cabinets(ids: list[int], world: World) -> list[int]:
     return ids
 
 
+def parse_tasks(payload: bytes, world: World) -> list[int]:
+    """A put on ``<ns>/supervisor/tasks``: a msgpack list of cabinet ids of ``world``, or a
+    ValueError that says what is wrong."""
+    try:
+        ids = msgpack.unpackb(payload)
+    except Exception as exc:  # msgpack raises several unrelated exception types
+        raise ValueError(f"tasks: not msgpack ({exc})") from None
+    if not isinstance(ids, list) or not all(type(i) is int for i in ids):
+        raise ValueError("tasks must be a list of cabinet ids")
+    return check_cabinets(ids, world)
+
+
 class SupervisorService(ScanService):
     """The mission's state machine; ``--mission`` picks which (``from_args`` builds it)."""
 
@@ -275,11 +287,8 @@ class HospitalSupervisor(SupervisorService):
     def _on_tasks(self, sample: zenoh.Sample) -> None:
         """A put of a list of cabinet ids replaces the queue (checked here, applied in the loop)."""
         try:
-            ids = msgpack.unpackb(sample.payload.to_bytes())
-            if not isinstance(ids, list) or not all(type(i) is int for i in ids):
-                raise ValueError("tasks must be a list of cabinet ids")
-            self.new_tasks = check_cabinets(ids, self.world)
-        except (ValueError, msgpack.UnpackException) as exc:
+            self.new_tasks = parse_tasks(sample.payload.to_bytes(), self.world)
+        except ValueError as exc:
             self.reject(self.keys.supervisor_tasks, str(exc))
 
     def between_scans(self) -> None:

@@ -5,6 +5,7 @@ whole mission under it (``pico run --secure``, every service its own process).""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import threading
@@ -94,3 +95,59 @@ def test_a_mission_runs_under_the_secure_profile_and_strangers_stay_out(tmp_path
     assert run.returncode == 0, output
     data = json.loads(report.read_text())
     assert data["success"] and data["collisions"] == 0 and data["cabinets"][0]["reached"]
+
+
+def make_certificates(folder: Path) -> tuple[Path, Path, Path]:
+    """A test CA and a server certificate for localhost signed by it: (ca, key, certificate)."""
+    ca, ca_key = folder / "ca.pem", folder / "ca.key"
+    key, csr, cert, ext = (folder / n for n in ("server.key", "server.csr", "server.pem", "ext"))
+    ext.write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    for command in (
+        ["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", ca_key, "-out", ca,
+         "-days", "1", "-subj", "/CN=pico-test-ca"],
+        ["req", "-newkey", "rsa:2048", "-nodes", "-keyout", key, "-out", csr,
+         "-subj", "/CN=localhost"],
+        ["x509", "-req", "-in", csr, "-CA", ca, "-CAkey", ca_key, "-CAcreateserial",
+         "-out", cert, "-days", "1", "-extfile", ext],
+    ):  # fmt: skip
+        subprocess.run(["openssl", *map(str, command)], check=True, capture_output=True)
+    return ca, key, cert
+
+
+def test_the_profile_over_tls_with_certificates_made_here(tmp_path):
+    """The same profile with TLS on the router's endpoint: the mission runs, a client that does
+    not trust the test CA, or speaks plain TCP, is refused."""
+    ca, key, cert = make_certificates(tmp_path)
+    profile = tmp_path / "secure"
+    shutil.copytree(SECURE, profile)
+    router = json.loads((profile / "router.json").read_text())
+    router["transport/link/tls/listen_private_key"] = str(key)
+    router["transport/link/tls/listen_certificate"] = str(cert)
+    (profile / "router.json").write_text(json.dumps(router))
+    for identity_file in profile.glob("*.json"):
+        if identity_file.name != "router.json":
+            data = json.loads(identity_file.read_text())
+            data["zenoh"]["transport/link/tls/root_ca_certificate"] = str(ca)
+            identity_file.write_text(json.dumps(data))
+    port = free_port()
+    endpoint, report = f"tls/localhost:{port}", tmp_path / "report.json"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0",
+         "--secure", str(profile), "--endpoint", endpoint, "--report", str(report)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        wait_until(lambda: port_open("127.0.0.1", port), timeout=30, what="the run's router")
+        viewer = json.loads((SECURE / "viewer.json").read_text())["zenoh"]  # no CA of ours
+        for stranger in (
+            SessionOptions(connect=(endpoint,), zenoh_config=viewer),
+            SessionOptions(connect=(f"tcp/127.0.0.1:{port}",), zenoh_config=viewer),
+        ):
+            with pytest.raises(zenoh.ZError):
+                open_session(stranger, wait=False)
+        output = run.communicate(timeout=120)[0]
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 0, output
+    assert json.loads(report.read_text())["success"]
