@@ -76,18 +76,19 @@ def test_only_the_controller_moves_the_robot_and_the_viewer_may_only_listen(secu
         stop_services([sim], [thread])
 
 
-def test_a_mission_runs_under_the_secure_profile_and_strangers_stay_out(tmp_path):
-    port = free_port()
-    endpoint, report = f"tcp/127.0.0.1:{port}", tmp_path / "report.json"
+def secure_run(profile: Path, endpoint: str, report: Path, strangers: list[SessionOptions]):
+    """``pico run --secure profile`` to cabinet 0; each stranger is refused while it runs."""
+    port = int(endpoint.rsplit(":", 1)[1])
     run = subprocess.Popen(
         [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0",
-         "--secure", str(SECURE), "--endpoint", endpoint, "--report", str(report)],
+         "--secure", str(profile), "--endpoint", endpoint, "--report", str(report)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:
         wait_until(lambda: port_open("127.0.0.1", port), timeout=30, what="the run's router")
-        with pytest.raises(zenoh.ZError):  # no password: no session with this run
-            open_session(SessionOptions(connect=(endpoint,)), wait=False)
+        for stranger in strangers:
+            with pytest.raises(zenoh.ZError):
+                open_session(stranger, wait=False)
         output = run.communicate(timeout=120)[0]
     finally:
         if run.poll() is None:
@@ -95,6 +96,12 @@ def test_a_mission_runs_under_the_secure_profile_and_strangers_stay_out(tmp_path
     assert run.returncode == 0, output
     data = json.loads(report.read_text())
     assert data["success"] and data["collisions"] == 0 and data["cabinets"][0]["reached"]
+
+
+def test_a_mission_runs_under_the_secure_profile_and_strangers_stay_out(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    no_password = SessionOptions(connect=(endpoint,))
+    secure_run(SECURE, endpoint, tmp_path / "report.json", [no_password])
 
 
 def make_certificates(folder: Path) -> tuple[Path, Path, Path]:
@@ -130,24 +137,10 @@ def test_the_profile_over_tls_with_certificates_made_here(tmp_path):
             data["zenoh"]["transport/link/tls/root_ca_certificate"] = str(ca)
             identity_file.write_text(json.dumps(data))
     port = free_port()
-    endpoint, report = f"tls/localhost:{port}", tmp_path / "report.json"
-    run = subprocess.Popen(
-        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0",
-         "--secure", str(profile), "--endpoint", endpoint, "--report", str(report)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    try:
-        wait_until(lambda: port_open("127.0.0.1", port), timeout=30, what="the run's router")
-        viewer = json.loads((SECURE / "viewer.json").read_text())["zenoh"]  # no CA of ours
-        for stranger in (
-            SessionOptions(connect=(endpoint,), zenoh_config=viewer),
-            SessionOptions(connect=(f"tcp/127.0.0.1:{port}",), zenoh_config=viewer),
-        ):
-            with pytest.raises(zenoh.ZError):
-                open_session(stranger, wait=False)
-        output = run.communicate(timeout=120)[0]
-    finally:
-        if run.poll() is None:
-            run.kill()
-    assert run.returncode == 0, output
-    assert json.loads(report.read_text())["success"]
+    endpoint = f"tls/localhost:{port}"
+    viewer = json.loads((SECURE / "viewer.json").read_text())["zenoh"]  # without the test CA
+    strangers = [
+        SessionOptions(connect=(endpoint,), zenoh_config=viewer),
+        SessionOptions(connect=(f"tcp/127.0.0.1:{port}",), zenoh_config=viewer),
+    ]
+    secure_run(profile, endpoint, tmp_path / "report.json", strangers)
