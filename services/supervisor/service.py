@@ -264,11 +264,15 @@ class HospitalSupervisor(SupervisorService):
         os.replace(partial, self.progress_file)
         self.saved_progress = progress
 
+    def _waiting_for(self) -> list[str]:
+        """The needed services that were up and whose tokens are gone."""
+        return sorted((self.seen_alive & NEEDED) - self.alive)
+
     def _missing(self, stamp: float) -> bool:
         """Whether a service the mission needs has lost its token: then the mission waits (the
         controller stops the robot without a fresh pose or path). When it is back, the wait is
         taken off the state's clocks, the goal goes out again and a new plan is asked for."""
-        missing = sorted((self.seen_alive & NEEDED) - self.alive)
+        missing = self._waiting_for()
         if missing and self.fault_since is None:
             self.fault_since = stamp
             self.faults += 1
@@ -360,7 +364,7 @@ class HospitalSupervisor(SupervisorService):
                 "seq": scan.seq,
                 "state": self.fsm.state,
                 "queue": self._queue(),
-                "waiting_for": sorted((self.seen_alive & NEEDED) - self.alive),
+                "waiting_for": self._waiting_for(),
             },
         )
 
@@ -406,5 +410,5 @@ class HospitalSupervisor(SupervisorService):
             "visited": [list(v) for v in self.fsm.visited],
             "skipped": [list(v) for v in self.fsm.skipped],
             "faults": self.faults,
-            "waiting_for": sorted((self.seen_alive & NEEDED) - self.alive),
+            "waiting_for": self._waiting_for(),
         }
