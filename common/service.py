@@ -103,44 +103,83 @@ class Latest(Generic[M]):
             return self._value if ok else None
 
 
-class RecentOdometry:
-    """The last few odometry readings by tick, so a scan can be paired with the reading of its
-    own tick (the simulator publishes both per tick, odometry first)."""
+class RecentTicks:
+    """The last few scans and odometry readings by tick, so that a scan is handled with the
+    reading of its own tick (the simulator publishes both per tick, odometry first; over a slow
+    link the odometry can come late). A sequence number that goes back means the simulator was
+    reset: what is kept is forgotten."""
 
-    def __init__(self, keep: int = 64) -> None:
-        self._by_seq: dict[int, Odometry] = {}
-        self._keep = keep
-        self.late = False  # the last scan's own reading had not come
+    def __init__(self, keep_odometry: int = 64, keep_scans: int = 32) -> None:
+        self._odometry: dict[int, Odometry] = {}
+        self._scans: dict[int, Scan] = {}
+        self._keep_odometry = keep_odometry
+        self._keep_scans = keep_scans
+        self._handled = -1  # the sequence number of the last scan handed out
+        self.late = False  # the last scan's own reading had not come in time
         self._cond = threading.Condition()
 
-    def put(self, odom: Odometry) -> None:
+    def put_odometry(self, odom: Odometry) -> None:
         with self._cond:
-            if self._by_seq and odom.seq < min(self._by_seq):  # the simulator was reset
-                self._by_seq.clear()
-            self._by_seq[odom.seq] = odom
-            if len(self._by_seq) > self._keep:
-                del self._by_seq[min(self._by_seq)]
+            _keep(self._odometry, odom.seq, odom, self._keep_odometry)
+            self._cond.notify_all()
+
+    def put_scan(self, scan: Scan) -> None:
+        with self._cond:
+            if scan.seq < self._handled:
+                self._handled = -1
+            _keep(self._scans, scan.seq, scan, self._keep_scans)
             self._cond.notify_all()
 
     def at_stamp(self, stamp: float) -> Odometry | None:
         """The kept reading taken at ``stamp`` (the tick of a pose estimate, say), if any."""
         with self._cond:
-            return next((o for o in self._by_seq.values() if o.stamp == stamp), None)
+            return next((o for o in self._odometry.values() if o.stamp == stamp), None)
 
-    def for_tick(self, seq: int, timeout: float) -> Odometry | None:
-        """The reading of tick ``seq``, waiting up to ``timeout`` s; else the newest one.
+    def next_scan(
+        self, timeout: float, odometry_wait: float
+    ) -> tuple[Scan, Odometry | None] | None:
+        """The newest scan not handed out yet (None after ``timeout`` s without one), with the
+        reading of its tick if that comes within ``odometry_wait`` s, else the newest reading.
 
-        Once a wait has run out (odometry that comes late, over a slow link), the next scans
-        do not wait but take the newest reading, until one finds its own tick's reading there.
+        Once a wait has run out (odometry that comes late), the next scans do not wait but take
+        the newest reading, until one finds its own tick's reading there.
         """
         with self._cond:
+            if not self._cond.wait_for(lambda: self._newest_scan() > self._handled, timeout):
+                return None
+            seq = self._handled = self._newest_scan()
             if not self.late:
-                self._cond.wait_for(lambda: seq in self._by_seq, timeout)
-            if seq in self._by_seq:
-                self.late = False
-                return self._by_seq[seq]
-            self.late = True
-            return self._by_seq[max(self._by_seq)] if self._by_seq else None
+                self._cond.wait_for(lambda: seq in self._odometry, odometry_wait)
+            self.late = seq not in self._odometry
+            if not self.late:
+                return self._scans[seq], self._odometry[seq]
+            newest = max(self._odometry, default=None)
+            return self._scans[seq], None if newest is None else self._odometry[newest]
+
+    def next_pair(self, timeout: float) -> tuple[Scan, Odometry] | None:
+        """The newest scan not handed out yet whose own tick's reading has come, with that
+        reading; None after ``timeout`` s without one. Older scans are skipped."""
+        with self._cond:
+            if not self._cond.wait_for(lambda: self._newest_pair() > self._handled, timeout):
+                return None
+            seq = self._handled = self._newest_pair()
+            return self._scans[seq], self._odometry[seq]
+
+    def _newest_scan(self) -> int:
+        return max(self._scans, default=-1)
+
+    def _newest_pair(self) -> int:
+        return max(self._scans.keys() & self._odometry.keys(), default=-1)
+
+
+def _keep(kept: dict[int, Any], seq: int, value: Any, limit: int) -> None:
+    """Store ``value`` under ``seq``, forgetting the oldest beyond ``limit`` and everything
+    when ``seq`` goes back (a reset)."""
+    if kept and seq < max(kept):
+        kept.clear()
+    kept[seq] = value
+    if len(kept) > limit:
+        del kept[min(kept)]
 
 
 class EmptyConfig(StrictModel):
@@ -361,13 +400,18 @@ class ScanService(Service):
     """A service that works once per scan, with the odometry reading of the same tick.
 
     It always handles the newest scan: when it falls behind, it skips scans rather than queue.
+    With ``exact_odometry`` it handles only scans whose own tick's reading has come (a pose
+    estimate needs both of one tick); without, it answers each scan at once and takes the newest
+    reading when that of the scan's tick is late (a controller must answer every scan).
     """
+
+    exact_odometry: ClassVar[bool] = False
 
     def __init__(self, options: SessionOptions, config: StrictModel | None = None) -> None:
         super().__init__(options, config)
-        self.odometry = RecentOdometry()
-        self.scans = self.subscribe(self.keys.scan, Scan)
-        self.subscribe(self.keys.odom, Odometry, on_message=self.odometry.put)
+        self.ticks = RecentTicks()
+        self.subscribe(self.keys.scan, Scan, on_message=self.ticks.put_scan)
+        self.subscribe(self.keys.odom, Odometry, on_message=self.ticks.put_odometry)
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
         """Handle one scan; ``odom`` is the reading of its tick (or the newest, or None)."""
@@ -377,19 +421,17 @@ class ScanService(Service):
         """Called at least every 0.1 s whether scans come or not (control requests, say)."""
 
     def run(self) -> None:
-        last_seq = -1
-
-        def is_new(scan: Scan) -> bool:
-            return scan.seq != last_seq
-
         while not self.stopping.is_set():
-            scan = self.scans.wait_for(is_new, timeout=0.1)
+            if self.exact_odometry:
+                pair: tuple[Scan, Odometry | None] | None = self.ticks.next_pair(timeout=0.1)
+            else:
+                pair = self.ticks.next_scan(timeout=0.1, odometry_wait=ODOM_WAIT_S)
             self.between_scans()
-            if scan is None:
+            if pair is None:
                 continue
-            last_seq = scan.seq
+            scan, odom = pair
             try:
-                self.on_scan(scan, self.odometry.for_tick(scan.seq, ODOM_WAIT_S))
+                self.on_scan(scan, odom)
             except Exception as exc:  # one bad scan must not take the service down
                 self.errors += 1
                 self.log.warning("on_scan", f"scan {scan.seq} failed: {type(exc).__name__}: {exc}")

@@ -125,7 +125,8 @@ def wait_until(
 
 def processes_on(endpoint: str, name: str = "") -> list[int]:
     """Pids of the processes whose command line names ``endpoint``: the run's router and
-    services (only ``services.<name>`` if a name is given)."""
+    services (only ``services.<name>`` if a name is given), once they run Python (not while a
+    command prefix such as ``ip netns exec`` is still setting up)."""
     pids = []
     for entry in Path("/proc").iterdir():
         try:
@@ -133,7 +134,8 @@ def processes_on(endpoint: str, name: str = "") -> list[int]:
         except OSError:
             continue
         ours = f"services.{name}" in command or (not name and "common.router" in command)
-        if entry.name.isdigit() and endpoint in command and ours:
+        python = command.startswith(f"{sys.executable} ")
+        if entry.name.isdigit() and endpoint in command and ours and python:
             pids.append(int(entry.name))
     return pids
 

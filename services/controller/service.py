@@ -140,7 +140,7 @@ class ControllerService(ScanService):
         rope = self.settings.rope
         if pose is None or pose.status != "tracking" or scan.stamp - pose.stamp > rope.stale_s:
             return None
-        then = self.odometry.at_stamp(pose.stamp)
+        then = self.ticks.at_stamp(pose.stamp)
         estimate = (pose.x, pose.y, pose.a)
         if then is None or then.seq == odom.seq:
             return estimate

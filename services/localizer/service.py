@@ -19,6 +19,7 @@ class LocalizerService(MapScanService):
     name = "localizer"
     description = "PICO localizer: EKF on the map's corners and walls, search-based start."
     Config = LocalizerParams
+    exact_odometry = True  # the EKF moves on by the odometry of the scan's own tick
 
     def __init__(
         self, options: SessionOptions, config: LocalizerParams | None = None, *, world: World

@@ -7,11 +7,12 @@ import threading
 import time
 
 import msgpack
+import numpy as np
 import pytest
 
 from common.keys import Keys
-from common.messages import Odometry, Twist, encode, unpack_map
-from common.service import Latest, RateLimitedLog, RecentOdometry, Service
+from common.messages import Odometry, Scan, Twist, encode, unpack_map
+from common.service import Latest, RateLimitedLog, RecentTicks, Service
 from common.session import SessionOptions
 from pico.stack import alive_services
 from tests.conftest import wait_until
@@ -119,27 +120,70 @@ def test_keys_follow_the_namespace_and_refuse_wildcards():
             Keys(bad)
 
 
-def test_recent_odometry_pairs_by_tick_and_by_stamp_and_forgets_on_a_reset():
-    recent = RecentOdometry(keep=3)
+def _odom(seq: int, x: float | None = None) -> Odometry:
+    return Odometry(seq=seq, stamp=seq / 30, x=float(seq) if x is None else x, y=0.0, a=0.0)
+
+
+def _scan(seq: int) -> Scan:
+    return Scan(
+        stamp=seq / 30,
+        seq=seq,
+        angle_min=0.0,
+        angle_max=0.2,
+        angle_increment=0.1,
+        range_min=0.1,
+        range_max=10.0,
+        ranges=np.ones(3, np.float32),
+    )
+
+
+def test_recent_ticks_pair_by_tick_and_by_stamp_and_forget_on_a_reset():
+    ticks = RecentTicks(keep_odometry=3)
     for seq in range(5):
-        recent.put(Odometry(seq=seq, stamp=seq / 30, x=float(seq), y=0.0, a=0.0))
-    assert recent.for_tick(4, timeout=0.0).x == 4.0
-    assert recent.for_tick(1, timeout=0.0).x == 4.0  # gone: the newest instead
-    assert recent.at_stamp(3 / 30).x == 3.0
-    assert recent.at_stamp(1 / 30) is None
-    recent.put(Odometry(seq=0, stamp=0.0, x=9.0, y=0.0, a=0.0))  # the simulator was reset
-    assert recent.at_stamp(3 / 30) is None and recent.for_tick(0, timeout=0.0).x == 9.0
+        ticks.put_odometry(_odom(seq))
+    ticks.put_scan(_scan(4))
+    scan, odom = ticks.next_scan(timeout=0.0, odometry_wait=0.0)
+    assert scan.seq == 4 and odom.x == 4.0
+    assert ticks.next_scan(timeout=0.0, odometry_wait=0.0) is None  # handed out already
+    assert ticks.at_stamp(3 / 30).x == 3.0
+    assert ticks.at_stamp(1 / 30) is None  # forgotten: only three are kept
+    ticks.put_odometry(_odom(0, x=9.0))  # the simulator was reset
+    ticks.put_scan(_scan(0))
+    assert ticks.at_stamp(3 / 30) is None
+    scan, odom = ticks.next_pair(timeout=0.0)
+    assert scan.seq == 0 and odom.x == 9.0
 
 
 def test_late_odometry_is_waited_for_once_then_the_newest_reading_is_taken():
-    recent = RecentOdometry()
+    ticks = RecentTicks()
     for seq in range(3):
-        recent.put(Odometry(seq=seq, stamp=seq / 30, x=float(seq), y=0.0, a=0.0))
+        ticks.put_odometry(_odom(seq))
+    ticks.put_scan(_scan(4))
     started = time.monotonic()
-    assert recent.for_tick(4, timeout=0.2).x == 2.0 and recent.late  # waited, then the newest
+    _, odom = ticks.next_scan(timeout=0.0, odometry_wait=0.2)
+    assert odom.x == 2.0 and ticks.late  # waited, then the newest
     assert time.monotonic() - started >= 0.2
+    ticks.put_scan(_scan(5))
     started = time.monotonic()
-    assert recent.for_tick(5, timeout=5.0).x == 2.0  # late already: no wait
+    _, odom = ticks.next_scan(timeout=0.0, odometry_wait=5.0)
+    assert odom.x == 2.0  # late already: no wait
     assert time.monotonic() - started < 1.0
-    recent.put(Odometry(seq=6, stamp=6 / 30, x=6.0, y=0.0, a=0.0))
-    assert recent.for_tick(6, timeout=5.0).x == 6.0 and not recent.late  # on time again
+    ticks.put_odometry(_odom(6))
+    ticks.put_scan(_scan(6))
+    _, odom = ticks.next_scan(timeout=0.0, odometry_wait=5.0)
+    assert odom.x == 6.0 and not ticks.late  # on time again
+
+
+def test_exact_pairs_wait_for_the_scans_own_reading_and_skip_older_scans():
+    ticks = RecentTicks()
+    for seq in range(4):
+        ticks.put_scan(_scan(seq))
+    ticks.put_odometry(_odom(0))
+    ticks.put_odometry(_odom(1))
+    scan, odom = ticks.next_pair(timeout=0.0)  # scans 2 and 3 have no reading yet
+    assert scan.seq == odom.seq == 1
+    assert ticks.next_pair(timeout=0.0) is None
+    ticks.put_odometry(_odom(2))
+    ticks.put_odometry(_odom(3))
+    scan, odom = ticks.next_pair(timeout=0.0)  # scan 2 is skipped: 3 is newer
+    assert scan.seq == odom.seq == 3

@@ -161,4 +161,4 @@ def test_a_lossy_link_drops_a_tenth_of_the_scans_and_delays_odometry_and_the_mis
     assert data["success"] and data["collisions"] == 0
     assert 0.07 < data["link"]["dropped_scans"] / (data["sim_time_s"] * 30) < 0.13
     assert data["link"]["odom_delay_s"] == 0.05
-    assert data["localization"]["rms_xy_m"] < 0.15  # usually ~1 mm; once 9.8 cm (see README)
+    assert data["localization"]["rms_xy_m"] < 0.01  # 0.6 mm: as on a clean link
