@@ -20,7 +20,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import zenoh
 from pydantic import BaseModel, ValidationError
@@ -204,6 +204,7 @@ class Service:
         self.errors = 0
         self._reject_lock = threading.Lock()
         self._declared: list[Any] = []
+        self._debug_publishers: dict[str, zenoh.Publisher] = {}
         self.session = open_session(options)
         self._declared.append(
             self.session.declare_queryable(self.keys.state(self.name), self._answer_state)
@@ -246,8 +247,23 @@ class Service:
         return put
 
     def publish_debug(self, topic: str, data: dict[str, Any]) -> None:
-        """Free-form data for the viewer on ``<ns>/debug/<service>/<topic>``."""
-        self.session.put(self.keys.debug(self.name, topic), pack(data))
+        """Free-form data for the viewer on ``<ns>/debug/<service>/<topic>``, if anyone listens."""
+        if self.debug_wanted(topic):
+            self._debug_publisher(topic).put(pack(data))
+
+    def debug_wanted(self, topic: str) -> bool:
+        """Whether anyone listens to ``<ns>/debug/<service>/<topic>``: debug data that nobody
+        reads need not be made (every tick's work counts in lockstep)."""
+        status = self._debug_publisher(topic).matching_status
+        return bool(getattr(status, "matching", status))  # a MatchingStatus; the stubs say bool
+
+    def _debug_publisher(self, topic: str) -> zenoh.Publisher:
+        publisher = self._debug_publishers.get(topic)
+        if publisher is None:
+            publisher = self.session.declare_publisher(self.keys.debug(self.name, topic))
+            self._debug_publishers[topic] = publisher
+            self._declared.append(publisher)
+        return publisher
 
     def requests(self, key: str) -> zenoh.Queryable[Any]:
         """A queryable whose queries wait in a FIFO for the service loop to answer."""
@@ -400,18 +416,24 @@ class ScanService(Service):
     """A service that works once per scan, with the odometry reading of the same tick.
 
     It always handles the newest scan: when it falls behind, it skips scans rather than queue.
-    With ``exact_odometry`` it handles only scans whose own tick's reading has come (a pose
-    estimate needs both of one tick); without, it answers each scan at once and takes the newest
-    reading when that of the scan's tick is late (a controller must answer every scan).
+    ``odometry`` says how a scan gets its reading:
+
+    - ``"exact"``: only scans whose own tick's reading has come are handled (a pose estimate
+      needs both of one tick);
+    - ``"newest"``: each scan at once, with the newest reading when its own one is late (a
+      controller must answer every scan);
+    - ``"none"``: no odometry at all (``on_scan`` gets None); each subscription costs CPU on
+      every tick.
     """
 
-    exact_odometry: ClassVar[bool] = False
+    odometry: ClassVar[Literal["exact", "newest", "none"]] = "newest"
 
     def __init__(self, options: SessionOptions, config: StrictModel | None = None) -> None:
         super().__init__(options, config)
         self.ticks = RecentTicks()
         self.subscribe(self.keys.scan, Scan, on_message=self.ticks.put_scan)
-        self.subscribe(self.keys.odom, Odometry, on_message=self.ticks.put_odometry)
+        if self.odometry != "none":
+            self.subscribe(self.keys.odom, Odometry, on_message=self.ticks.put_odometry)
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
         """Handle one scan; ``odom`` is the reading of its tick (or the newest, or None)."""
@@ -422,10 +444,11 @@ class ScanService(Service):
 
     def run(self) -> None:
         while not self.stopping.is_set():
-            if self.exact_odometry:
+            if self.odometry == "exact":
                 pair: tuple[Scan, Odometry | None] | None = self.ticks.next_pair(timeout=0.1)
             else:
-                pair = self.ticks.next_scan(timeout=0.1, odometry_wait=ODOM_WAIT_S)
+                wait = ODOM_WAIT_S if self.odometry == "newest" else 0.0
+                pair = self.ticks.next_scan(timeout=0.1, odometry_wait=wait)
             self.between_scans()
             if pair is None:
                 continue

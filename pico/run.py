@@ -95,7 +95,16 @@ def _decoded(model: type[M], handle: Callable[[M], object]) -> Callable[[Any], N
     return callback
 
 
-def _listen(session: Any, keys: Keys, rec: Recording) -> list[Any]:
+def _loopback(endpoint: str) -> bool:
+    """Whether the router's ``endpoint`` is on this host's loopback (so is every service)."""
+    host = endpoint.split("/", 1)[-1].rsplit(":", 1)[0]
+    return host in ("127.0.0.1", "localhost", "[::1]")
+
+
+def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool) -> list[Any]:
+    """Subscriptions for the report (truth, poses, arrivals, states) and, for ``trace``, the
+    odometry and commands of each tick too (every subscription costs the stack CPU per tick)."""
+
     def on_state(sample: Any) -> None:
         try:
             data = unpack_map(sample.payload.to_bytes())
@@ -103,20 +112,24 @@ def _listen(session: Any, keys: Keys, rec: Recording) -> list[Any]:
         except (MessageError, KeyError, TypeError, ValueError):
             return
 
-    return [
+    subscriptions = [
         session.declare_subscriber(keys.truth, _decoded(Pose, rec.truth.put)),
-        session.declare_subscriber(
-            keys.odom, _decoded(Odometry, lambda o: rec.odom.__setitem__(o.seq, o))
-        ),
-        session.declare_subscriber(
-            keys.cmd_vel, _decoded(Twist, lambda t: rec.twist.__setitem__(t.seq, t))
-        ),
         session.declare_subscriber(
             keys.pose, _decoded(PoseEstimate, lambda p: rec.pose.__setitem__(_tick(p.stamp), p))
         ),
         session.declare_subscriber(keys.event("reached"), _decoded(Event, rec.reached.append)),
         session.declare_subscriber(keys.debug("supervisor", "fsm"), on_state),
     ]
+    if trace:
+        subscriptions += [
+            session.declare_subscriber(
+                keys.odom, _decoded(Odometry, lambda o: rec.odom.__setitem__(o.seq, o))
+            ),
+            session.declare_subscriber(
+                keys.cmd_vel, _decoded(Twist, lambda t: rec.twist.__setitem__(t.seq, t))
+            ),
+        ]
+    return subscriptions
 
 
 def _tick(stamp: float) -> int:
@@ -255,7 +268,11 @@ def run_mission(
     if config is not None and not config.is_file():  # (each service checks its section)
         raise ValueError(f"--config: {config}: no such file")
     log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
-    with Stack(endpoint, log_dir=log_dir, config=config, prefixes=prefixes, secure=secure) as stack:
+    peers = secure is None and not prefixes and _loopback(endpoint)
+    stack = Stack(
+        endpoint, log_dir=log_dir, config=config, prefixes=prefixes, secure=secure, peers=peers
+    )
+    with stack:
         pace = "lockstep" if lockstep else f"realtime x{speed}"
         say(f"pico run: {world.name}, mission {mission}, {pace}, router {endpoint}")
         stack.start_router()
@@ -284,7 +301,7 @@ def run_mission(
             if http is not None:
                 say(f"pico run: the live view is at http://{address}/")
         with contextlib.closing(stack.session()) as session:
-            subscriptions = _listen(session, keys, rec)
+            subscriptions = _listen(session, keys, rec, trace=trace is not None)
             recorder = None if record is None else Recorder(session, keys.namespace, record)
             try:
                 wall_start = time.monotonic()

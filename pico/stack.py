@@ -26,6 +26,7 @@ READY_TIMEOUT_S = 20.0
 PR_SET_PDEATHSIG = 1  # prctl(2)
 RESTART_BACKOFF_S = 0.5
 MAX_RESTARTS = 3  # per service
+PEER_LISTEN = "tcp/127.0.0.1:0"  # a free loopback port, chosen by Zenoh
 
 
 def free_port() -> int:
@@ -81,6 +82,7 @@ class Stack:
         config: Path | None = None,
         prefixes: dict[str, Sequence[str]] | None = None,
         secure: Path | None = None,
+        peers: bool = False,
     ) -> None:
         if secure is not None and config is not None:
             raise StackError("--secure: each service takes its identity as its --config file")
@@ -90,6 +92,10 @@ class Stack:
         # a command line to run a process under, by name: ["ip", "netns", "exec", "hostA"] puts
         # it on another (network namespace) host, ["taskset", "-c", "1"] on one core
         self.prefixes = {name: list(prefix) for name, prefix in (prefixes or {}).items()}
+        # every service also listens on a loopback port of its own, so that services talk to
+        # each other directly (one hop instead of two through the router); only for a stack on
+        # one host without access control (that lives in the router)
+        self.peers = peers
         self.namespace = namespace
         self.log_dir = log_dir or Path(tempfile.mkdtemp(prefix="pico-logs-"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -143,6 +149,8 @@ class Stack:
         config = self.config if self.secure is None else self.secure / f"{name}.json"
         if config is not None and "--config" not in flags:
             flags = (*flags, "--config", str(config))
+        if self.peers and "--listen" not in flags:
+            flags = (*flags, "--listen", PEER_LISTEN)
         self.flags[name] = flags
         self._spawn(
             name,

@@ -125,6 +125,8 @@ class ControllerService(ScanService):
         points: Any,
     ) -> tuple[float, float, float]:
         command, fields = self.algorithm.step(scan.stamp, pose, target, points)
+        if not self.debug_wanted("fields"):
+            return command
         self.fields = {
             "stamp": scan.stamp,
             "attractive": fields.attractive.tolist(),

@@ -19,7 +19,7 @@ class LocalizerService(MapScanService):
     name = "localizer"
     description = "PICO localizer: EKF on the map's corners and walls, search-based start."
     Config = LocalizerParams
-    exact_odometry = True  # the EKF moves on by the odometry of the scan's own tick
+    odometry = "exact"  # the EKF moves on by the odometry of the scan's own tick
 
     def __init__(
         self, options: SessionOptions, config: LocalizerParams | None = None, *, world: World
@@ -59,7 +59,7 @@ class LocalizerService(MapScanService):
             )
         )
         self.published += 1
-        if not estimate.corrected:
+        if not estimate.corrected or not self.debug_wanted("features"):
             return  # the features of the last correction still hold
         self.publish_debug(
             "features",

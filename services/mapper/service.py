@@ -45,6 +45,7 @@ class MapperService(MapScanService):
     name = "mapper"
     description = "PICO mapper: a log-odds occupancy grid from the map and every scan."
     Config = MapperConfig
+    odometry = "none"  # a scan goes in at the localizer's pose of its tick
 
     def __init__(
         self, options: SessionOptions, config: MapperConfig | None = None, *, world: World

@@ -200,6 +200,7 @@ class HospitalSupervisor(SupervisorService):
     """The hospital: visit the cabinets of the queue in order, on the localizer's pose."""
 
     mission = "hospital"
+    odometry = "none"  # the FSM works on the localizer's pose
 
     def __init__(
         self,
