@@ -33,6 +33,7 @@ from common.world import World, load_world
 from worlds import DEFAULT_WORLD
 
 ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
+READER_FIFO = 1024  # messages a reader holds between two reads
 SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
 M = TypeVar("M", bound=BaseModel)
 
@@ -101,6 +102,45 @@ class Latest(Generic[M]):
                 lambda: self._value is not None and accept(self._value), timeout
             )
             return self._value if ok else None
+
+
+class Reader(Generic[M]):
+    """The newest valid message of one input, taken from a Zenoh FIFO when it is read.
+
+    No Python thread wakes per message, unlike a callback (which costs about 0.08 ms of CPU
+    per message on a busy machine: the thread and the interpreter's lock change hands). Every
+    message is decoded, and an invalid one counted, as the FIFO is drained; a full FIFO holds
+    the network link up, so loops drain their readers often.
+    """
+
+    def __init__(self, subscriber: Any, read: Callable[[bytes], M | None]) -> None:
+        self._subscriber = subscriber
+        self._read = read
+        self._value: M | None = None
+        self._count = 0
+        self._lock = threading.Lock()  # the state queryable may read from another thread
+
+    def drain(self) -> None:
+        with self._lock:
+            while (sample := self._subscriber.try_recv()) is not None:
+                message = self._read(sample.payload.to_bytes())
+                if message is not None:
+                    self._value, self._count = message, self._count + 1
+
+    @property
+    def count(self) -> int:
+        """How many valid messages have arrived."""
+        self.drain()
+        return self._count
+
+    def get(self) -> M | None:
+        self.drain()
+        return self._value
+
+    def take(self, seen: int) -> tuple[int, M | None]:
+        """``(count, value)``, the value only when something arrived after count ``seen``."""
+        self.drain()
+        return self._count, (self._value if self._count != seen else None)
 
 
 class RecentTicks:
@@ -205,6 +245,7 @@ class Service:
         self._reject_lock = threading.Lock()
         self._declared: list[Any] = []
         self._debug_publishers: dict[str, zenoh.Publisher] = {}
+        self._readers: list[Reader[Any]] = []
         self.session = open_session(options)
         self._declared.append(
             self.session.declare_queryable(self.keys.state(self.name), self._answer_state)
@@ -220,14 +261,14 @@ class Service:
     def subscribe(
         self, key: str, model: type[M], on_message: Callable[[M], None] | None = None
     ) -> Latest[M]:
-        """Keep the newest valid ``model`` message on ``key``; invalid ones are counted."""
+        """Keep the newest valid ``model`` message on ``key`` as it arrives (a loop can wait for
+        it); invalid ones are counted."""
         holder: Latest[M] = Latest()
+        read = self._decoder(key, model)
 
         def callback(sample: zenoh.Sample) -> None:
-            try:
-                message = decode(sample.payload.to_bytes(), model)
-            except MessageError as exc:
-                self.reject(key, str(exc))
+            message = read(sample.payload.to_bytes())
+            if message is None:
                 return
             holder.put(message)
             if on_message is not None:
@@ -235,6 +276,31 @@ class Service:
 
         self._declared.append(self.session.declare_subscriber(key, callback))
         return holder
+
+    def reader(self, key: str, model: type[M]) -> Reader[M]:
+        """The newest valid ``model`` message on ``key``, read when the loop asks: for inputs
+        that the loop looks at but does not wait for. Loops call ``drain_readers`` at least
+        every 0.1 s."""
+        subscriber = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(READER_FIFO))
+        self._declared.append(subscriber)
+        reader = Reader(subscriber, self._decoder(key, model))
+        self._readers.append(reader)
+        return reader
+
+    def drain_readers(self) -> None:
+        """Read what waits in every reader's FIFO, so that none fills up."""
+        for reader in self._readers:
+            reader.drain()
+
+    def _decoder(self, key: str, model: type[M]) -> Callable[[bytes], M | None]:
+        def read(payload: bytes) -> M | None:
+            try:
+                return decode(payload, model)
+            except MessageError as exc:
+                self.reject(key, str(exc))
+                return None
+
+        return read
 
     def publisher(self, key: str) -> Callable[[BaseModel], None]:
         """A function that encodes and publishes a message on ``key``."""
@@ -449,6 +515,7 @@ class ScanService(Service):
             else:
                 wait = ODOM_WAIT_S if self.odometry == "newest" else 0.0
                 pair = self.ticks.next_scan(timeout=0.1, odometry_wait=wait)
+            self.drain_readers()
             self.between_scans()
             if pair is None:
                 continue

@@ -57,9 +57,9 @@ class ControllerService(ScanService):
         self.settings: ControllerConfig = self.config  # type: ignore[assignment]
         self.mission = mission
         self.algorithm = CONTROLLERS[self.settings.algorithm](params=self.settings.field)
-        self.goals = self.subscribe(self.keys.goal, Goal)
-        self.poses = self.subscribe(self.keys.pose, PoseEstimate)
-        self.paths = self.subscribe(self.keys.path, Path)
+        self.goals = self.reader(self.keys.goal, Goal)
+        self.poses = self.reader(self.keys.pose, PoseEstimate)
+        self.paths = self.reader(self.keys.path, Path)
         self.put_twist = self.publisher(self.keys.cmd_vel)
         self.control = self.requests(self.keys.control(self.name))
         self.repel_seconds = 0.0

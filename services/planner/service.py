@@ -32,9 +32,9 @@ class PlannerService(Service):
     def __init__(self, options: SessionOptions, config: PlannerParams | None = None) -> None:
         super().__init__(options, config)
         self.params: PlannerParams = self.config  # type: ignore[assignment]
-        self.grids = self.subscribe(self.keys.grid, Grid)
-        self.poses = self.subscribe(self.keys.pose, PoseEstimate)
-        self.goals = self.subscribe(self.keys.goal, Goal)
+        self.grids = self.reader(self.keys.grid, Grid)
+        self.poses = self.reader(self.keys.pose, PoseEstimate)
+        self.goals = self.reader(self.keys.goal, Goal)
         self.put_path = self.publisher(self.keys.path)
         self.control = self.requests(self.keys.control(self.name))
         self.cost: CostGrid | None = None
@@ -60,6 +60,7 @@ class PlannerService(Service):
         seen_grid = seen_goal = 0
         while not self.stopping.wait(LOOP_S):
             try:
+                self.drain_readers()
                 self.answer_requests(
                     self.control, self.keys.control(self.name), ControlRequest, self._handle
                 )

@@ -88,7 +88,7 @@ class SimService(Service):
         self._latency_lock = threading.Lock()
         self.latencies_ms: list[float] = []
         self.commands = self.subscribe(self.keys.cmd_vel, Twist, on_message=self._measure_latency)
-        self.door_requests = self.subscribe(self.keys.open_door, OpenDoor)
+        self.door_requests = self.reader(self.keys.open_door, OpenDoor)
         self.put_scan = self.publisher(self.keys.scan)
         self.put_odom = self.publisher(self.keys.odom)
         self.put_truth = self.publisher(self.keys.truth)
@@ -270,6 +270,7 @@ class SimService(Service):
         started = False
         next_time = time.monotonic()
         while not self.stopping.is_set():
+            self.drain_readers()
             if self._serve_control():
                 started, next_time = True, time.monotonic()
             if self.paused:

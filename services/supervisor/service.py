@@ -236,9 +236,9 @@ class HospitalSupervisor(SupervisorService):
         self.snapshots = snapshots
         if snapshots is not None:
             snapshots.mkdir(parents=True, exist_ok=True)
-        self.poses = self.subscribe(self.keys.pose, PoseEstimate)
-        self.paths = self.subscribe(self.keys.path, Path)
-        self.stops = self.subscribe(self.keys.event("emergency_stop"), Event)
+        self.poses = self.reader(self.keys.pose, PoseEstimate)
+        self.paths = self.reader(self.keys.path, Path)
+        self.stops = self.reader(self.keys.event("emergency_stop"), Event)
         self.seen_stops = 0
         self.tasks = self.requests(self.keys.supervisor_tasks)
         self._declared.append(

@@ -50,6 +50,16 @@ def test_clearance_blocking_and_weights_around_one_obstacle_cell():
     assert cost[0, 0] == 1.0  # more than 0.6 m away
 
 
+def test_clearance_is_the_distance_to_the_nearest_occupied_cell_centre():
+    occupied = np.random.default_rng(4).random((30, 40)) < 0.03
+    rows, cols = np.nonzero(occupied)
+    grid_rows, grid_cols = np.indices(occupied.shape)
+    brute = np.min(
+        np.hypot(grid_rows[..., None] - rows, grid_cols[..., None] - cols), axis=-1
+    )  # every cell against every occupied cell
+    assert np.allclose(clearance(occupied, 0.05), brute * 0.05, atol=1e-6)
+
+
 def test_compression_is_pessimistic_or_optimistic_and_decompression_centres_blocks():
     cost = np.ones((4, 6), dtype=np.float32)
     cost[0, 1] = np.inf
