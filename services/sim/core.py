@@ -105,6 +105,7 @@ class SimCore:
         self.command_stamp = -math.inf
         self.collisions = 0
         self.in_contact = False
+        self._obstacles_of: tuple[Any, ...] | None = None
         self.obstacles = self._obstacles()
         self.min_clearance = footprint_clearance(self.truth, self.obstacles)
         self.distance = 0.0
@@ -128,8 +129,16 @@ class SimCore:
         return opened
 
     def _obstacles(self) -> FloatArray:
-        moving = [d.solid() for d in self.doors] + [m.segments() for m in self.movers]
-        return np.vstack([self.static, *moving]) if moving else self.static
+        """Walls, objects, doors and movers as segments, built again only when a door or a
+        mover has moved since the last tick."""
+        now = tuple((d.closed, d.slid) for d in self.doors) + tuple(
+            (m.x, m.y, m.a) for m in self.movers
+        )
+        if now != self._obstacles_of:
+            moving = [d.solid() for d in self.doors] + [m.segments() for m in self.movers]
+            self.obstacles = np.vstack([self.static, *moving]) if moving else self.static
+            self._obstacles_of = now
+        return self.obstacles
 
     def _move_robot(self, motion: tuple[float, float, float]) -> tuple[bool, float]:
         """Move by ``motion``, or as far as possible without touching: (contact, clearance)."""
