@@ -14,7 +14,6 @@ import contextlib
 import csv
 import json
 import math
-import queue
 import shutil
 import sys
 import tempfile
@@ -24,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+import zenoh
 from pydantic import BaseModel
 
 from common.geometry import wrap_angle
@@ -53,7 +53,8 @@ TRACE_HEADER = [
 ]  # fmt: skip
 DEFAULT_CABINETS = [0, 3, 1]
 STALL_S = 15.0
-CHECK_S = 0.5
+READ_EVERY_S = 0.01  # wall time between two reads of what the run's client heard
+FEED_FIFO = 8192  # messages of one key held between two reads
 PROGRESS_EVERY_S = 5.0
 
 
@@ -61,7 +62,6 @@ PROGRESS_EVERY_S = 5.0
 class Recording:
     """What the run's client heard, by tick."""
 
-    truth: queue.Queue[Pose] = field(default_factory=queue.Queue)
     odom: dict[int, Odometry] = field(default_factory=dict)
     twist: dict[int, Twist] = field(default_factory=dict)
     pose: dict[int, PoseEstimate] = field(default_factory=dict)
@@ -69,7 +69,22 @@ class Recording:
     reached: list[Event] = field(default_factory=list)
     last_state: str = ""
     truths: list[Pose] = field(default_factory=list)
-    quiet_s: float = 0.0
+    new_truths: list[Pose] = field(default_factory=list)  # not looked at yet
+    quiet_since: float = field(default_factory=time.monotonic)  # wall time of the last truth
+    # Zenoh FIFO subscribers, each with what to do with a sample: read in the loop, so that no
+    # Python thread wakes for each message (this process hears every tick too)
+    feeds: list[tuple[Any, Callable[[Any], None]]] = field(default_factory=list)
+
+    def read(self) -> list[Pose]:
+        """Hand everything heard since the last read to its handler; the new truths."""
+        for subscriber, handle in self.feeds:
+            while (sample := subscriber.try_recv()) is not None:
+                handle(sample)
+        new = list(self.new_truths)
+        self.new_truths.clear()  # (the truth's handler appends to this very list)
+        if new:
+            self.quiet_since = time.monotonic()
+        return new
 
 
 def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, Any]:
@@ -112,23 +127,22 @@ def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool) -> list[An
         except (MessageError, KeyError, TypeError, ValueError):
             return
 
-    subscriptions = [
-        session.declare_subscriber(keys.truth, _decoded(Pose, rec.truth.put)),
-        session.declare_subscriber(
-            keys.pose, _decoded(PoseEstimate, lambda p: rec.pose.__setitem__(_tick(p.stamp), p))
-        ),
-        session.declare_subscriber(keys.event("reached"), _decoded(Event, rec.reached.append)),
-        session.declare_subscriber(keys.debug("supervisor", "fsm"), on_state),
+    feeds: list[tuple[str, Callable[[Any], None]]] = [
+        (keys.truth, _decoded(Pose, rec.new_truths.append)),
+        (keys.pose, _decoded(PoseEstimate, lambda p: rec.pose.__setitem__(_tick(p.stamp), p))),
+        (keys.event("reached"), _decoded(Event, rec.reached.append)),
+        (keys.debug("supervisor", "fsm"), on_state),
     ]
     if trace:
-        subscriptions += [
-            session.declare_subscriber(
-                keys.odom, _decoded(Odometry, lambda o: rec.odom.__setitem__(o.seq, o))
-            ),
-            session.declare_subscriber(
-                keys.cmd_vel, _decoded(Twist, lambda t: rec.twist.__setitem__(t.seq, t))
-            ),
+        feeds += [
+            (keys.odom, _decoded(Odometry, lambda o: rec.odom.__setitem__(o.seq, o))),
+            (keys.cmd_vel, _decoded(Twist, lambda t: rec.twist.__setitem__(t.seq, t))),
         ]
+    subscriptions = []
+    for key, handle in feeds:
+        subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(FEED_FIFO))
+        rec.feeds.append((subscriber, handle))
+        subscriptions.append(subscriber)
     return subscriptions
 
 
@@ -168,11 +182,12 @@ def _wait_for_snapshots(session: Any, keys: Keys, count: int, timeout: float = 5
 def _drain(rec: Recording, until: float, quiet_s: float = 0.2) -> None:
     """Keep the truths up to ``until`` still on their way after the end (the supervisor's
     last state can arrive before the truth of its tick)."""
-    with contextlib.suppress(queue.Empty):
-        while True:
-            truth = rec.truth.get(timeout=quiet_s)
-            if truth.stamp <= until:
-                rec.truths.append(truth)
+    last = time.monotonic()
+    while time.monotonic() - last < quiet_s:
+        truths = rec.read()
+        rec.truths += [t for t in truths if t.stamp <= until]
+        last = time.monotonic() if truths else last
+        time.sleep(READ_EVERY_S)
 
 
 def _follow(
@@ -187,6 +202,7 @@ def _follow(
     service that exits is started again, up to ``MAX_RESTARTS`` times; the router and the
     simulator, which is the world, are not)."""
     next_progress = PROGRESS_EVERY_S
+    rec.quiet_since = time.monotonic()
     while True:
         restarted, failure = stack.revive(fixed=("router", "sim"))
         stamp = rec.truths[-1].stamp if rec.truths else 0.0
@@ -197,23 +213,22 @@ def _follow(
             session.put(Keys(stack.namespace).event("restart"), encode(event))
         if failure is not None:
             return False, failure, None
-        try:
-            truth = rec.truth.get(timeout=CHECK_S)
-        except queue.Empty:
-            rec.quiet_s += CHECK_S
-            if rec.quiet_s >= STALL_S:
+        truths = rec.read()
+        if not truths:
+            if time.monotonic() - rec.quiet_since >= STALL_S:
                 return False, f"no simulator tick for {STALL_S} s of wall time", None
+            time.sleep(READ_EVERY_S)
             continue
-        rec.quiet_s = 0.0
-        rec.truths.append(truth)
-        if done(truth):
-            return True, "finished", truth.stamp
-        if truth.stamp >= timeout:
-            return False, "timeout", None
-        if truth.stamp >= next_progress:
-            state = rec.state[max(rec.state)] if rec.state else "?"
-            say(f"  t={truth.stamp:6.1f} s  {state:<12} x={truth.x:6.2f} y={truth.y:6.2f}")
-            next_progress += PROGRESS_EVERY_S
+        for i, truth in enumerate(truths):
+            rec.truths.append(truth)
+            ended = done(truth)
+            if ended or truth.stamp >= timeout:
+                rec.new_truths[:0] = truths[i + 1 :]  # read on by ``_drain``
+                return (True, "finished", truth.stamp) if ended else (False, "timeout", None)
+            if truth.stamp >= next_progress:
+                state = rec.state[max(rec.state)] if rec.state else "?"
+                say(f"  t={truth.stamp:6.1f} s  {state:<12} x={truth.x:6.2f} y={truth.y:6.2f}")
+                next_progress += PROGRESS_EVERY_S
 
 
 def run_mission(
