@@ -63,7 +63,7 @@ def test_two_robots_in_two_namespaces_escape_without_hearing_each_other(router, 
         wait_until(lambda: all(escaped(ns) for ns in ROBOTS), timeout=120, what="both escapes")
         states = {}
         for namespace in ROBOTS:
-            for name in ("sim", "controller"):
+            for name in ("controller", "sim"):  # the sim goes on: its count read last
                 (reply,) = client.get(Keys(namespace).state(name), timeout=5.0)
                 states[namespace, name] = msgpack.unpackb(reply.ok.payload.to_bytes())
     finally:
