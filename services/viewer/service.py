@@ -21,6 +21,7 @@ import json
 import math
 import threading
 import time
+from collections import deque
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,7 @@ class ViewerConfig(StrictModel):
     fps: float = Field(10.0, gt=0, le=30)  # the live page's drawing rate, wall clock
     video_fps: float = Field(10.0, gt=0, le=30)  # video frames per second of simulated time
     lag_s: float = Field(2.0, ge=0)  # simulated time the video and snapshots stay behind ...
+    lag_wall_s: float = Field(0.5, ge=0)  # ... and wall time ...
     quiet_s: float = Field(0.5, gt=0)  # ... or wall time without messages before they catch up
     width_px: int = Field(720, ge=200, le=2000)  # the world map's width
     state_every_s: float = Field(1.0, gt=0)  # how often the states are asked for
@@ -100,6 +102,7 @@ class ViewerService(Service):
                 raise ValueError(f"--video: cannot write {video}")
         self.live = SceneState(world)  # the newest of everything: the live page
         self.timeline = Timeline()  # in simulated time: the video and the snapshots
+        self._newest_seen: deque[tuple[float, float]] = deque()  # (wall time, newest stamp)
         self.timed = SceneState(world)
         self.next_frame: float | None = None  # the simulated time of the next video frame
         self.video_frames = 0
@@ -192,6 +195,7 @@ class ViewerService(Service):
             if kind == "odom" and last_odom is not None and message.seq < last_odom.seq:
                 self._follow_timeline(flush=True)  # the simulator restarted: time begins again
                 self.timeline.clear()
+                self._newest_seen.clear()
                 self.next_frame = None
                 self.live, self.timed = SceneState(self.world), SceneState(self.world)
             self.live.apply(kind, message)
@@ -201,7 +205,7 @@ class ViewerService(Service):
         """Draw the video frames and snapshots whose simulated time has come: frame t once
         messages ``lag_s`` past t have arrived (or, with ``flush``, everything queued)."""
         timeline = self.timeline
-        horizon = timeline.newest if flush else timeline.newest - self.settings.lag_s
+        horizon = timeline.newest if flush else self._settled(timeline.newest)
         period = 1.0 / self.settings.video_fps
         while True:
             upcoming = timeline.next_stamp()
@@ -220,6 +224,18 @@ class ViewerService(Service):
                         self._snapshot(message)
             else:
                 return
+
+    def _settled(self, newest: float) -> float:
+        """The stamp up to which every message should be in: ``lag_s`` of simulated time before
+        the newest, and no later than the newest stamp of ``lag_wall_s`` of wall time ago (at
+        ten times real time two simulated seconds are 0.2 s of wall time, less than a busy
+        service may fall behind)."""
+        now, seen = time.monotonic(), self._newest_seen
+        seen.append((now, newest))
+        while len(seen) > 1 and seen[1][0] <= now - self.settings.lag_wall_s:
+            seen.popleft()
+        then = seen[0][1] if seen[0][0] <= now - self.settings.lag_wall_s else -math.inf
+        return min(newest - self.settings.lag_s, then)
 
     def _ask_states(self) -> None:
         states: dict[str, Any] = {}
