@@ -82,6 +82,65 @@ def test_a_wildcard_state_query_gets_one_reply_per_service(router, client):
             service.close()
 
 
+KEYS_CMD_VEL = Keys().cmd_vel
+
+
+class Reading(Service):
+    """Reads its Twists from a FIFO."""
+
+    name = "reading"
+
+    def __init__(self, options: SessionOptions) -> None:
+        super().__init__(options)
+        self.twists = self.reader(self.keys.cmd_vel, Twist)
+
+
+def test_a_reader_keeps_the_newest_and_counts_what_it_drops_when_read(router, client):
+    service = Reading(SessionOptions(connect=(router,)))
+    cmd = client.declare_publisher(KEYS_CMD_VEL)
+    try:
+        wait_until(lambda: cmd.matching_status.matching, what="the reader's subscription")
+        for seq in (1, 2, 3):
+            cmd.put(encode(Twist(stamp=seq / 30, seq=seq, vx=0.0, vy=0.0, va=0.0)))
+        cmd.put(b"\x93\x01")  # not a map
+        cmd.put(msgpack.packb({"seq": 4}))  # fields missing
+        cmd.put(msgpack.packb({"end": True}))  # sent last: once it is counted, all is read
+
+        def rejected() -> int:
+            service.drain_readers()
+            return service.rejected.get(KEYS_CMD_VEL, 0)
+
+        wait_until(lambda: rejected() == 3, what="three rejections")
+        assert service.twists.get().seq == 3 and service.twists.count == 3
+        assert service.twists.take(3) == (3, None)  # nothing new since count 3
+        cmd.put(encode(Twist(stamp=0.2, seq=6, vx=0.0, vy=0.0, va=0.0)))
+        wait_until(lambda: service.twists.count == 4, what="one more Twist")
+        assert service.twists.take(3)[1].seq == 6
+    finally:
+        cmd.undeclare()
+        service.close()
+
+
+def test_debug_data_is_wanted_only_while_someone_listens(router, client):
+    service = Reading(SessionOptions(connect=(router,)))
+    heard = []
+    try:
+        assert not service.debug_wanted("probe")
+        service.publish_debug("probe", {"n": 1})  # nobody listens: not sent
+        subscriber = client.declare_subscriber(
+            "pico/debug/reading/probe",
+            lambda sample: heard.append(unpack_map(sample.payload.to_bytes())),
+        )
+        wait_until(lambda: service.debug_wanted("probe"), what="the subscriber to be known")
+        service.publish_debug("probe", {"n": 2})
+        wait_until(lambda: heard, what="the debug message")
+        subscriber.undeclare()
+        wait_until(lambda: not service.debug_wanted("probe"), what="the subscriber to be gone")
+        assert heard == [{"n": 2}]
+    finally:
+        service.close()
+
+
 def test_latest_keeps_the_newest_and_waits_for_an_accepted_value():
     holder: Latest[int] = Latest()  # type: ignore[type-var]
     assert holder.take(0) == (0, None)
