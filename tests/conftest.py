@@ -140,6 +140,11 @@ def processes_on(endpoint: str, name: str = "") -> list[int]:
     return pids
 
 
+def command_line(pid: int) -> list[str]:
+    """The arguments a process was started with."""
+    return Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")[:-1]
+
+
 def stop_services(services: list[Any], threads: list[Any]) -> None:
     """Stop in-process services, wait for their loops, close their sessions."""
     for service in services:

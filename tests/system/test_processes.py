@@ -22,7 +22,7 @@ from common.keys import Keys
 from common.messages import Pose, Scan, Twist, decode, encode, pack, unpack_map
 from pico.stack import Stack, alive_services, free_port, port_open
 from tests.common.test_raycast import BEAM_ANGLES, square_range
-from tests.conftest import processes_on, refused, square_room, wait_until
+from tests.conftest import command_line, processes_on, refused, square_room, wait_until
 
 KEYS = Keys()
 ROOT = Path(__file__).resolve().parents[2]
@@ -204,6 +204,9 @@ def test_a_killed_pico_run_leaves_no_service_running(signum):
     )  # fmt: skip
     try:
         wait_until(lambda: len(processes_on(endpoint)) >= 3, timeout=30, what="services started")
+        (sim,) = processes_on(endpoint, "sim")  # on one host the services are also peers
+        args = command_line(sim)
+        assert args[args.index("--listen") + 1] == "tcp/127.0.0.1:0"
         run.send_signal(signum)
         run.wait(30)
         wait_until(lambda: not processes_on(endpoint), timeout=15, what="every service to exit")

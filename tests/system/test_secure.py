@@ -21,7 +21,7 @@ from common.session import SessionOptions, open_session
 from common.world import load_world
 from pico.stack import free_port, port_open
 from services.sim.service import SimService
-from tests.conftest import stop_services, wait_until
+from tests.conftest import command_line, processes_on, stop_services, wait_until
 
 SECURE = Path(__file__).resolve().parents[2] / "deploy" / "secure"
 KEYS = Keys()
@@ -86,6 +86,9 @@ def secure_run(profile: Path, endpoint: str, report: Path, strangers: list[Sessi
     )  # fmt: skip
     try:
         wait_until(lambda: port_open("127.0.0.1", port), timeout=30, what="the run's router")
+        wait_until(lambda: processes_on(endpoint, "sim"), timeout=30, what="the simulator")
+        (sim,) = processes_on(endpoint, "sim")
+        assert "--listen" not in command_line(sim)  # no peer links: all through the router
         for stranger in strangers:
             with pytest.raises(zenoh.ZError):
                 open_session(stranger, wait=False)
