@@ -116,9 +116,10 @@ def _loopback(endpoint: str) -> bool:
     return host in ("127.0.0.1", "localhost", "[::1]")
 
 
-def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool) -> list[Any]:
-    """Subscriptions for the report (truth, poses, arrivals, states) and, for ``trace``, the
-    odometry and commands of each tick too (every subscription costs the stack CPU per tick)."""
+def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool) -> None:
+    """The feeds of ``rec`` for the report (truth, poses, arrivals, states) and, for ``trace``,
+    the odometry and commands of each tick too (every subscription costs the stack CPU per
+    tick)."""
 
     def on_state(sample: Any) -> None:
         try:
@@ -138,12 +139,9 @@ def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool) -> list[An
             (keys.odom, _decoded(Odometry, lambda o: rec.odom.__setitem__(o.seq, o))),
             (keys.cmd_vel, _decoded(Twist, lambda t: rec.twist.__setitem__(t.seq, t))),
         ]
-    subscriptions = []
     for key, handle in feeds:
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(FEED_FIFO))
         rec.feeds.append((subscriber, handle))
-        subscriptions.append(subscriber)
-    return subscriptions
 
 
 def _tick(stamp: float) -> int:
@@ -316,7 +314,7 @@ def run_mission(
             if http is not None:
                 say(f"pico run: the live view is at http://{address}/")
         with contextlib.closing(stack.session()) as session:
-            subscriptions = _listen(session, keys, rec, trace=trace is not None)
+            _listen(session, keys, rec, trace=trace is not None)
             recorder = None if record is None else Recorder(session, keys.namespace, record)
             try:
                 wall_start = time.monotonic()
@@ -339,8 +337,8 @@ def run_mission(
                 if viewer and snapshots is not None:
                     _wait_for_snapshots(session, keys, len(rec.reached))
             finally:
-                for subscription in subscriptions:
-                    subscription.undeclare()
+                for subscriber, _ in rec.feeds:
+                    subscriber.undeclare()
                 if recorder is not None:
                     say(f"pico run: {recorder.stop()} messages recorded in {record}")
         if success and not supervisor_state.get("skipped"):
