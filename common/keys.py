@@ -93,6 +93,18 @@ class Keys:
     def alive(self, service: str) -> str:
         return self._key("alive", service)
 
+    def lockstep(self, service: str) -> str:
+        """``<ns>/lockstep/<service>``: the service's tocks (exact lockstep)."""
+        return self._key("lockstep", service)
+
+    @property
+    def all_lockstep(self) -> str:
+        return self._key("lockstep", "*")
+
+    def relative(self, key: str) -> str:
+        """``key`` without the namespace: ``pico/event/reached`` -> ``event/reached``."""
+        return key[len(self.namespace) + 1 :] if key.startswith(self.namespace + "/") else key
+
     @property
     def all_states(self) -> str:
         return self._key("*", "state")

@@ -100,6 +100,9 @@ class Scan(Message):
     range_min: float
     range_max: float
     ranges: RangesArray
+    # extension (exact lockstep): the newest odometry reading out with this scan, when it is not
+    # this tick's own (a lossy link holds odometry back); absent means ``seq``
+    odom_seq: int | None = None
 
 
 class Odometry(Message):
@@ -124,6 +127,7 @@ class PoseEstimate(Message):
     a: float
     cov: CovarianceArray
     status: Literal["initializing", "tracking", "lost"]
+    seq: int | None = None  # extension: the tick it was computed at (the scan's)
 
 
 class Grid(Message):
@@ -134,6 +138,7 @@ class Grid(Message):
     width: int
     height: int
     occupancy: OccupancyArray
+    seq: int | None = None  # extension: the tick it was computed at
 
     @model_validator(mode="after")
     def _shape_matches(self) -> Grid:
@@ -158,6 +163,7 @@ class Goal(Message):
     a: float
     kind: Literal["cabinet", "waypoint"]
     cabinet: int | None
+    seq: int | None = None  # extension: the tick it was computed at
 
 
 class Path(Message):
@@ -166,6 +172,7 @@ class Path(Message):
     points: PointsArray
     fine: bool
     compression: int
+    seq: int | None = None  # extension: the tick it was computed at
 
 
 class Twist(Message):
@@ -181,6 +188,19 @@ class Event(Message):
     kind: str
     text: str
     data: dict[str, Any]
+    seq: int | None = None  # extension: the tick it was computed at
+
+
+class Tock(Message):
+    """Extension (exact lockstep), on ``<ns>/lockstep/<service>``: ``service`` is done with
+    tick ``seq``; ``sent`` counts the messages it has put on each output key so far (keys
+    relative to the namespace); ``requests`` are the control requests it made in that tick."""
+
+    service: str
+    seq: int
+    sent: dict[str, int]
+    requests: list[dict[str, Any]] = []
+    state: str | None = None  # the service's state in that tick (the supervisor's FSM state)
 
 
 class OpenDoor(Message):

@@ -27,13 +27,34 @@ from pydantic import BaseModel, ValidationError
 
 from common.config import StrictModel, did_you_mean, first_error, parse_json_object, read_text
 from common.keys import Keys
-from common.messages import MessageError, Odometry, Scan, decode, encode, pack, unpack_map
+from common.lockstep import (
+    CONTROLLED_BY,
+    LOCKSTEP_SERVICES,
+    OUTPUTS,
+    LockstepConfig,
+    ProducerClock,
+    Tagged,
+    TockInfo,
+    producer_of,
+)
+from common.messages import (
+    Event,
+    MessageError,
+    Odometry,
+    Scan,
+    Tock,
+    decode,
+    encode,
+    pack,
+    unpack_map,
+)
 from common.session import SessionOptions, add_session_arguments, open_session, session_options
 from common.world import World, load_world
 from worlds import DEFAULT_WORLD
 
 ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
 READER_FIFO = 1024  # messages a reader holds between two reads
+TOCK_POLL_S = 0.005  # lockstep: how often a wait looks for data that came after its tock
 SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
 M = TypeVar("M", bound=BaseModel)
 
@@ -113,12 +134,16 @@ class Reader(Generic[M]):
     the network link up, so loops drain their readers often.
     """
 
-    def __init__(self, subscriber: Any, read: Callable[[bytes], M | None]) -> None:
+    def __init__(self, subscriber: Any, read: Callable[[bytes], M | None], key: str) -> None:
         self._subscriber = subscriber
         self._read = read
+        self.key = key  # relative to the namespace
         self._value: M | None = None
         self._count = 0
         self._lock = threading.Lock()  # the state queryable may read from another thread
+        # exact lockstep: the messages by the tick they were computed at, shown as of the tick
+        # being handled (None: the newest arrival is what counts)
+        self.tagged: Tagged[M] | None = None
 
     def drain(self) -> None:
         with self._lock:
@@ -126,21 +151,23 @@ class Reader(Generic[M]):
                 message = self._read(sample.payload.to_bytes())
                 if message is not None:
                     self._value, self._count = message, self._count + 1
+                    if self.tagged is not None:
+                        self.tagged.put(getattr(message, "seq", None), message)
 
     @property
     def count(self) -> int:
-        """How many valid messages have arrived."""
+        """How many valid messages have arrived (in lockstep: are visible)."""
         self.drain()
-        return self._count
+        return self._count if self.tagged is None else self.tagged.count
 
     def get(self) -> M | None:
         self.drain()
-        return self._value
+        return self._value if self.tagged is None else self.tagged.newest()
 
     def take(self, seen: int) -> tuple[int, M | None]:
         """``(count, value)``, the value only when something arrived after count ``seen``."""
-        self.drain()
-        return self._count, (self._value if self._count != seen else None)
+        count = self.count
+        return count, (self.get() if count != seen else None)
 
 
 class RecentTicks:
@@ -155,6 +182,7 @@ class RecentTicks:
         self._keep_odometry = keep_odometry
         self._keep_scans = keep_scans
         self._handled = -1  # the sequence number of the last scan handed out
+        self._paired = -1  # exact lockstep: the tick of the last scan handed out as a pair
         self.late = False  # the last scan's own reading had not come in time
         self._cond = threading.Condition()
 
@@ -166,9 +194,14 @@ class RecentTicks:
     def put_scan(self, scan: Scan) -> None:
         with self._cond:
             if scan.seq < self._handled:
-                self._handled = -1
+                self._handled = self._paired = -1
             _keep(self._scans, scan.seq, scan, self._keep_scans)
             self._cond.notify_all()
+
+    def scan_at(self, stamp: float) -> Scan | None:
+        """The kept scan taken at ``stamp`` (the tick of a pose estimate, say), if any."""
+        with self._cond:
+            return next((s for s in self._scans.values() if s.stamp == stamp), None)
 
     def at_stamp(self, stamp: float) -> Odometry | None:
         """The kept reading taken at ``stamp`` (the tick of a pose estimate, say), if any."""
@@ -204,6 +237,35 @@ class RecentTicks:
                 return None
             seq = self._handled = self._newest_pair()
             return self._scans[seq], self._odometry[seq]
+
+    def next_in_order(
+        self, timeout: float, exact: bool, odometry: bool = True
+    ) -> tuple[int, tuple[Scan, Odometry | None] | None] | None:
+        """Exact lockstep: the oldest scan not handed out yet, as ``(tick, pair)``, None after
+        ``timeout`` s without one. The pair is that scan with the odometry reading out with it
+        (its ``odom_seq``), waited for unless ``odometry`` is False (the simulator sends it
+        first). With ``exact``, the
+        pair is that reading's own scan instead, None when that scan was dropped or handed
+        out already (a late link: the newest complete pair, as at real time)."""
+        with self._cond:
+            ahead = lambda: [s for s in self._scans if s > self._handled]  # noqa: E731
+            if not self._cond.wait_for(lambda: bool(ahead()), timeout):
+                return None
+            scan = self._scans[min(ahead())]
+            tick = scan.seq
+            reading = tick if scan.odom_seq is None else scan.odom_seq  # -1: none out yet
+            if reading >= 0 and odometry:
+                self._cond.wait_for(lambda: reading in self._odometry, timeout)
+            odom = self._odometry.get(reading)
+            if not exact:
+                self._handled = tick
+                return tick, (scan, odom)
+            own = self._scans.get(reading)
+            done = self._paired
+            self._handled, self._paired = tick, max(self._paired, reading)
+            if own is None or odom is None or reading <= done:
+                return tick, None
+            return tick, (own, odom)
 
     def _newest_scan(self) -> int:
         return max(self._scans, default=-1)
@@ -246,6 +308,18 @@ class Service:
         self._declared: list[Any] = []
         self._debug_publishers: dict[str, zenoh.Publisher] = {}
         self._readers: list[Reader[Any]] = []
+        self.sent: dict[str, int] = {}  # messages put per output key (relative), for the tocks
+        self.tick = -1  # the tick being handled (the scan's seq)
+        self.lockstep: LockstepConfig | None = None
+        self.lockstep_timeouts = 0
+        self._clocks: dict[str, ProducerClock] = {}
+        self._tock_cond = threading.Condition()
+        self._alive: set[str] = set()
+        self._fresh: set[str] = set()  # restarted producers not heard from since
+        self._gone: set[str] = set()  # producers whose token went
+        self._requests: list[dict[str, Any]] = []  # lockstep: this tick's control requests
+        self._control_handler: tuple[type[BaseModel], Callable[[Any], dict[str, Any]]] | None = None
+        self._waiting: list[str] = []
         self.session = open_session(options)
         self._declared.append(
             self.session.declare_queryable(self.keys.state(self.name), self._answer_state)
@@ -283,7 +357,7 @@ class Service:
         every 0.1 s."""
         subscriber = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(READER_FIFO))
         self._declared.append(subscriber)
-        reader = Reader(subscriber, self._decoder(key, model))
+        reader = Reader(subscriber, self._decoder(key, model), self.keys.relative(key))
         self._readers.append(reader)
         return reader
 
@@ -306,11 +380,172 @@ class Service:
         """A function that encodes and publishes a message on ``key``."""
         pub = self.session.declare_publisher(key)
         self._declared.append(pub)
+        relative = self.keys.relative(key)
 
         def put(message: BaseModel) -> None:
             pub.put(encode(message))
+            self.sent[relative] = self.sent.get(relative, 0) + 1
 
         return put
+
+    def publish_event(self, kind: str, text: str, stamp: float, data: dict[str, Any]) -> None:
+        """An ``Event`` on ``<ns>/event/<kind>``, tagged with the tick being handled."""
+        event = Event(stamp=stamp, kind=kind, text=text, data=data, seq=self.tick)
+        self.session.put(self.keys.event(kind), encode(event))
+        relative = f"event/{kind}"
+        self.sent[relative] = self.sent.get(relative, 0) + 1
+
+    def request(self, service: str, request: dict[str, Any]) -> None:
+        """A control request to ``service`` that does not wait for its answer; in lockstep it
+        goes in this tick's tock, so that it takes effect at the tick the model says."""
+        if self.lockstep is not None:
+            self._requests.append({"service": service, "request": request})
+            return
+        self.session.get(self.keys.control(service), payload=pack(request), timeout=1.0)
+
+    def on_control(self, model: type[M], handle: Callable[[M], dict[str, Any]]) -> None:
+        """How this service handles a control request that comes in another's tock."""
+        self._control_handler = (model, handle)
+
+    # --- exact lockstep -------------------------------------------------------------------
+    def enable_lockstep(self, config: LockstepConfig) -> None:
+        """Take part in exact lockstep (before ``serve``): readers show what the latency
+        model makes visible at the tick being handled, each tick waits for what is due, and
+        a tock goes out after it (see ``common.lockstep``)."""
+        self.lockstep = config
+        producers = set(CONTROLLED_BY.get(self.name, ()))
+        for reader in self._readers:
+            producer = producer_of(reader.key)
+            if producer is not None and producer != self.name:
+                reader.tagged = Tagged(config.latency(producer))
+                producers.add(producer)
+        self._clocks = {p: ProducerClock(p, config.latency(p)) for p in sorted(producers)}
+        if self.name in LOCKSTEP_SERVICES:
+            self._put_tock = self.publisher(self.keys.lockstep(self.name))
+        for producer in self._clocks:  # each its own key: a callback costs CPU per tock
+            self._declared.append(
+                self.session.declare_subscriber(self.keys.lockstep(producer), self._on_tock)
+            )
+        if self._clocks:
+            self._declared.append(
+                self.session.liveliness().declare_subscriber(
+                    self.keys.all_alive, self._on_producer_token
+                )
+            )
+            # the tokens already up, known before the first tick (not whenever a reply comes)
+            for reply in self.session.liveliness().get(self.keys.all_alive, timeout=2.0):
+                if reply.ok is not None:
+                    with self._tock_cond:
+                        self._alive.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+
+    def _on_tock(self, sample: zenoh.Sample) -> None:
+        try:
+            tock = decode(sample.payload.to_bytes(), Tock)
+        except MessageError as exc:
+            self.reject(self.keys.all_lockstep, str(exc))
+            return
+        clock = self._clocks.get(tock.service)
+        if clock is None:
+            return
+        requests = tuple(
+            (str(r.get("service")), r.get("request", {}))
+            for r in tock.requests
+            if isinstance(r.get("request"), dict)
+        )
+        with self._tock_cond:
+            clock.put(TockInfo(tock.seq, dict(tock.sent), requests))
+            self._fresh.discard(tock.service)
+            self._tock_cond.notify_all()
+
+    def _on_producer_token(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self._tock_cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._alive.add(name)
+                self._gone.discard(name)
+                if self.tick >= 0:  # came back while the run goes on: heard of at its first tock
+                    self._fresh.add(name)
+            else:
+                self._alive.discard(name)
+                self._gone.add(name)
+            self._tock_cond.notify_all()
+
+    def _due_from(self, tick: int) -> list[str]:
+        """The producers whose output due at ``tick`` has not all come (those that are gone,
+        or back but not heard from yet, are not waited for)."""
+        waiting = []
+        for name, clock in self._clocks.items():
+            up = name in self._alive or (bool(clock.tocks) and name not in self._gone)
+            if not up or name in self._fresh:
+                continue
+            received = {r.key: r.tagged.received for r in self._readers if r.tagged is not None}
+            mine = {k: n for k, n in received.items() if producer_of(k) == name}
+            if not clock.complete(tick, mine):
+                waiting.append(name)
+        return waiting
+
+    def begin_tick(self, tick: int) -> None:
+        """Exact lockstep: wait until everything due at ``tick`` has come, then show it (and
+        apply the control requests that became due)."""
+        self.tick = tick
+        if self.lockstep is None:
+            return
+        deadline = time.monotonic() + self.lockstep.wait_timeout_s
+        with self._tock_cond:
+            while True:
+                self.drain_readers()
+                self._waiting = self._due_from(tick)
+                if not self._waiting or self.stopping.is_set():
+                    break
+                if time.monotonic() >= deadline:
+                    self.lockstep_timeouts += 1
+                    self.log.warning(
+                        "lockstep", f"tick {tick}: gave up waiting for {', '.join(self._waiting)}"
+                    )
+                    break
+                # a tock wakes this; data (by FIFO, sent before the tock) is looked at again
+                self._tock_cond.wait(TOCK_POLL_S)
+            self._waiting = []
+            requests = [
+                request for clock in self._clocks.values()
+                for request in clock.new_requests(tick, self.name)
+            ]  # fmt: skip
+        for reader in self._readers:
+            if reader.tagged is not None:
+                reader.tagged.show(tick)
+        for request in requests:
+            self._apply_control(request)
+
+    def _apply_control(self, request: dict[str, Any]) -> None:
+        if self._control_handler is None:
+            return
+        model, handle = self._control_handler
+        parsed = read_request(pack(request), model)
+        if isinstance(parsed, str):
+            self.reject(self.keys.control(self.name), parsed)
+        else:
+            handle(parsed)
+
+    def end_tick(self, state: str | None = None) -> None:
+        """Exact lockstep: say that the tick being handled is done, with what was sent."""
+        if self.lockstep is None or self.name not in LOCKSTEP_SERVICES:
+            return
+        sent = {k: n for k, n in self.sent.items() if k in OUTPUTS[self.name]}
+        tock = Tock(
+            service=self.name, seq=self.tick, sent=sent, requests=self._requests, state=state
+        )
+        self._requests = []
+        self._put_tock(tock)
+
+    def lockstep_reset(self) -> None:
+        """The simulator went back to tick 0: forget what was heard of the other run."""
+        with self._tock_cond:
+            for clock in self._clocks.values():
+                clock.tocks.clear()
+                clock.requests_done = -(1 << 62)
+        for reader in self._readers:
+            if reader.tagged is not None:
+                reader.tagged.reset()
 
     def publish_debug(self, topic: str, data: dict[str, Any]) -> None:
         """Free-form data for the viewer on ``<ns>/debug/<service>/<topic>``, if anyone listens."""
@@ -360,12 +595,19 @@ class Service:
         """The live state map; subclasses extend it (must be cheap and never block)."""
         with self._reject_lock:
             rejected = dict(self.rejected)
-        return {
+        base: dict[str, Any] = {
             "service": self.name,
             "rejected": rejected,
             "rejected_total": sum(rejected.values()),
             "errors": self.errors,
         }
+        if self.lockstep is not None:
+            base["lockstep"] = {
+                "tick": self.tick,
+                "waiting_for": list(self._waiting),
+                "timeouts": self.lockstep_timeouts,
+            }
+        return base
 
     def _answer_state(self, query: zenoh.Query) -> None:
         try:
@@ -422,6 +664,12 @@ class Service:
         parser.add_argument(
             "--log-level", default="INFO", help="DEBUG, INFO, WARNING (default INFO)"
         )
+        parser.add_argument(
+            "--lockstep",
+            action="store_true",
+            help="exact lockstep: every tick in order, inputs as the config's lockstep section "
+            "says (for a simulator in --clock lockstep)",
+        )
         cls.add_arguments(parser)
         return parser
 
@@ -436,6 +684,7 @@ class Service:
         )
         try:
             zenoh_section, config = load_config(args.config, cls.name, cls.Config)
+            lockstep = load_config(args.config, "lockstep", LockstepConfig)[1]
             options = session_options(args, zenoh_section)
         except (ConfigError, ValueError) as exc:
             print(f"{cls.name}: {exc}", file=sys.stderr)
@@ -445,6 +694,8 @@ class Service:
         except (ValueError, OSError) as exc:
             print(f"{cls.name}: {exc}", file=sys.stderr, flush=True)
             os._exit(2)  # a session the half-made service opened must not keep the process up
+        if args.lockstep:
+            service.enable_lockstep(lockstep)  # type: ignore[arg-type]
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: service.stop())
         try:
@@ -463,7 +714,7 @@ def load_config(
     data = parse_json_object(
         read_text(path, "config", ConfigError), str(path), "config file", ConfigError
     )
-    known = ["zenoh", *SERVICE_NAMES]
+    known = ["zenoh", "lockstep", *SERVICE_NAMES]
     for key in data:
         if key not in known:
             raise ConfigError(f"{path}: unknown section '{key}'{did_you_mean(key, known)}")
@@ -509,6 +760,9 @@ class ScanService(Service):
         """Called at least every 0.1 s whether scans come or not (control requests, say)."""
 
     def run(self) -> None:
+        if self.lockstep is not None:
+            self._run_lockstep()
+            return
         while not self.stopping.is_set():
             if self.odometry == "exact":
                 pair: tuple[Scan, Odometry | None] | None = self.ticks.next_pair(timeout=0.1)
@@ -520,11 +774,39 @@ class ScanService(Service):
             if pair is None:
                 continue
             scan, odom = pair
-            try:
-                self.on_scan(scan, odom)
-            except Exception as exc:  # one bad scan must not take the service down
-                self.errors += 1
-                self.log.warning("on_scan", f"scan {scan.seq} failed: {type(exc).__name__}: {exc}")
+            self.tick = scan.seq
+            self._handle_scan(scan, odom)
+
+    def _handle_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        try:
+            self.on_scan(scan, odom)
+        except Exception as exc:  # one bad scan must not take the service down
+            self.errors += 1
+            self.log.warning("on_scan", f"scan {scan.seq} failed: {type(exc).__name__}: {exc}")
+
+    def tock_state(self) -> str | None:
+        """What the tock of this tick says of the service's state (the supervisor's FSM)."""
+        return None
+
+    def _run_lockstep(self) -> None:
+        """Every tick in order: wait for what is due, handle the scan, say it is done."""
+        exact = self.odometry == "exact"
+        while not self.stopping.is_set():
+            got = self.ticks.next_in_order(
+                timeout=0.1, exact=exact, odometry=self.odometry != "none"
+            )
+            self.drain_readers()
+            self.between_scans()
+            if got is None:
+                continue
+            tick, pair = got
+            if tick <= self.tick:
+                self.lockstep_reset()
+            self.begin_tick(tick)
+            if pair is not None:
+                scan, odom = pair
+                self._handle_scan(scan, None if self.odometry == "none" else odom)
+            self.end_tick(self.tock_state())
 
 
 class MapScanService(ScanService):

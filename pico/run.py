@@ -34,6 +34,7 @@ from common.messages import (
     Odometry,
     Pose,
     PoseEstimate,
+    Tock,
     Twist,
     decode,
     encode,
@@ -41,7 +42,7 @@ from common.messages import (
     unpack_map,
 )
 from common.world import World, load_world
-from pico.evaluation import escape_lower_bound, hospital_lower_bound, past_finish
+from pico.evaluation import cabinet_legs, escape_lower_bound, hospital_lower_bound, past_finish
 from pico.recording import Recorder
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
 from services.sim.core import RATE_HZ
@@ -116,10 +117,10 @@ def _loopback(endpoint: str) -> bool:
     return host in ("127.0.0.1", "localhost", "[::1]")
 
 
-def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool) -> None:
+def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool, lockstep: bool) -> None:
     """The feeds of ``rec`` for the report (truth, poses, arrivals, states) and, for ``trace``,
     the odometry and commands of each tick too (every subscription costs the stack CPU per
-    tick)."""
+    tick). In lockstep the supervisor's state of every tick comes with its tocks."""
 
     def on_state(sample: Any) -> None:
         try:
@@ -128,11 +129,17 @@ def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool) -> None:
         except (MessageError, KeyError, TypeError, ValueError):
             return
 
+    def on_tock(tock: Tock) -> None:
+        if tock.state is not None:
+            rec.state[tock.seq] = rec.last_state = tock.state
+
     feeds: list[tuple[str, Callable[[Any], None]]] = [
         (keys.truth, _decoded(Pose, rec.new_truths.append)),
         (keys.pose, _decoded(PoseEstimate, lambda p: rec.pose.__setitem__(_tick(p.stamp), p))),
         (keys.event("reached"), _decoded(Event, rec.reached.append)),
-        (keys.debug("supervisor", "fsm"), on_state),
+        (keys.lockstep("supervisor"), _decoded(Tock, on_tock))
+        if lockstep
+        else (keys.debug("supervisor", "fsm"), on_state),
     ]
     if trace:
         feeds += [
@@ -179,11 +186,12 @@ def _wait_for_snapshots(session: Any, keys: Keys, count: int, timeout: float = 5
 
 def _drain(rec: Recording, until: float, quiet_s: float = 0.2) -> None:
     """Keep the truths up to ``until`` still on their way after the end (the supervisor's
-    last state can arrive before the truth of its tick)."""
+    last state can arrive before the truth of its tick), and none after it."""
+    rec.truths = [t for t in rec.truths if t.stamp <= until + 1e-9]
     last = time.monotonic()
     while time.monotonic() - last < quiet_s:
         truths = rec.read()
-        rec.truths += [t for t in truths if t.stamp <= until]
+        rec.truths += [t for t in truths if t.stamp <= until + 1e-9]
         last = time.monotonic() if truths else last
         time.sleep(READ_EVERY_S)
 
@@ -293,12 +301,13 @@ def run_mission(
         if seed is not None:
             sim_flags += ["--seed", str(seed)]
         stack.start_service("sim", *sim_flags)
+        exact = ["--lockstep"] if lockstep else []  # every tick in order, the latency model
         if mission == "hospital":
             for name in ("localizer", "mapper"):
-                stack.start_service(name, "--world", str(world.source))
-            stack.start_service("planner")
-        stack.start_service("controller", "--mission", mission)
-        supervisor = ["--mission", mission]
+                stack.start_service(name, "--world", str(world.source), *exact)
+            stack.start_service("planner", *exact)
+        stack.start_service("controller", "--mission", mission, *exact)
+        supervisor = ["--mission", mission, *exact]
         if mission == "hospital":
             assert cabinets is not None
             supervisor += ["--world", str(world.source), "--cabinets", *map(str, cabinets)]
@@ -314,7 +323,7 @@ def run_mission(
             if http is not None:
                 say(f"pico run: the live view is at http://{address}/")
         with contextlib.closing(stack.session()) as session:
-            _listen(session, keys, rec, trace=trace is not None)
+            _listen(session, keys, rec, trace=trace is not None, lockstep=lockstep)
             recorder = None if record is None else Recorder(session, keys.namespace, record)
             try:
                 wall_start = time.monotonic()
@@ -328,11 +337,15 @@ def run_mission(
                 success, reason, finish_t = _follow(done, stack, rec, timeout, say, session)
                 _query(session, keys.sim_control, pack({"cmd": "pause"}))
                 if success and mission == "hospital":
-                    finish_t = max(rec.state) / RATE_HZ  # the tick of FINISHED
+                    finish_t = _first_tick_of(rec.state, "FINISHED") / RATE_HZ
                     _drain(rec, finish_t)
                 wall = time.monotonic() - wall_start
                 restarts = dict(stack.restarts)
                 sim_state = _query(session, keys.state("sim"))
+                end = _tick(rec.truths[-1].stamp) if rec.truths else 0
+                metrics = _query(session, keys.sim_control, pack({"cmd": "metrics", "at": end}))
+                if metrics.get("ok"):  # as they were at the run's last tick, not at the pause
+                    sim_state.update({k: metrics[k] for k in _METRICS})
                 supervisor_state = _query(session, keys.state("supervisor"))
                 if viewer and snapshots is not None:
                     _wait_for_snapshots(session, keys, len(rec.reached))
@@ -341,10 +354,6 @@ def run_mission(
                     subscriber.undeclare()
                 if recorder is not None:
                     say(f"pico run: {recorder.stop()} messages recorded in {record}")
-        if success and not supervisor_state.get("skipped"):
-            shutil.rmtree(stack.log_dir, ignore_errors=True)
-        else:
-            say(f"pico run: the services' logs are in {stack.log_dir}")
     if not sim_state:
         success, reason = False, "the simulator did not report its state"
     sim_time = rec.truths[-1].stamp if rec.truths else 0.0
@@ -381,12 +390,16 @@ def run_mission(
         report.write_text(json.dumps(result, indent=2) + "\n")
     if trace is not None:
         _write_trace(trace, rec)
-    missed = [c["id"] for c in result["cabinets"] if not c["reached"] and "skipped" not in c]
-    if success and missed:
+    failure = verdict_failure(result, world, cabinets or []) if success else None
+    if failure is not None:
         result["success"], success = False, False
-        result["reason"] = reason = f"cabinets {missed} announced but not reached by the truth"
+        result["reason"] = reason = failure
         if report is not None:
             report.write_text(json.dumps(result, indent=2) + "\n")
+    if success and not supervisor_state.get("skipped"):
+        shutil.rmtree(stack.log_dir, ignore_errors=True)
+    else:  # every failed run, and one with a skip, keeps its logs
+        say(f"pico run: the services' logs are in {stack.log_dir}")
     for c in result["cabinets"]:
         if c["reached"]:
             say(
@@ -408,6 +421,40 @@ def run_mission(
     if trace is not None:
         say(f"trace written to {trace}")
     return result
+
+
+_METRICS = ("collisions", "min_clearance_m", "distance_m")
+
+
+def _first_tick_of(states: dict[int, str], state: str) -> int:
+    """The first tick at which the supervisor was in ``state`` (its later ticks repeat it)."""
+    return min((seq for seq, s in states.items() if s == state), default=max(states, default=0))
+
+
+def verdict_failure(result: dict[str, Any], world: World, cabinets: list[int]) -> str | None:
+    """Why a run that finished still failed, or None: a collision, a cabinet announced where
+    the truth says it was not reached, one never reached, or one skipped that the robot could
+    have reached in the true world (closed doors and objects included)."""
+    if result.get("collisions"):
+        return f"{result['collisions']} collision(s)"
+    if result["mission"] != "hospital":
+        return None
+    entries = result["cabinets"]
+    missed = [c["id"] for c in entries if c["t"] is not None and not c["reached"]]
+    if missed:
+        return f"cabinets {missed} announced but not reached by the truth"
+    times = [c["t"] for c in entries if c["reached"]]
+    if times != sorted(times):
+        return "cabinets visited out of order"
+    legs = dict(zip(cabinets, cabinet_legs(world, cabinets), strict=True))
+    for c in entries:
+        if c["reached"]:
+            continue
+        if "skipped" not in c:
+            return f"cabinet {c['id']} was never reached"
+        if math.isfinite(legs[c["id"]]):
+            return f"cabinet {c['id']} was skipped ({c['skipped']}) but is reachable"
+    return None
 
 
 def _judge_cabinets(

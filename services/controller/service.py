@@ -19,7 +19,7 @@ from pydantic import Field
 from common.config import StrictModel
 from common.features import scan_points
 from common.geometry import MAX_VX, MAX_VY, compose, relative
-from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Twist, encode
+from common.messages import Goal, Odometry, Path, PoseEstimate, Scan, Twist
 from common.service import ScanService, Service
 from common.session import SessionOptions
 from services.controller.potential_field import CONTROLLERS, FieldParams
@@ -62,6 +62,7 @@ class ControllerService(ScanService):
         self.paths = self.reader(self.keys.path, Path)
         self.put_twist = self.publisher(self.keys.cmd_vel)
         self.control = self.requests(self.keys.control(self.name))
+        self.on_control(ControlRequest, self._handle)
         self.repel_seconds = 0.0
         self.repel_until = -math.inf
         self.last_stop_event = -math.inf
@@ -173,13 +174,12 @@ class ControllerService(ScanService):
             self.emergency_stops += 1
             if scan.stamp - self.last_stop_event >= STOP_EVENT_EVERY_S:
                 self.last_stop_event = scan.stamp
-                event = Event(
-                    stamp=scan.stamp,
-                    kind="emergency_stop",
-                    text="something right ahead: stopped",
-                    data={"goal_id": goal.id},
+                self.publish_event(
+                    "emergency_stop",
+                    "something right ahead: stopped",
+                    scan.stamp,
+                    {"goal_id": goal.id},
                 )
-                self.session.put(self.keys.event("emergency_stop"), encode(event))
             return (0.0, 0.0, command[2])
         return command
 

@@ -56,6 +56,7 @@ class LocalizerService(MapScanService):
                 a=float(mu[2]),
                 cov=estimate.sigma,
                 status=estimate.status,
+                seq=self.tick,
             )
         )
         self.published += 1

@@ -2,7 +2,9 @@
 
 Scans are folded in at ``integrate_hz`` (simulated time), not all 30 per second: neighbouring
 scans see the same thing from nearly the same place, so counting each as independent evidence
-would only make the grid overconfident, and three in four would cost time for nothing.
+would only make the grid overconfident, and three in four would cost time for nothing. A scan
+goes in at the localizer's pose of its tick once that pose has come (the newest pose the
+mapper sees, in lockstep the one the latency model makes visible), so no wait is on wall time.
 """
 
 from __future__ import annotations
@@ -34,7 +36,6 @@ class MapperConfig(StrictModel):
     grid: GridParams = GridParams()
     publish_hz: float = Field(4.0, ge=2.0, le=5.0)  # in simulated time
     integrate_hz: float = Field(10.0, gt=0)  # scans folded in per simulated second, at most
-    pose_wait_s: float = Field(0.1, ge=0)  # how long a scan waits for the pose of its tick
 
 
 class ControlRequest(StrictModel):
@@ -56,12 +57,14 @@ class MapperService(MapScanService):
         self.geometry = GridGeometry.around(world, p.resolution, p.margin)
         self.prior = prior(world, self.geometry, p)
         self.reset()
-        self.poses = self.subscribe(self.keys.pose, PoseEstimate)
+        self.poses = self.reader(self.keys.pose, PoseEstimate)
         self.put_grid = self.publisher(self.keys.grid)
         self.control = self.requests(self.keys.control(self.name))
+        self.on_control(ControlRequest, self._handle)
         self.update_ms: deque[float] = deque(maxlen=300)
         self.last_publish = -np.inf
         self.last_update = -np.inf
+        self.last_pose_stamp = -np.inf
         self.updates = 0
         self.skipped = 0
         self.published = 0
@@ -84,16 +87,22 @@ class MapperService(MapScanService):
         )
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
-        if _due(scan.stamp, self.last_update, self.settings.integrate_hz):
-            self.integrate(scan)
+        pose = self.poses.get()
+        if pose is not None and pose.stamp > self.last_pose_stamp:
+            self.last_pose_stamp = pose.stamp
+            if _due(pose.stamp, self.last_update, self.settings.integrate_hz):
+                self.integrate(pose)
+        elif pose is not None and pose.stamp < self.last_pose_stamp:
+            self.last_pose_stamp = pose.stamp  # the simulator restarted
         if _due(scan.stamp, self.last_publish, self.settings.publish_hz):
             self.last_publish = scan.stamp
             self.publish(scan.stamp)
 
-    def integrate(self, scan: Scan) -> None:
-        """Fold ``scan`` in at the localizer's pose of its tick (skipped without one)."""
-        pose = self.poses.wait_for(lambda p: p.stamp >= scan.stamp, self.settings.pose_wait_s)
-        if pose is None or pose.stamp != scan.stamp or pose.status != "tracking":
+    def integrate(self, pose: PoseEstimate) -> None:
+        """Fold the scan of ``pose``'s tick in at that pose (skipped unless it tracks, or when
+        that scan is no longer kept)."""
+        scan = self.ticks.scan_at(pose.stamp)
+        if scan is None or pose.status != "tracking":
             self.skipped += 1
             return
         started = time.perf_counter()
@@ -125,6 +134,7 @@ class MapperService(MapScanService):
                 width=g.width,
                 height=g.height,
                 occupancy=occupancy,
+                seq=self.tick,
             )
         )
         self.published += 1

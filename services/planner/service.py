@@ -1,5 +1,6 @@
 """The planner's Zenoh shell: A* from the pose to the goal on the latest grid, replanning when
-the grid blocks the path."""
+the grid blocks the path. It looks at its inputs once per scan (it uses none of the scan's
+data): so its decisions fall on ticks, at real time and in lockstep alike."""
 
 from __future__ import annotations
 
@@ -9,12 +10,10 @@ from typing import Any, Literal
 import numpy as np
 
 from common.config import StrictModel
-from common.messages import Goal, Grid, Path, PoseEstimate
-from common.service import Service
+from common.messages import Goal, Grid, Odometry, Path, PoseEstimate, Scan
+from common.service import ScanService, Service
 from common.session import SessionOptions
 from services.planner.planner import CostGrid, Plan, PlannerParams, path_valid, plan
-
-LOOP_S = 0.02
 
 
 class ControlRequest(StrictModel):
@@ -24,10 +23,11 @@ class ControlRequest(StrictModel):
     fine: bool = False
 
 
-class PlannerService(Service):
+class PlannerService(ScanService):
     name = "planner"
     description = "PICO planner: weighted, blocking, compressed A* on the occupancy grid."
     Config = PlannerParams
+    odometry = "none"
 
     def __init__(self, options: SessionOptions, config: PlannerParams | None = None) -> None:
         super().__init__(options, config)
@@ -37,6 +37,8 @@ class PlannerService(Service):
         self.goals = self.reader(self.keys.goal, Goal)
         self.put_path = self.publisher(self.keys.path)
         self.control = self.requests(self.keys.control(self.name))
+        self.on_control(ControlRequest, self._handle)
+        self.seen_grid = self.seen_goal = 0
         self.cost: CostGrid | None = None
         self.goal: Goal | None = None
         self.last: Plan | None = None
@@ -56,20 +58,15 @@ class PlannerService(Service):
         self.pending_fine = request.fine
         return {"ok": True}
 
-    def run(self) -> None:
-        seen_grid = seen_goal = 0
-        while not self.stopping.wait(LOOP_S):
-            try:
-                self.drain_readers()
-                self.answer_requests(
-                    self.control, self.keys.control(self.name), ControlRequest, self._handle
-                )
-                seen_grid, grid = self.grids.take(seen_grid)
-                seen_goal, goal = self.goals.take(seen_goal)
-                self.step(grid, goal)
-            except Exception as exc:  # one bad input must not take the service down
-                self.errors += 1
-                self.log.warning("loop", f"planning failed: {type(exc).__name__}: {exc}")
+    def between_scans(self) -> None:
+        self.answer_requests(
+            self.control, self.keys.control(self.name), ControlRequest, self._handle
+        )
+
+    def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        self.seen_grid, grid = self.grids.take(self.seen_grid)
+        self.seen_goal, goal = self.goals.take(self.seen_goal)
+        self.step(grid, goal)
 
     def step(self, grid: Grid | None, goal: Goal | None) -> None:
         """Plan for a new goal or a control request; on a new grid, replan if the path is
@@ -123,6 +120,7 @@ class PlannerService(Service):
                 points=result.points.reshape(-1, 2),
                 fine=result.fine,
                 compression=result.compression,
+                seq=self.tick,
             )
         )
 

@@ -9,17 +9,17 @@ from collections import deque
 from typing import Any, Literal
 
 import numpy as np
+import zenoh
 from pydantic import Field
 
 from common.config import StrictModel
+from common.lockstep import LOCKSTEP_SERVICES
 from common.messages import (
-    Event,
     Odometry,
     OpenDoor,
     Pose,
     Scan,
     Twist,
-    encode,
 )
 from common.service import Service
 from common.session import SessionOptions
@@ -40,6 +40,7 @@ from worlds import DEFAULT_WORLD
 WAIT_SLICE_S = 0.02
 MAX_LATENCY_SAMPLES = 1_000_000
 MAX_LAG_S = 0.25
+METRICS_KEPT = 1800  # ticks of collisions, clearance and distance kept for ``metrics``
 
 
 class SimConfig(StrictModel):
@@ -51,10 +52,14 @@ class SimConfig(StrictModel):
 
 
 class ControlRequest(StrictModel):
-    cmd: Literal["reset", "pause", "resume", "step", "set_world"]
+    """``metrics``: the collisions, minimum clearance and distance as they were at tick
+    ``at`` (a lockstep run ends at a tick the simulator has gone past)."""
+
+    cmd: Literal["reset", "pause", "resume", "step", "set_world", "metrics"]
     n: int = Field(1, ge=1, le=100_000)
     world: str | None = None
     seed: int | None = None
+    at: int | None = None
 
 
 class SimService(Service):
@@ -99,6 +104,32 @@ class SimService(Service):
         self._late_odometry: deque[Odometry] = deque()
         self.dropped_scans = 0
         self.dropped_seq = -1  # the last scan that did not go out: nothing answers it
+        self.odom_out = -1  # the newest odometry reading out
+        self.metrics: dict[int, dict[str, Any]] = {}
+        # lockstep: the services of the run (seen alive once) and those up now; while one is
+        # gone the simulator waits for it
+        self.seen_alive: set[str] = set()
+        self.alive: set[str] = set()
+        if clock == "lockstep":
+            self._declared.append(
+                self.session.liveliness().declare_subscriber(
+                    self.keys.all_alive, self._on_token, history=True
+                )
+            )
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        if name not in LOCKSTEP_SERVICES:
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.add(name)
+            self.seen_alive.add(name)
+        else:
+            self.alive.discard(name)
+
+    def waiting_for(self) -> list[str]:
+        """Lockstep: the services of the run that are gone (the next tick waits for them)."""
+        return sorted(self.seen_alive - self.alive) if self.clock == "lockstep" else []
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -147,9 +178,12 @@ class SimService(Service):
             Odometry(seq=tick.seq, stamp=tick.stamp, x=tick.odom[0], y=tick.odom[1], a=tick.odom[2])
         )
         while self._late_odometry[0].stamp <= tick.stamp - self.sim_config.odom_delay_s + 1e-9:
-            self.put_odom(self._late_odometry.popleft())
+            odom = self._late_odometry.popleft()
+            self.put_odom(odom)
+            self.odom_out = odom.seq
             if not self._late_odometry:
                 break
+        self._keep_metrics(tick.seq)
         if self._link.random() < self.sim_config.drop_scans:
             self.dropped_scans += 1
             self.dropped_seq = tick.seq
@@ -157,8 +191,18 @@ class SimService(Service):
             self._put_scan(tick)
         self.put_truth(Pose(stamp=tick.stamp, x=tick.truth[0], y=tick.truth[1], a=tick.truth[2]))
         for event in tick.events:
-            message = Event(stamp=tick.stamp, kind=event.kind, text=event.text, data=event.data)
-            self.session.put(self.keys.event(event.kind), encode(message))
+            self.publish_event(event.kind, event.text, tick.stamp, event.data)
+
+    def _keep_metrics(self, seq: int) -> None:
+        if seq == 0:
+            self.metrics.clear()
+        self.metrics[seq] = {
+            "collisions": self.core.collisions,
+            "min_clearance_m": self.core.min_clearance,
+            "distance_m": self.core.distance,
+        }
+        if len(self.metrics) > METRICS_KEPT:
+            del self.metrics[min(self.metrics)]
 
     def _put_scan(self, tick: Tick) -> None:
         with self._latency_lock:
@@ -175,11 +219,13 @@ class SimService(Service):
                 range_min=RANGE_MIN,
                 range_max=RANGE_MAX,
                 ranges=tick.ranges,
+                odom_seq=None if self.odom_out == tick.seq else self.odom_out,
             )
         )
 
     def _advance(self) -> Tick:
         """Apply what arrived since the last tick, step once, publish."""
+        self.tick = self.core.seq + 1
         with self._core_lock:
             self._seen_command, twist = self.commands.take(self._seen_command)
             if twist is not None:
@@ -195,6 +241,7 @@ class SimService(Service):
 
     def _restart(self) -> Tick:
         self._late_odometry.clear()
+        self.odom_out = -1
         with self._core_lock:
             tick = self.core.observe()
         self._publish(tick)
@@ -222,6 +269,11 @@ class SimService(Service):
         elif request.cmd == "step":
             for _ in range(request.n):
                 self._advance()
+        elif request.cmd == "metrics":
+            at = self.core.seq if request.at is None else request.at
+            if at not in self.metrics:
+                return {"ok": False, "error": f"no metrics kept for tick {at}"}, False
+            return {"ok": True, "seq": at, **self.metrics[at]}, False
         elif request.cmd in ("reset", "set_world"):
             if request.cmd == "set_world":
                 if request.world is None:
@@ -266,6 +318,15 @@ class SimService(Service):
                 return True
         return False
 
+    def _wait_for_services(self) -> bool:
+        """Lockstep: hold the next tick while a service of the run is gone; False when a
+        control request restarted or paused the simulation meanwhile."""
+        while self.waiting_for() and not self.stopping.is_set():
+            if self._serve_control() or self.paused:
+                return False
+            self.stopping.wait(WAIT_SLICE_S)
+        return True
+
     def run(self) -> None:
         started = False
         next_time = time.monotonic()
@@ -281,7 +342,7 @@ class SimService(Service):
                 started, next_time = True, time.monotonic()
                 continue
             if self.clock == "lockstep":
-                if not self._wait_for_answer(self.core.seq):
+                if not self._wait_for_answer(self.core.seq) or not self._wait_for_services():
                     continue
             else:
                 next_time += DT / self.speed
@@ -303,6 +364,7 @@ class SimService(Service):
             "speed": self.speed,
             "paused": self.paused,
             "lockstep_timeouts": self.lockstep_timeouts,
+            "waiting_for": self.waiting_for(),
             "commands_applied": self.commands_applied,
             "dropped_scans": self.dropped_scans,
             "odom_delay_s": self.sim_config.odom_delay_s,

@@ -20,7 +20,7 @@ import zenoh
 
 from common.config import StrictModel
 from common.features import FeatureParams, scan_points
-from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, encode, pack
+from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, pack
 from common.service import ScanService, Service
 from common.session import SessionOptions
 from common.world import World, load_world
@@ -118,13 +118,8 @@ class SupervisorService(ScanService):
     def transition_event(self, stamp: float, before: str, after: str, label: str = "") -> None:
         self.logger.info("t=%.2f s: %s -> %s %s", stamp, before, after, label)
         kind = "reached" if after == "REACHED" else "state"
-        event = Event(
-            stamp=stamp,
-            kind=kind,
-            text=f"{before} -> {after}",
-            data={"state": after, "transition": label},
-        )
-        self.session.put(self.keys.event(kind), encode(event))
+        data = {"state": after, "transition": label}
+        self.publish_event(kind, f"{before} -> {after}", stamp, data)
 
     def publish_goal(self, goal: Goal) -> None:
         self.goal = goal
@@ -140,6 +135,9 @@ class EscapeSupervisor(SupervisorService):
         super().__init__(options, config)
         self.fsm = EscapeFSM(params=self.settings.escape)
         self.goal_id = 0
+
+    def tock_state(self) -> str | None:
+        return self.fsm.state
 
     def _changed(self, x: float, y: float, a: float) -> bool:
         if self.goal is None:
@@ -178,6 +176,7 @@ class EscapeSupervisor(SupervisorService):
                     a=target.a,
                     kind="waypoint",
                     cabinet=None,
+                    seq=self.tick,
                 )
             )
         self.publish_debug("fsm", {"stamp": scan.stamp, "seq": scan.seq, "state": self.fsm.state})
@@ -247,6 +246,9 @@ class HospitalSupervisor(SupervisorService):
         self.new_tasks: list[int] | None = None
         self.put_speak = self.publisher(self.keys.speak)
 
+    def tock_state(self) -> str | None:
+        return self.fsm.state
+
     def _on_token(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         if sample.kind == zenoh.SampleKind.PUT:
@@ -285,8 +287,8 @@ class HospitalSupervisor(SupervisorService):
             self.logger.info("t=%.2f s: every service is back", stamp)
             self.fault_since = None
             if self.goal is not None:
-                self.publish_goal(self.goal)
-                self._request("planner", {"cmd": "replan"})
+                self.publish_goal(self.goal.model_copy(update={"seq": self.tick}))
+                self.request("planner", {"cmd": "replan"})
         return bool(missing)
 
     def _on_tasks(self, sample: zenoh.Sample) -> None:
@@ -336,16 +338,23 @@ class HospitalSupervisor(SupervisorService):
             x, y, a = cabinet.target
             self.publish_goal(
                 Goal(
-                    stamp=scan.stamp, id=goal_id, x=x, y=y, a=a, kind="cabinet", cabinet=cabinet.id
+                    stamp=scan.stamp,
+                    id=goal_id,
+                    x=x,
+                    y=y,
+                    a=a,
+                    kind="cabinet",
+                    cabinet=cabinet.id,
+                    seq=self.tick,
                 )
             )
         if act.reset_map:
             self.logger.info("t=%.2f s: no path: the map goes back to its prior", scan.stamp)
-            self._request("mapper", {"cmd": "reset"})
+            self.request("mapper", {"cmd": "reset"})
         if act.replan_fine:
-            self._request("planner", {"cmd": "replan", "fine": True})
+            self.request("planner", {"cmd": "replan", "fine": True})
         if act.repel_s:
-            self._request("controller", {"cmd": "repel", "seconds": act.repel_s})
+            self.request("controller", {"cmd": "repel", "seconds": act.repel_s})
         if act.skipped is not None:
             cabinet, reason = act.skipped
             self.logger.warning("cabinet %d skipped: %s", cabinet, reason)
@@ -369,13 +378,8 @@ class HospitalSupervisor(SupervisorService):
             },
         )
 
-    def _request(self, service: str, request: dict[str, Any]) -> None:
-        """A control request that does not wait for its answer."""
-        self.session.get(self.keys.control(service), payload=pack(request), timeout=1.0)
-
     def _event(self, stamp: float, kind: str, text: str, cabinet: int) -> None:
-        event = Event(stamp=stamp, kind=kind, text=text, data={"cabinet": cabinet})
-        self.session.put(self.keys.event(kind), encode(event))
+        self.publish_event(kind, text, stamp, {"cabinet": cabinet})
 
     def _arrived(self, scan: Scan, cabinet: int, text: str) -> None:
         self.put_speak(Speak(text=text))
