@@ -108,20 +108,26 @@ class Tagged(Generic[M]):
         self._view = tick - self.latency
         visible = [i for i, (seq, _) in enumerate(self._items) if seq <= self._view]
         if len(visible) > 1:
-            drop = set(visible[:-1])
-            self._older += len(drop)
-            self._items = [item for i, item in enumerate(self._items) if i not in drop]
+            keep = self._newest_index()
+            self._older += len(visible) - 1
+            self._items = [
+                item for i, item in enumerate(self._items) if i == keep or i not in visible
+            ]
 
     def _visible(self) -> Iterator[tuple[int, M]]:
         return (item for item in self._items if item[0] <= self._view)
 
+    def _newest_index(self) -> int | None:
+        best: int | None = None
+        for i, (seq, _) in enumerate(self._items):
+            if seq <= self._view and (best is None or seq >= self._items[best][0]):
+                best = i
+        return best
+
     def newest(self) -> M | None:
         """The newest visible message (the newest tick; the later arrival on a tie)."""
-        best: tuple[int, M] | None = None
-        for item in self._visible():
-            if best is None or item[0] >= best[0]:
-                best = item
-        return None if best is None else best[1]
+        best = self._newest_index()
+        return None if best is None else self._items[best][1]
 
     @property
     def count(self) -> int:

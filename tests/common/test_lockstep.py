@@ -1,0 +1,117 @@
+"""The latency model of exact lockstep: an output of tick k is visible at exactly k + d."""
+
+from __future__ import annotations
+
+import pytest
+from pydantic import ValidationError
+
+from common.lockstep import OUTPUTS, LockstepConfig, ProducerClock, Tagged, TockInfo, producer_of
+
+
+@pytest.mark.parametrize("latency", [1, 2, 5])
+def test_an_output_of_tick_k_is_visible_from_k_plus_d_on_and_not_before(latency):
+    tagged: Tagged[str] = Tagged(latency)
+    k = 10
+    tagged.put(k, "made at k")
+    for tick in range(k, k + latency):
+        tagged.show(tick)
+        assert tagged.newest() is None, f"visible at {tick}, before k + d = {k + latency}"
+        assert tagged.count == 0
+    tagged.show(k + latency)
+    assert tagged.newest() == "made at k"
+    assert tagged.count == 1
+
+
+def test_what_arrived_early_stays_hidden_and_the_newest_visible_wins():
+    tagged: Tagged[str] = Tagged(2)
+    for seq in (3, 4, 5, 6):  # a fast producer is ahead of the consumer
+        tagged.put(seq, f"m{seq}")
+    tagged.show(6)  # sees tick 4 and before
+    assert tagged.newest() == "m4"
+    assert tagged.count == 2
+    tagged.show(8)
+    assert tagged.newest() == "m6"
+    assert tagged.count == 4  # the forgotten ones still count
+
+
+def test_a_late_arrival_of_an_older_tick_does_not_replace_a_newer_one():
+    tagged: Tagged[str] = Tagged(1)
+    tagged.put(5, "m5")
+    tagged.put(4, "m4")  # came later over another route
+    tagged.show(10)
+    assert tagged.newest() == "m5"
+
+
+def test_two_messages_of_one_tick_the_later_arrival_is_the_newest():
+    tagged: Tagged[str] = Tagged(1)
+    tagged.put(3, "first")
+    tagged.put(3, "second")
+    tagged.show(4)
+    assert tagged.newest() == "second"
+    assert tagged.count == 2
+
+
+def test_a_message_without_a_tick_is_visible_at_once():
+    tagged: Tagged[str] = Tagged(3)
+    tagged.show(10)
+    tagged.put(None, "from a tool")
+    assert tagged.newest() == "from a tool"
+
+
+def test_a_tick_is_complete_only_with_the_due_tock_and_every_message_it_counts():
+    clock = ProducerClock("planner", latency=2)
+    assert clock.complete(1, {"path": 0})  # nothing can be due before tick 0
+    assert not clock.complete(7, {"path": 0})  # no tock of tick 5 yet
+    clock.put(TockInfo(4, {"path": 1}))
+    assert not clock.complete(7, {"path": 1})
+    clock.put(TockInfo(5, {"path": 2}))
+    assert not clock.complete(7, {"path": 1})  # the tock of 5 counts a second path
+    assert clock.complete(7, {"path": 2})
+    clock.put(TockInfo(6, {"path": 3}))  # ahead: not due at 7
+    assert clock.complete(7, {"path": 2})
+    assert clock.due(7) == TockInfo(5, {"path": 2})
+
+
+def test_a_skipped_tick_is_complete_with_a_later_tock():
+    clock = ProducerClock("localizer", latency=1)
+    clock.put(TockInfo(3, {"pose": 3}))
+    clock.put(TockInfo(5, {"pose": 4}))  # tick 4's scan was dropped
+    assert clock.complete(5, {"pose": 3})
+    assert clock.due(5) == TockInfo(3, {"pose": 3})
+
+
+def test_requests_are_handed_out_once_at_the_tick_they_become_visible():
+    clock = ProducerClock("supervisor", latency=1)
+    clock.put(TockInfo(2, {}, (("planner", {"cmd": "replan"}), ("mapper", {"cmd": "reset"}))))
+    clock.put(TockInfo(3, {}, (("planner", {"cmd": "replan", "fine": True}),)))
+    assert clock.new_requests(2, "planner") == []
+    assert clock.new_requests(3, "planner") == [{"cmd": "replan"}]
+    assert clock.new_requests(3, "planner") == []
+    assert clock.new_requests(4, "planner") == [{"cmd": "replan", "fine": True}]
+
+
+def test_a_restart_of_the_simulator_forgets_the_tocks_of_the_old_run():
+    clock = ProducerClock("localizer", latency=1)
+    for seq in range(1000, 1010):
+        clock.put(TockInfo(seq, {"pose": seq}))
+    clock.put(TockInfo(0, {"pose": 1}))
+    assert list(clock.tocks) == [0]
+
+
+def test_the_config_refuses_unknown_services_and_a_controller_latency_other_than_one():
+    assert LockstepConfig().latency("planner") == 1
+    assert LockstepConfig.model_validate({"planner": 3}).latency("planner") == 3
+    with pytest.raises(ValidationError, match="did you mean 'planner'"):
+        LockstepConfig.model_validate({"planer": 3})
+    with pytest.raises(ValidationError):
+        LockstepConfig.model_validate({"controller": 2})
+    with pytest.raises(ValidationError):
+        LockstepConfig.model_validate({"mapper": 0})
+
+
+def test_every_output_key_has_one_producer():
+    keys = [key for outputs in OUTPUTS.values() for key in outputs]
+    assert len(keys) == len(set(keys))
+    assert producer_of("pose") == "localizer"
+    assert producer_of("event/emergency_stop") == "controller"
+    assert producer_of("scan") is None
