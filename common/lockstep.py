@@ -148,11 +148,22 @@ class ProducerClock:
     latency: int
     tocks: dict[int, TockInfo] = field(default_factory=dict)
     requests_done: int = -(1 << 62)  # requests of tocks up to this tick were applied
+    # A tock counts every message since the producer started; ``offset`` is how many of those
+    # could never reach this consumer (sent before it listened, or by the producer's former
+    # life). None: to be fixed at the next ``complete``, from what has arrived by then.
+    offset: dict[str, int] | None = field(default_factory=dict)
+    _last: TockInfo | None = None
 
     def put(self, tock: TockInfo) -> None:
         if self.tocks and tock.seq < max(self.tocks) - HISTORY_TICKS:
             self.tocks.clear()  # the simulator restarted from tick 0
             self.requests_done = -(1 << 62)
+        went_back = self._last is not None and any(
+            n < self._last.sent.get(k, 0) for k, n in tock.sent.items()
+        )
+        if went_back or (self._last is None and tock.seq > 0):
+            self.offset = None  # the producer restarted, or this consumer came in late
+        self._last = tock
         self.tocks[tock.seq] = tock
         if len(self.tocks) > HISTORY_TICKS:
             del self.tocks[min(self.tocks)]
@@ -162,16 +173,24 @@ class ProducerClock:
         seqs = [s for s in self.tocks if s <= tick - self.latency]
         return self.tocks[max(seqs)] if seqs else None
 
-    def complete(self, tick: int, received: dict[str, int]) -> bool:
+    def complete(self, tick: int, received: dict[str, int], ran: int | None = None) -> bool:
         """Whether everything the producer made for ``tick`` is here: a tock of ``tick -
         latency`` or later, and every message the visible one counts on the keys the consumer
-        reads (``received``: how many have arrived, per key)."""
-        if tick - self.latency < 0:
+        reads (``received``: how many have arrived, per key). ``ran`` is the newest tick up to
+        ``tick - latency`` that took place at all (a scan the simulator dropped is a tick that
+        no one handles, so no tock of it will come); None: ``tick - latency``."""
+        due = tick - self.latency if ran is None else min(ran, tick - self.latency)
+        if due < 0:
             return True  # nothing can be due before tick 0
-        if not self.tocks or max(self.tocks) < tick - self.latency:
+        if not self.tocks or max(self.tocks) < due:
             return False
+        if self.offset is None and self._last is not None:
+            self.offset = {k: self._last.sent.get(k, 0) - n for k, n in received.items()}
+        offset = self.offset or {}
         tock = self.due(tick)
-        return tock is None or all(n >= tock.sent.get(k, 0) for k, n in received.items())
+        return tock is None or all(
+            n >= tock.sent.get(k, 0) - offset.get(k, 0) for k, n in received.items()
+        )
 
     def new_requests(self, tick: int, service: str) -> list[dict[str, Any]]:
         """The control requests to ``service`` in the tocks that became visible at ``tick``,

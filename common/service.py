@@ -29,6 +29,7 @@ from common.config import StrictModel, did_you_mean, first_error, parse_json_obj
 from common.keys import Keys
 from common.lockstep import (
     CONTROLLED_BY,
+    HISTORY_TICKS,
     LOCKSTEP_SERVICES,
     OUTPUTS,
     LockstepConfig,
@@ -320,6 +321,7 @@ class Service:
         self._requests: list[dict[str, Any]] = []  # lockstep: this tick's control requests
         self._control_handler: tuple[type[BaseModel], Callable[[Any], dict[str, Any]]] | None = None
         self._waiting: list[str] = []
+        self._ran: list[int] = []  # lockstep: the ticks handled lately, oldest first
         self.session = open_session(options)
         self._declared.append(
             self.session.declare_queryable(self.keys.state(self.name), self._answer_state)
@@ -480,7 +482,9 @@ class Service:
                 continue
             received = {r.key: r.tagged.received for r in self._readers if r.tagged is not None}
             mine = {k: n for k, n in received.items() if producer_of(k) == name}
-            if not clock.complete(tick, mine):
+            due = tick - clock.latency
+            ran = max((t for t in self._ran if t <= due), default=None)
+            if not clock.complete(tick, mine, ran if ran is not None or not self._ran else -1):
                 waiting.append(name)
         return waiting
 
@@ -490,6 +494,7 @@ class Service:
         self.tick = tick
         if self.lockstep is None:
             return
+        self._ran = [t for t in self._ran if t > tick - HISTORY_TICKS and t < tick] + [tick]
         deadline = time.monotonic() + self.lockstep.wait_timeout_s
         with self._tock_cond:
             while True:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import platform
@@ -22,7 +23,7 @@ from common.router import open_router
 from common.session import SessionOptions, open_session
 from common.world import World, load_world
 from pico.stack import StackError, free_port
-from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, RATE_HZ, SimCore
 from services.sim.service import SimService
 
 
@@ -180,6 +181,31 @@ def run_sim_bench(world_name: str, repeats: int, report: Path | None) -> int:
 SEED_ROOMS = ["escape_large_parallel_exit", "escape_small_exit", "escape_block_walls"]
 
 
+BARE_CHAIN_TICKS = 600
+
+
+def trace_digest(path: Path) -> str:
+    """The first 12 hex digits of the SHA-256 of a run's trace (equal traces, equal digests)."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:12] if path.is_file() else "-"
+
+
+def suite_digest(digests: list[str]) -> str:
+    """One digest of every run's trace digest in order: two machines compare this line."""
+    return hashlib.sha256(" ".join(digests).encode()).hexdigest()[:16]
+
+
+def bare_chain_factor(world: World) -> float:
+    """The bare chain's realtime factor (router, sim and a responder in one process), the
+    reference a suite's realtime factor is divided by."""
+    return bench_zenoh_lockstep(world, BARE_CHAIN_TICKS) / RATE_HZ
+
+
+def speed_line(factors: list[float], bare: list[float]) -> str:
+    """The stack's median realtime factor against the bare chain measured in the same run."""
+    stack, chain = statistics.median(factors), statistics.median(bare)
+    return f"stack x{stack:.1f} / bare chain x{chain:.1f} = {stack / chain:.2f}" if chain else ""
+
+
 def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0) -> int:
     """The seed's three rooms plus ``rooms`` generated ones, each a real lockstep ``pico run``."""
     from pico.run import run_mission
@@ -197,12 +223,14 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
     header = " ".join(
         f"{name:{'<' if w < 0 else '>'}{abs(w)}}" for name, w in zip(columns, widths, strict=True)
     )
-    print(header)
+    print(header + " trace")
     results = []
+    bare = [bare_chain_factor(load_world(SEED_ROOMS[0]))]
     for world in worlds:
+        trace = workdir / f"{Path(world).stem}.csv"
         try:
             result = run_mission(
-                world, mission="escape", lockstep=True, timeout=timeout, quiet=True
+                world, mission="escape", lockstep=True, timeout=timeout, quiet=True, trace=trace
             )
         except StackError as exc:  # one room that cannot start does not end the suite
             result = {
@@ -217,13 +245,15 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         bound = result["lower_bound_s"]
         ratio = result["sim_time_s"] / bound if result["success"] and bound else float("inf")
         result["ratio"] = ratio
+        result["trace_digest"] = trace_digest(trace)
         results.append(result)
         print(
             f"{result['world']:<28} {'yes' if result['success'] else 'NO':>3} "
             f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions'] or 0:>4} "
-            f"{result['min_clearance_m'] or 0.0:7.3f}",
+            f"{result['min_clearance_m'] or 0.0:7.3f} {result['trace_digest']}",
             flush=True,
         )
+    bare.append(bare_chain_factor(load_world(SEED_ROOMS[0])))
     ratios = sorted(r["ratio"] for r in results)
     worst = sorted(results, key=lambda r: -r["ratio"])[:3]
     summary = {
@@ -234,6 +264,8 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         "max_ratio": ratios[-1],
         "worst": [{"world": r["world"], "ratio": r["ratio"], "reason": r["reason"]} for r in worst],
         "min_clearance_m": min(r["min_clearance_m"] or 0.0 for r in results),
+        "digest": suite_digest([r["trace_digest"] for r in results]),
+        "speed": speed_line([r.get("realtime_factor") or 0.0 for r in results], bare),
     }
     print(
         f"summary: {summary['succeeded']}/{summary['rooms']} escaped, "
@@ -241,6 +273,8 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         f"median {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f} "
         f"({worst[0]['world']}), min clearance {summary['min_clearance_m']:.3f} m"
     )
+    print(f"digest: {summary['digest']} (of every trace; the same seeds give the same digest)")
+    print(f"speed: {summary['speed']} (medians; the bare chain before and after the suite)")
     return finish_suite(report, summary, results, summary["rooms"])
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from common.world import load_world
-from pico.bench import finish_suite
+from pico.bench import bare_chain_factor, finish_suite, speed_line, suite_digest, trace_digest
 from pico.evaluation import cabinet_legs
 from pico.run import DEFAULT_CABINETS, run_mission
 from pico.stack import StackError
@@ -30,16 +30,23 @@ def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float =
     print(f"pico bench hospital: {len(runs)} scenarios in lockstep, {os.cpu_count()} cores")
     print(
         f"{'scenario':<22} {'ok':>3} {'cabinets':<16} {'time_s':>7} {'bound_s':>7} {'ratio':>6}"
-        f" {'coll':>4} {'clear_m':>7} {'pos_cm':>6} {'x_rt':>5} {'p50ms':>5} {'p99ms':>5}"
+        f" {'coll':>4} {'clear_m':>7} {'pos_cm':>6} {'x_rt':>5} {'p50ms':>5} {'p99ms':>5} trace"
     )
     results: list[dict[str, Any]] = []
+    bare = [bare_chain_factor(load_world("hospital"))]
     for world_path, cabinets in runs:
+        trace = workdir / f"{Path(world_path).stem}.csv"
         world = load_world(world_path)
         legs = cabinet_legs(world, cabinets)
         reachable = [c for c, leg in zip(cabinets, legs, strict=True) if math.isfinite(leg)]
         try:
             result = run_mission(
-                world_path, mission="hospital", cabinets=cabinets, timeout=timeout, quiet=True
+                world_path,
+                mission="hospital",
+                cabinets=cabinets,
+                timeout=timeout,
+                quiet=True,
+                trace=trace,
             )
         except StackError as exc:
             result = {
@@ -53,6 +60,7 @@ def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float =
         bound = result["lower_bound_s"]
         ratio = result["sim_time_s"] / bound if result["success"] and bound else math.inf
         result["ratio"] = ratio
+        result["trace_digest"] = trace_digest(trace)
         errors = [c["pos_err_m"] for c in result["cabinets"] if c["reached"]]
         results.append(result)
         marks = "".join(("+" if c["reached"] else "-") + str(c["id"]) for c in result["cabinets"])
@@ -63,9 +71,10 @@ def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float =
             f" {marks:<16} {result['sim_time_s']:7.1f} {bound:7.1f} {ratio:6.2f}"
             f" {result['collisions'] or 0:>4} {result['min_clearance_m'] or 0.0:7.3f}"
             f" {100 * max(errors, default=0.0):6.1f} {result['realtime_factor'] or 0:5.1f}"
-            f" {latency.get('p50', 0):5.1f} {latency.get('p99', 0):5.1f}",
+            f" {latency.get('p50', 0):5.1f} {latency.get('p99', 0):5.1f} {result['trace_digest']}",
             flush=True,
         )
+    bare.append(bare_chain_factor(load_world("hospital")))
     good = [r for r in results if r["success"] and r["all_reachable_visited"]]
     ratios = sorted(r["ratio"] for r in results)
     worst = sorted(results, key=lambda r: -r["ratio"])[:3]
@@ -81,6 +90,8 @@ def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float =
         ),
         "max_latency_p99_ms": max((r.get("latency_ms") or {}).get("p99", 0) for r in results),
         "worst": [{"world": r["world"], "ratio": r["ratio"], "reason": r["reason"]} for r in worst],
+        "digest": suite_digest([r["trace_digest"] for r in results]),
+        "speed": speed_line([r["realtime_factor"] or 0.0 for r in results], bare),
     }
     print(
         f"summary: {summary['succeeded']}/{summary['scenarios']} visited every reachable"
@@ -90,4 +101,6 @@ def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float =
         f" {summary['median_latency_p50_ms']:.1f} ms (median),"
         f" p99 {summary['max_latency_p99_ms']:.1f} ms (max)"
     )
+    print(f"digest: {summary['digest']} (of every trace; the same seeds give the same digest)")
+    print(f"speed: {summary['speed']} (medians; the bare chain before and after the suite)")
     return finish_suite(report, summary, results, summary["scenarios"])

@@ -62,6 +62,7 @@ def test_a_tick_is_complete_only_with_the_due_tock_and_every_message_it_counts()
     clock = ProducerClock("planner", latency=2)
     assert clock.complete(1, {"path": 0})  # nothing can be due before tick 0
     assert not clock.complete(7, {"path": 0})  # no tock of tick 5 yet
+    clock.put(TockInfo(0, {"path": 0}))  # the run's first tick: nothing came before it
     clock.put(TockInfo(4, {"path": 1}))
     assert not clock.complete(7, {"path": 1})
     clock.put(TockInfo(5, {"path": 2}))
@@ -74,6 +75,7 @@ def test_a_tick_is_complete_only_with_the_due_tock_and_every_message_it_counts()
 
 def test_a_skipped_tick_is_complete_with_a_later_tock():
     clock = ProducerClock("localizer", latency=1)
+    clock.put(TockInfo(0, {"pose": 1}))
     clock.put(TockInfo(3, {"pose": 3}))
     clock.put(TockInfo(5, {"pose": 4}))  # tick 4's scan was dropped
     assert clock.complete(5, {"pose": 3})
@@ -115,3 +117,33 @@ def test_every_output_key_has_one_producer():
     assert producer_of("pose") == "localizer"
     assert producer_of("event/emergency_stop") == "controller"
     assert producer_of("scan") is None
+
+
+def test_a_consumer_that_came_in_late_does_not_wait_for_what_was_sent_before_it_listened():
+    clock = ProducerClock("localizer", latency=1)
+    clock.put(TockInfo(500, {"pose": 501}))  # 501 poses went out before this consumer listened
+    assert clock.complete(501, {"pose": 0})
+    clock.put(TockInfo(501, {"pose": 502}))
+    assert not clock.complete(502, {"pose": 0})  # the pose of 501 is on its way
+    assert clock.complete(502, {"pose": 1})
+
+
+def test_a_restarted_producer_counts_from_zero_again():
+    clock = ProducerClock("planner", latency=1)
+    clock.put(TockInfo(0, {"path": 0}))
+    clock.put(TockInfo(1, {"path": 3}))
+    assert clock.complete(2, {"path": 3})
+    clock.put(TockInfo(40, {"path": 1}))  # its new life has sent one path, which has come
+    assert clock.complete(41, {"path": 4})
+    clock.put(TockInfo(41, {"path": 2}))
+    assert not clock.complete(42, {"path": 4})
+    assert clock.complete(42, {"path": 5})
+
+
+def test_after_a_dropped_scan_the_tick_before_it_is_what_is_due():
+    clock = ProducerClock("supervisor", latency=1)
+    clock.put(TockInfo(0, {"goal": 1}))
+    clock.put(TockInfo(4, {"goal": 1}))
+    # tick 5's scan was dropped: no one handles tick 5, so at 6 the tock of 4 is enough
+    assert not clock.complete(6, {"goal": 1})
+    assert clock.complete(6, {"goal": 1}, ran=4)
