@@ -338,7 +338,10 @@ def run_mission(
                 _query(session, keys.sim_control, pack({"cmd": "pause"}))
                 if success and mission == "hospital":
                     finish_t = _first_tick_of(rec.state, "FINISHED") / RATE_HZ
-                    _drain(rec, finish_t)
+                if rec.truths:  # what is still on its way up to the last tick, and no later
+                    _drain(
+                        rec, finish_t if success and finish_t is not None else rec.truths[-1].stamp
+                    )
                 wall = time.monotonic() - wall_start
                 restarts = dict(stack.restarts)
                 sim_state = _query(session, keys.state("sim"))
