@@ -463,10 +463,10 @@ class Service:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         with self._tock_cond:
             if sample.kind == zenoh.SampleKind.PUT:
+                if name in self._gone:  # came back while the run goes on: heard of at its tock
+                    self._fresh.add(name)
                 self._alive.add(name)
                 self._gone.discard(name)
-                if self.tick >= 0:  # came back while the run goes on: heard of at its first tock
-                    self._fresh.add(name)
             else:
                 self._alive.discard(name)
                 self._gone.add(name)
