@@ -44,7 +44,9 @@ METRICS_KEPT = 1800  # ticks of collisions, clearance and distance kept for ``me
 
 
 class SimConfig(StrictModel):
-    lockstep_timeout_s: float = Field(1.0, gt=0, description="wall seconds to wait for a Twist")
+    # wall seconds to wait for a Twist: longer than a consumer waits for its producers
+    # (``lockstep.wait_timeout_s``), so that a slow service delays the run but never changes it
+    lockstep_timeout_s: float = Field(10.0, gt=0, description="wall seconds to wait for a Twist")
     # a lossy link, for testing: scans that never go out, odometry that comes late
     drop_scans: float = Field(0.0, ge=0.0, lt=1.0)  # probability per tick
     odom_delay_s: float = Field(0.0, ge=0.0, le=1.0)  # simulated seconds
@@ -309,6 +311,8 @@ class SimService(Service):
                 return True
             if self._serve_control() or self.paused:
                 return False
+            if self.waiting_for():  # a service is gone: wait for it, then go on without
+                return self._wait_for_services()
             if time.monotonic() >= deadline:
                 self.lockstep_timeouts += 1
                 self.log.warning(
