@@ -39,7 +39,7 @@ CONTROLLED_BY: dict[str, tuple[str, ...]] = {
     "controller": ("supervisor",),
 }
 LOCKSTEP_SERVICES = tuple(OUTPUTS)
-HISTORY_TICKS = 600  # ticks of messages and tocks kept beyond the newest visible one
+HISTORY_TICKS = 64  # tocks kept per producer (more than any latency of the model)
 
 
 class LockstepConfig(StrictModel):
@@ -170,8 +170,11 @@ class ProducerClock:
 
     def due(self, tick: int) -> TockInfo | None:
         """The producer's newest tock visible at ``tick`` (of ``tick - latency`` or before)."""
-        seqs = [s for s in self.tocks if s <= tick - self.latency]
-        return self.tocks[max(seqs)] if seqs else None
+        limit = tick - self.latency
+        for seq in reversed(self.tocks):  # they come in order: the newest is last
+            if seq <= limit:
+                return self.tocks[seq]
+        return None
 
     def complete(self, tick: int, received: dict[str, int], ran: int | None = None) -> bool:
         """Whether everything the producer made for ``tick`` is here: a tock of ``tick -
@@ -196,11 +199,12 @@ class ProducerClock:
         """The control requests to ``service`` in the tocks that became visible at ``tick``,
         oldest first; each is handed out once."""
         limit = tick - self.latency
-        out = [
-            request
-            for seq in sorted(s for s in self.tocks if self.requests_done < s <= limit)
-            for to, request in self.tocks[seq].requests
-            if to == service
-        ]
+        new = []
+        for seq in reversed(self.tocks):
+            if seq <= self.requests_done:
+                break
+            if seq <= limit:
+                new.append(seq)
+        out = [r for seq in reversed(new) for to, r in self.tocks[seq].requests if to == service]
         self.requests_done = max(self.requests_done, limit)
         return out

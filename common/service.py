@@ -18,6 +18,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, ClassVar, Generic, Literal, TypeVar
@@ -313,6 +314,7 @@ class Service:
         self.tick = -1  # the tick being handled (the scan's seq)
         self.lockstep: LockstepConfig | None = None
         self.lockstep_timeouts = 0
+        self.lockstep_wait_s = 0.0  # wall time spent waiting for producers
         self._clocks: dict[str, ProducerClock] = {}
         self._tock_cond = threading.Condition()
         self._alive: set[str] = set()
@@ -321,7 +323,7 @@ class Service:
         self._requests: list[dict[str, Any]] = []  # lockstep: this tick's control requests
         self._control_handler: tuple[type[BaseModel], Callable[[Any], dict[str, Any]]] | None = None
         self._waiting: list[str] = []
-        self._ran: list[int] = []  # lockstep: the ticks handled lately, oldest first
+        self._ran: deque[int] = deque(maxlen=HISTORY_TICKS)  # lockstep: ticks handled lately
         self.session = open_session(options)
         self._declared.append(
             self.session.declare_queryable(self.keys.state(self.name), self._answer_state)
@@ -476,14 +478,14 @@ class Service:
         """The producers whose output due at ``tick`` has not all come (those that are gone,
         or back but not heard from yet, are not waited for)."""
         waiting = []
+        received = {r.key: r.tagged.received for r in self._readers if r.tagged is not None}
         for name, clock in self._clocks.items():
             up = name in self._alive or (bool(clock.tocks) and name not in self._gone)
             if not up or name in self._fresh:
                 continue
-            received = {r.key: r.tagged.received for r in self._readers if r.tagged is not None}
             mine = {k: n for k, n in received.items() if producer_of(k) == name}
             due = tick - clock.latency
-            ran = max((t for t in self._ran if t <= due), default=None)
+            ran = next((t for t in reversed(self._ran) if t <= due), None)
             if not clock.complete(tick, mine, ran if ran is not None or not self._ran else -1):
                 waiting.append(name)
         return waiting
@@ -494,8 +496,11 @@ class Service:
         self.tick = tick
         if self.lockstep is None:
             return
-        self._ran = [t for t in self._ran if t > tick - HISTORY_TICKS and t < tick] + [tick]
-        deadline = time.monotonic() + self.lockstep.wait_timeout_s
+        if self._ran and tick <= self._ran[-1]:
+            self._ran.clear()  # the simulator restarted
+        self._ran.append(tick)
+        started = time.monotonic()
+        deadline = started + self.lockstep.wait_timeout_s
         with self._tock_cond:
             while True:
                 self.drain_readers()
@@ -511,6 +516,7 @@ class Service:
                 # a tock wakes this; data (by FIFO, sent before the tock) is looked at again
                 self._tock_cond.wait(TOCK_POLL_S)
             self._waiting = []
+            self.lockstep_wait_s += time.monotonic() - started
             requests = [
                 request for clock in self._clocks.values()
                 for request in clock.new_requests(tick, self.name)
@@ -611,6 +617,7 @@ class Service:
                 "tick": self.tick,
                 "waiting_for": list(self._waiting),
                 "timeouts": self.lockstep_timeouts,
+                "waited_s": round(self.lockstep_wait_s, 3),
             }
         return base
 
