@@ -241,12 +241,13 @@ class RecentTicks:
             return self._scans[seq], self._odometry[seq]
 
     def next_in_order(
-        self, timeout: float, exact: bool, odometry: bool = True
+        self, timeout: float, exact: bool, odometry_wait: float | None
     ) -> tuple[int, tuple[Scan, Odometry | None] | None] | None:
         """Exact lockstep: the oldest scan not handed out yet, as ``(tick, pair)``, None after
         ``timeout`` s without one. The pair is that scan with the odometry reading out with it
-        (its ``odom_seq``), waited for unless ``odometry`` is False (the simulator sends it
-        first). With ``exact``, the
+        (its ``odom_seq``), waited for up to ``odometry_wait`` s (None: not at all); it is sure
+        to come, the simulator sends it first, but a busy machine may hand it over late, and a
+        pair must not depend on that. With ``exact``, the
         pair is that reading's own scan instead, None when that scan was dropped or handed
         out already (a late link: the newest complete pair, as at real time)."""
         with self._cond:
@@ -256,8 +257,8 @@ class RecentTicks:
             scan = self._scans[min(ahead())]
             tick = scan.seq
             reading = tick if scan.odom_seq is None else scan.odom_seq  # -1: none out yet
-            if reading >= 0 and odometry:
-                self._cond.wait_for(lambda: reading in self._odometry, timeout)
+            if reading >= 0 and odometry_wait is not None:
+                self._cond.wait_for(lambda: reading in self._odometry, odometry_wait)
             odom = self._odometry.get(reading)
             if not exact:
                 self._handled = tick
@@ -804,9 +805,9 @@ class ScanService(Service):
         """Every tick in order: wait for what is due, handle the scan, say it is done."""
         exact = self.odometry == "exact"
         while not self.stopping.is_set():
-            got = self.ticks.next_in_order(
-                timeout=0.1, exact=exact, odometry=self.odometry != "none"
-            )
+            assert self.lockstep is not None
+            wait = None if self.odometry == "none" else self.lockstep.wait_timeout_s
+            got = self.ticks.next_in_order(timeout=0.1, exact=exact, odometry_wait=wait)
             self.drain_readers()
             self.between_scans()
             if got is None:

@@ -46,7 +46,7 @@ METRICS_KEPT = 1800  # ticks of collisions, clearance and distance kept for ``me
 class SimConfig(StrictModel):
     # wall seconds to wait for a Twist: longer than a consumer waits for its producers
     # (``lockstep.wait_timeout_s``), so that a slow service delays the run but never changes it
-    lockstep_timeout_s: float = Field(10.0, gt=0, description="wall seconds to wait for a Twist")
+    lockstep_timeout_s: float = Field(20.0, gt=0, description="wall seconds to wait for a Twist")
     # a lossy link, for testing: scans that never go out, odometry that comes late
     drop_scans: float = Field(0.0, ge=0.0, lt=1.0)  # probability per tick
     odom_delay_s: float = Field(0.0, ge=0.0, le=1.0)  # simulated seconds

@@ -183,8 +183,9 @@ def _odom(seq: int, x: float | None = None) -> Odometry:
     return Odometry(seq=seq, stamp=seq / 30, x=float(seq) if x is None else x, y=0.0, a=0.0)
 
 
-def _scan(seq: int) -> Scan:
+def _scan(seq: int, odom_seq: int | None = None) -> Scan:
     return Scan(
+        odom_seq=odom_seq,
         stamp=seq / 30,
         seq=seq,
         angle_min=0.0,
@@ -246,3 +247,33 @@ def test_exact_pairs_wait_for_the_scans_own_reading_and_skip_older_scans():
     ticks.put_odometry(_odom(3))
     scan, odom = ticks.next_pair(timeout=0.0)  # scan 2 is skipped: 3 is newer
     assert scan.seq == odom.seq == 3
+
+
+def test_lockstep_hands_out_every_scan_in_order_with_its_reading_however_late_it_comes():
+    ticks = RecentTicks()
+    for seq in (0, 1, 2):
+        ticks.put_scan(_scan(seq))
+    ticks.put_odometry(_odom(0))
+    tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=0.0)
+    assert tick == scan.seq == odom.seq == 0
+    late = threading.Timer(0.2, ticks.put_odometry, [_odom(1)])
+    late.start()
+    tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=5.0)
+    late.join()
+    assert tick == 1 and odom is not None and odom.seq == 1  # waited: not the newest, nor none
+    tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=None)
+    assert tick == 2 and odom is None  # a service without odometry does not wait for it
+    assert ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=None) is None
+
+
+def test_lockstep_exact_pairs_follow_the_reading_that_went_out_with_the_scan():
+    ticks = RecentTicks()
+    for seq in range(4):  # odometry two ticks late: scan k went out with reading k - 2
+        ticks.put_scan(_scan(seq, odom_seq=seq - 2 if seq >= 2 else -1))
+    ticks.put_odometry(_odom(0))
+    ticks.put_odometry(_odom(1))
+    pairs = [ticks.next_in_order(timeout=0.0, exact=True, odometry_wait=0.0) for _ in range(4)]
+    assert [tick for tick, _ in pairs] == [0, 1, 2, 3]
+    assert [None if p is None else (p[0].seq, p[1].seq) for _, p in pairs] == [
+        None, None, (0, 0), (1, 1),
+    ]  # fmt: skip
