@@ -432,16 +432,13 @@ class Service:
                 self.session.declare_subscriber(self.keys.lockstep(producer), self._on_tock)
             )
         if self._clocks:
+            # with the tokens already up (a query made right after the session opens may not
+            # see them yet; the subscriber's history comes once the session knows them)
             self._declared.append(
                 self.session.liveliness().declare_subscriber(
-                    self.keys.all_alive, self._on_producer_token
+                    self.keys.all_alive, self._on_producer_token, history=True
                 )
             )
-            # the tokens already up, known before the first tick (not whenever a reply comes)
-            for reply in self.session.liveliness().get(self.keys.all_alive, timeout=2.0):
-                if reply.ok is not None:
-                    with self._tock_cond:
-                        self._alive.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
 
     def _on_tock(self, sample: zenoh.Sample) -> None:
         try:
