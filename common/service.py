@@ -71,6 +71,15 @@ def read_request(payload: bytes, model: type[M]) -> M | str:
         return ": ".join(first_error(exc))
 
 
+def lockstep_services(text: str) -> frozenset[str]:
+    """The services named by ``--lockstep a,b``, or a ValueError naming an unknown one."""
+    names = frozenset(name for name in text.split(",") if name)
+    for name in sorted(names - set(LOCKSTEP_SERVICES)):
+        known = list(LOCKSTEP_SERVICES)
+        raise ValueError(f"--lockstep: unknown service '{name}'{did_you_mean(name, known)}")
+    return names
+
+
 class ConfigError(ValueError):
     """A config file that cannot be used; one line naming file and key."""
 
@@ -413,11 +422,14 @@ class Service:
         self._control_handler = (model, handle)
 
     # --- exact lockstep -------------------------------------------------------------------
-    def enable_lockstep(self, config: LockstepConfig) -> None:
+    def enable_lockstep(self, config: LockstepConfig, run: frozenset[str] = frozenset()) -> None:
         """Take part in exact lockstep (before ``serve``): readers show what the latency
         model makes visible at the tick being handled, each tick waits for what is due, and
-        a tock goes out after it (see ``common.lockstep``)."""
+        a tock goes out after it (see ``common.lockstep``). ``run`` names the run's lockstep
+        services: they are waited for from the first tick on, not only once their liveliness
+        tokens are seen (which could be after tick 1 for a service started last)."""
         self.lockstep = config
+        self._alive |= run
         producers = set(CONTROLLED_BY.get(self.name, ()))
         for reader in self._readers:
             producer = producer_of(reader.key)
@@ -676,9 +688,13 @@ class Service:
         )
         parser.add_argument(
             "--lockstep",
-            action="store_true",
+            nargs="?",
+            const="",
+            default=None,
+            metavar="SERVICES",
             help="exact lockstep: every tick in order, inputs as the config's lockstep section "
-            "says (for a simulator in --clock lockstep)",
+            "says (for a simulator in --clock lockstep); SERVICES, comma-separated, are the "
+            "run's lockstep services, waited for from the first tick (others once they are seen)",
         )
         cls.add_arguments(parser)
         return parser
@@ -695,17 +711,18 @@ class Service:
         try:
             zenoh_section, config = load_config(args.config, cls.name, cls.Config)
             lockstep = load_config(args.config, "lockstep", LockstepConfig)[1]
+            run = None if args.lockstep is None else lockstep_services(args.lockstep)
             options = session_options(args, zenoh_section)
         except (ConfigError, ValueError) as exc:
             print(f"{cls.name}: {exc}", file=sys.stderr)
             return 2
         try:
             service = cls.from_args(args, options, config)
+            if run is not None:
+                service.enable_lockstep(lockstep, run)  # type: ignore[arg-type]
         except (ValueError, OSError) as exc:
             print(f"{cls.name}: {exc}", file=sys.stderr, flush=True)
             os._exit(2)  # a session the half-made service opened must not keep the process up
-        if args.lockstep:
-            service.enable_lockstep(lockstep)  # type: ignore[arg-type]
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: service.stop())
         try:

@@ -301,7 +301,10 @@ def run_mission(
         if seed is not None:
             sim_flags += ["--seed", str(seed)]
         stack.start_service("sim", *sim_flags)
-        exact = ["--lockstep"] if lockstep else []  # every tick in order, the latency model
+        ours = ["controller", "supervisor"]
+        ours += ["localizer", "mapper", "planner"] if mission == "hospital" else []
+        # every tick in order, the latency model; each waits for the run's services from tick 0
+        exact = ["--lockstep", ",".join(sorted(ours))] if lockstep else []
         if mission == "hospital":
             for name in ("localizer", "mapper"):
                 stack.start_service(name, "--world", str(world.source), *exact)

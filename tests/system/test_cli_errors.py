@@ -53,3 +53,11 @@ def test_a_router_port_in_use_is_refused(busy_port):
 def test_a_viewer_port_in_use_is_refused(tmp_path, busy_port):
     line = run_refused(tmp_path, "hospital", "--http", f"127.0.0.1:{busy_port}")
     assert "viewer did not start" in line
+
+
+def test_an_unknown_lockstep_service_is_named_before_any_session_opens():
+    # no router listens on this port: the flag is checked before the service waits for one
+    port = free_port()
+    line = refused(["-m", "services.planner", "--lockstep", "planer,mapper",
+                    "--connect", f"tcp/127.0.0.1:{port}"])  # fmt: skip
+    assert "--lockstep: unknown service 'planer' (did you mean 'planner'?)" in line
