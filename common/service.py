@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
+import numpy as np
 import zenoh
 from pydantic import BaseModel, ValidationError
 
@@ -56,6 +57,7 @@ from worlds import DEFAULT_WORLD
 
 ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
 READER_FIFO = 1024  # messages a reader holds between two reads
+HANDLE_MS_KEPT = 100_000  # per-scan handling times kept for the state
 TOCK_POLL_S = 0.005  # lockstep: how often a wait looks for data that came after its tock
 SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
 M = TypeVar("M", bound=BaseModel)
@@ -775,6 +777,7 @@ class ScanService(Service):
     def __init__(self, options: SessionOptions, config: StrictModel | None = None) -> None:
         super().__init__(options, config)
         self.ticks = RecentTicks()
+        self.handle_ms: deque[float] = deque(maxlen=HANDLE_MS_KEPT)
         self.subscribe(self.keys.scan, Scan, on_message=self.ticks.put_scan)
         if self.odometry != "none":
             self.subscribe(self.keys.odom, Odometry, on_message=self.ticks.put_odometry)
@@ -805,11 +808,22 @@ class ScanService(Service):
             self._handle_scan(scan, odom)
 
     def _handle_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        started = time.perf_counter()
         try:
             self.on_scan(scan, odom)
         except Exception as exc:  # one bad scan must not take the service down
             self.errors += 1
             self.log.warning("on_scan", f"scan {scan.seq} failed: {type(exc).__name__}: {exc}")
+        self.handle_ms.append((time.perf_counter() - started) * 1000)
+
+    def state(self) -> dict[str, Any]:
+        """Adds the wall time a scan takes to handle (what ``pico bench latency`` reads)."""
+        times = np.array(list(self.handle_ms)) if self.handle_ms else None
+        timing = None
+        if times is not None:
+            p50, p99 = np.percentile(times, [50, 99])
+            timing = {"p50": float(p50), "p99": float(p99), "max": float(times.max())}
+        return {**super().state(), "handle_ms": timing, "handled": len(self.handle_ms)}
 
     def tock_state(self) -> str | None:
         """What the tock of this tick says of the service's state (the supervisor's FSM)."""

@@ -47,6 +47,10 @@ def _bench(args: argparse.Namespace) -> int:
         if args.suite == "planner":
             return run_planner_bench(args.world, args.repeats, args.report)
         return run_mapper_bench(args.world, args.report)
+    if args.suite == "latency":
+        from pico.latency_bench import run_latency_bench
+
+        return run_latency_bench(args.world, args.cabinets, args.runs, args.report)
     if args.suite == "localizer":
         from pico.localizer_bench import run_localizer_bench
 
@@ -136,11 +140,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser(
         "bench",
-        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape (the mission)",
+        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape, hospital "
+        "(the missions), latency (per-service time per scan at real time)",
     )
     bench.add_argument(
         "suite",
-        choices=["sim", "escape", "hospital", "localizer", "mapper", "planner"],
+        choices=["sim", "escape", "hospital", "localizer", "mapper", "planner", "latency"],
         help="which benchmark",
     )
     bench.add_argument("--rooms", type=int, default=50, help="escape: generated rooms (default 50)")
@@ -153,7 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--scenarios", type=int, default=20, help="hospital: generated variants (default 20)"
     )
-    bench.add_argument("--runs", type=int, default=3, help="localizer: scripted drives (default 3)")
+    bench.add_argument(
+        "--runs", type=int, default=3, help="localizer: scripted drives; latency: missions (3)"
+    )
+    bench.add_argument(
+        "--cabinets", type=int, nargs="+", default=[0, 3], help="latency: cabinets (default 0 3)"
+    )
     bench.add_argument(
         "--starts", type=int, default=20, help="localizer: random start poses (default 20)"
     )

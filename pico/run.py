@@ -348,6 +348,9 @@ def run_mission(
                 wall = time.monotonic() - wall_start
                 restarts = dict(stack.restarts)
                 sim_state = _query(session, keys.state("sim"))
+                handle_ms = {
+                    name: _query(session, keys.state(name)).get("handle_ms") for name in ours
+                }
                 end = _tick(rec.truths[-1].stamp) if rec.truths else 0
                 metrics = _query(session, keys.sim_control, pack({"cmd": "metrics", "at": end}))
                 if metrics.get("ok"):  # as they were at the run's last tick, not at the pause
@@ -387,6 +390,7 @@ def run_mission(
         "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
         "restarts": restarts,
+        "handle_ms": handle_ms,  # extension: wall time per scan, per service (p50, p99, max)
         "link": {
             "dropped_scans": sim_state.get("dropped_scans", 0),
             "odom_delay_s": sim_state.get("odom_delay_s", 0.0),
