@@ -23,7 +23,9 @@ def run(tmp: Path, name: str, *args: str) -> tuple[subprocess.CompletedProcess[s
 
 def without_wall_time(report: dict) -> dict:
     return {
-        k: v for k, v in report.items() if k not in ("wall_time_s", "realtime_factor", "latency_ms")
+        k: v
+        for k, v in report.items()
+        if k not in ("wall_time_s", "realtime_factor", "latency_ms", "handle_ms")
     }
 
 
