@@ -400,16 +400,19 @@ class Service:
 
         def put(message: BaseModel) -> None:
             pub.put(encode(message))
-            self.sent[relative] = self.sent.get(relative, 0) + 1
+            self._count_sent(relative)
 
         return put
+
+    def _count_sent(self, relative: str) -> None:
+        """One more message out on ``relative`` (a key without the namespace), for the tocks."""
+        self.sent[relative] = self.sent.get(relative, 0) + 1
 
     def publish_event(self, kind: str, text: str, stamp: float, data: dict[str, Any]) -> None:
         """An ``Event`` on ``<ns>/event/<kind>``, tagged with the tick being handled."""
         event = Event(stamp=stamp, kind=kind, text=text, data=data, seq=self.tick)
         self.session.put(self.keys.event(kind), encode(event))
-        relative = f"event/{kind}"
-        self.sent[relative] = self.sent.get(relative, 0) + 1
+        self._count_sent(f"event/{kind}")
 
     def request(self, service: str, request: dict[str, Any]) -> None:
         """A control request to ``service`` that does not wait for its answer; in lockstep it
