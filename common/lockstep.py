@@ -2,14 +2,17 @@
 function of its seed (pure: no Zenoh, no clock).
 
 Every lockstep service handles every tick in order. Whatever it publishes while handling tick k
-carries ``seq = k``, and when it is done with tick k it publishes a ``Tock``: the tick, how many
-messages it has put on each of its output keys so far, and the control requests it made. Its
-output of tick k becomes visible to a consumer at tick ``k + d``, where ``d`` is the producer's
-latency in ticks (the ``lockstep`` section of the stack's config file). Before a consumer handles
-tick j it waits, for each producer, for a tock of tick ``j - d`` or later and for every message
-that tock counts; then it sees exactly the messages with ``seq <= j - d``, whatever arrived
-early or late. The simulator waits for the controller's answer to the scan, as always. So every
-input of every tick is fixed by the model, not by which process ran first.
+carries ``seq = k``, and when it is done with tick k it publishes a ``Tock`` to the simulator:
+the tick, how many messages it has put on each of its output keys so far, and the control
+requests it made. Its output of tick k becomes visible to a consumer at tick ``k + d``, where
+``d`` is the producer's latency in ticks (the ``lockstep`` section of the stack's config file).
+
+The simulator is the clock: it sends the scan of tick j only once every producer's tock of
+tick ``j - d`` has come (``TickGate``), and the scan carries those tocks and the control
+requests that became due (its ``clock``). A consumer then waits only for the messages that the
+clock counts and are still on their way, and sees exactly those with ``seq <= j - d``, whatever
+arrived early or late. So every input of every tick is fixed by the model, not by which
+process ran first, and no service listens to another's tocks.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from typing import Any, Generic, TypeVar
 from pydantic import Field
 
 from common.config import StrictModel
+from common.messages import Tock
 
 # Which service puts which output keys (relative to the namespace) that other services read.
 # One table: the latency model, the tocks' counts and the consumers' waits all come from it.
@@ -77,6 +81,16 @@ class TockInfo:
     seq: int
     sent: dict[str, int]
     requests: tuple[tuple[str, dict[str, Any]], ...] = ()
+
+
+def tock_info(tock: Tock) -> TockInfo:
+    """The bookkeeping's view of a tock message (malformed requests are left out)."""
+    requests = tuple(
+        (str(r.get("service")), r.get("request", {}))
+        for r in tock.requests
+        if isinstance(r.get("request"), dict)
+    )
+    return TockInfo(tock.seq, dict(tock.sent), requests)
 
 
 M = TypeVar("M")
@@ -168,6 +182,11 @@ class ProducerClock:
         if len(self.tocks) > HISTORY_TICKS:
             del self.tocks[min(self.tocks)]
 
+    @property
+    def heard(self) -> bool:
+        """Whether any tock has come (a service says it is ready with a tock of tick -1)."""
+        return self._last is not None
+
     def due(self, tick: int) -> TockInfo | None:
         """The producer's newest tock visible at ``tick`` (of ``tick - latency`` or before)."""
         limit = tick - self.latency
@@ -195,9 +214,9 @@ class ProducerClock:
             n >= tock.sent.get(k, 0) - offset.get(k, 0) for k, n in received.items()
         )
 
-    def new_requests(self, tick: int, service: str) -> list[dict[str, Any]]:
-        """The control requests to ``service`` in the tocks that became visible at ``tick``,
-        oldest first; each is handed out once."""
+    def new_requests(self, tick: int) -> list[tuple[str, dict[str, Any]]]:
+        """The control requests, as ``(service, request)``, in the tocks that became visible
+        at ``tick``, oldest first; each is handed out once."""
         limit = tick - self.latency
         new = []
         for seq in reversed(self.tocks):
@@ -205,6 +224,78 @@ class ProducerClock:
                 break
             if seq <= limit:
                 new.append(seq)
-        out = [r for seq in reversed(new) for to, r in self.tocks[seq].requests if to == service]
+        out = [request for seq in reversed(new) for request in self.tocks[seq].requests]
         self.requests_done = max(self.requests_done, limit)
         return out
+
+
+@dataclass
+class TickGate:
+    """The simulator's side of lockstep: which producers the next tick waits for, and the
+    clock that goes out with its scan.
+
+    ``run`` names the run's lockstep services, waited for from the first tick; any other
+    service is waited for once a tock of it has come. ``ran`` holds the ticks whose scans went
+    out (a scan the link dropped is a tick that no one handles, so no tock of it will come).
+    """
+
+    config: LockstepConfig
+    run: frozenset[str] = frozenset()
+    clocks: dict[str, ProducerClock] = field(default_factory=dict)
+    ran: list[int] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        for name in sorted(self.run):
+            self._clock(name)
+
+    def _clock(self, name: str) -> ProducerClock:
+        if name not in self.clocks:
+            self.clocks[name] = ProducerClock(name, self.config.latency(name))
+        return self.clocks[name]
+
+    def put(self, service: str, tock: TockInfo) -> None:
+        """A tock has come (from a lockstep service; others are ignored)."""
+        if service in LOCKSTEP_SERVICES:
+            self._clock(service).put(tock)
+
+    def unheard(self) -> list[str]:
+        """The run's services not heard from yet: tick 0 waits for them, so that each is
+        sure to get every scan (a tock reaches the simulator after the declarations its
+        sender made before it)."""
+        return [name for name, clock in self.clocks.items() if not clock.heard]
+
+    def sent(self, tick: int) -> None:
+        """The scan of ``tick`` went out."""
+        if self.ran and tick <= self.ran[-1]:
+            self.ran.clear()
+        self.ran.append(tick)
+        del self.ran[:-HISTORY_TICKS]
+
+    def waiting(self, tick: int, skip: frozenset[str] = frozenset()) -> list[str]:
+        """The producers (but ``skip``: gone, or back and not heard from yet) whose tock due
+        at ``tick`` has not come."""
+        out = []
+        for name, clock in self.clocks.items():
+            due = tick - clock.latency
+            ran = next((t for t in reversed(self.ran) if t <= due), -1)
+            if name not in skip and not clock.complete(tick, {}, ran):
+                out.append(name)
+        return out
+
+    def clock(self, tick: int) -> dict[str, Any]:
+        """What the scan of ``tick`` tells its consumers: each producer's tock visible at
+        ``tick`` (its ``seq`` and ``sent``) and the control requests that became visible."""
+        tocks, requests = {}, []
+        for name, clock in self.clocks.items():
+            due = clock.due(tick)
+            if due is not None:
+                tocks[name] = {"seq": due.seq, "sent": dict(due.sent)}
+            requests += [{"service": to, "request": r} for to, r in clock.new_requests(tick)]
+        return {"tocks": tocks, "requests": requests}
+
+    def reset(self) -> None:
+        """The simulation went back to tick 0: tocks of the former run do not count."""
+        for clock in self.clocks.values():
+            clock.tocks.clear()
+            clock.requests_done = -(1 << 62)
+        self.ran.clear()

@@ -91,6 +91,23 @@ class Message(BaseModel):
     )
 
 
+class DueTock(Message):
+    """Extension (exact lockstep): a producer's tock as the simulator relays it (see ``Clock``)."""
+
+    seq: int
+    sent: dict[str, int]
+
+
+class Clock(Message):
+    """Extension (exact lockstep), in a ``Scan``: what its tick may see. ``tocks`` holds, per
+    lockstep service, its newest tock visible at this tick (of tick ``seq - d`` or before,
+    ``d`` its latency), with the counts of what it had sent; ``requests`` are the control
+    requests (``{service, request}``) that became visible at this tick, oldest first."""
+
+    tocks: dict[str, DueTock]
+    requests: list[dict[str, Any]] = []
+
+
 class Scan(Message):
     seq: int
     stamp: float
@@ -103,6 +120,9 @@ class Scan(Message):
     # extension (exact lockstep): the newest odometry reading out with this scan, when it is not
     # this tick's own (a lossy link holds odometry back); absent means ``seq``
     odom_seq: int | None = None
+    # extension (exact lockstep): the tocks and requests this tick may see (sent only once all
+    # that is due at this tick has been done)
+    clock: Clock | None = None
 
 
 class Odometry(Message):

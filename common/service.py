@@ -30,8 +30,6 @@ from pydantic import BaseModel, ValidationError
 from common.config import StrictModel, did_you_mean, first_error, parse_json_object, read_text
 from common.keys import Keys
 from common.lockstep import (
-    CONTROLLED_BY,
-    HISTORY_TICKS,
     LOCKSTEP_SERVICES,
     OUTPUTS,
     LockstepConfig,
@@ -41,6 +39,7 @@ from common.lockstep import (
     producer_of,
 )
 from common.messages import (
+    Clock,
     Event,
     MessageError,
     Odometry,
@@ -58,7 +57,7 @@ from worlds import DEFAULT_WORLD
 ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
 READER_FIFO = 1024  # messages a reader holds between two reads
 HANDLE_MS_KEPT = 100_000  # per-scan handling times kept for the state
-TOCK_POLL_S = 0.005  # lockstep: how often a wait looks for data that came after its tock
+DATA_POLL_S = 0.002  # lockstep: how often a wait looks for counted data still on its way
 SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
 M = TypeVar("M", bound=BaseModel)
 
@@ -253,8 +252,8 @@ class RecentTicks:
 
     def next_in_order(
         self, timeout: float, exact: bool, odometry_wait: float | None
-    ) -> tuple[int, tuple[Scan, Odometry | None] | None] | None:
-        """Exact lockstep: the oldest scan not handed out yet, as ``(tick, pair)``, None after
+    ) -> tuple[Scan, tuple[Scan, Odometry | None] | None] | None:
+        """Exact lockstep: the oldest scan not handed out yet, as ``(scan, pair)``, None after
         ``timeout`` s without one. The pair is that scan with the odometry reading out with it
         (its ``odom_seq``), waited for up to ``odometry_wait`` s (None: not at all); it is sure
         to come, the simulator sends it first, but a busy machine may hand it over late, and a
@@ -273,13 +272,13 @@ class RecentTicks:
             odom = self._odometry.get(reading)
             if not exact:
                 self._handled = tick
-                return tick, (scan, odom)
+                return scan, (scan, odom)
             own = self._scans.get(reading)
             done = self._paired
             self._handled, self._paired = tick, max(self._paired, reading)
             if own is None or odom is None or reading <= done:
-                return tick, None
-            return tick, (own, odom)
+                return scan, None
+            return scan, (own, odom)
 
     def _newest_scan(self) -> int:
         return max(self._scans, default=-1)
@@ -327,15 +326,10 @@ class Service:
         self.lockstep: LockstepConfig | None = None
         self.lockstep_timeouts = 0
         self.lockstep_wait_s = 0.0  # wall time spent waiting for producers
-        self._clocks: dict[str, ProducerClock] = {}
-        self._tock_cond = threading.Condition()
-        self._alive: set[str] = set()
-        self._fresh: set[str] = set()  # restarted producers not heard from since
-        self._gone: set[str] = set()  # producers whose token went
+        self._clocks: dict[str, ProducerClock] = {}  # lockstep: producers' tocks, as relayed
         self._requests: list[dict[str, Any]] = []  # lockstep: this tick's control requests
         self._control_handler: tuple[type[BaseModel], Callable[[Any], dict[str, Any]]] | None = None
         self._waiting: list[str] = []
-        self._ran: deque[int] = deque(maxlen=HISTORY_TICKS)  # lockstep: ticks handled lately
         self.session = open_session(options)
         self._declared.append(
             self.session.declare_queryable(self.keys.state(self.name), self._answer_state)
@@ -393,8 +387,11 @@ class Service:
         return read
 
     def publisher(self, key: str) -> Callable[[BaseModel], None]:
-        """A function that encodes and publishes a message on ``key``."""
-        pub = self.session.declare_publisher(key)
+        """A function that encodes and publishes a message on ``key``. An output waits for
+        room in a full send queue rather than drop (Zenoh's default): a grid of 100 kB can
+        fill it, and the lockstep counts, as a robot's commands, must not lose the message
+        after it."""
+        pub = self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
         self._declared.append(pub)
         relative = self.keys.relative(key)
 
@@ -411,7 +408,9 @@ class Service:
     def publish_event(self, kind: str, text: str, stamp: float, data: dict[str, Any]) -> None:
         """An ``Event`` on ``<ns>/event/<kind>``, tagged with the tick being handled."""
         event = Event(stamp=stamp, kind=kind, text=text, data=data, seq=self.tick)
-        self.session.put(self.keys.event(kind), encode(event))
+        self.session.put(
+            self.keys.event(kind), encode(event), congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self._count_sent(f"event/{kind}")
 
     def request(self, service: str, request: dict[str, Any]) -> None:
@@ -429,118 +428,63 @@ class Service:
     # --- exact lockstep -------------------------------------------------------------------
     def enable_lockstep(self, config: LockstepConfig, run: frozenset[str] = frozenset()) -> None:
         """Take part in exact lockstep (before ``serve``): readers show what the latency
-        model makes visible at the tick being handled, each tick waits for what is due, and
-        a tock goes out after it (see ``common.lockstep``). ``run`` names the run's lockstep
-        services: they are waited for from the first tick on, not only once their liveliness
-        tokens are seen (which could be after tick 1 for a service started last)."""
+        model makes visible at the tick being handled, each tick waits for the messages its
+        clock counts, and a tock goes out after it (see ``common.lockstep``). ``run`` names
+        the run's lockstep services; the simulator, which keeps the clock, waits for them."""
         self.lockstep = config
-        self._alive |= run
-        producers = set(CONTROLLED_BY.get(self.name, ()))
         for reader in self._readers:
             producer = producer_of(reader.key)
             if producer is not None and producer != self.name:
                 reader.tagged = Tagged(config.latency(producer))
-                producers.add(producer)
-        self._clocks = {p: ProducerClock(p, config.latency(p)) for p in sorted(producers)}
         if self.name in LOCKSTEP_SERVICES:
             self._put_tock = self.publisher(self.keys.lockstep(self.name))
-        for producer in self._clocks:  # each its own key: a callback costs CPU per tock
-            self._declared.append(
-                self.session.declare_subscriber(self.keys.lockstep(producer), self._on_tock)
-            )
-        if self._clocks:
-            # with the tokens already up (a query made right after the session opens may not
-            # see them yet; the subscriber's history comes once the session knows them)
-            self._declared.append(
-                self.session.liveliness().declare_subscriber(
-                    self.keys.all_alive, self._on_producer_token, history=True
-                )
-            )
 
-    def _on_tock(self, sample: zenoh.Sample) -> None:
-        try:
-            tock = decode(sample.payload.to_bytes(), Tock)
-        except MessageError as exc:
-            self.reject(self.keys.all_lockstep, str(exc))
-            return
-        clock = self._clocks.get(tock.service)
-        if clock is None:
-            return
-        requests = tuple(
-            (str(r.get("service")), r.get("request", {}))
-            for r in tock.requests
-            if isinstance(r.get("request"), dict)
-        )
-        with self._tock_cond:
-            clock.put(TockInfo(tock.seq, dict(tock.sent), requests))
-            self._fresh.discard(tock.service)
-            self._tock_cond.notify_all()
-
-    def _on_producer_token(self, sample: zenoh.Sample) -> None:
-        name = str(sample.key_expr).rsplit("/", 1)[-1]
-        with self._tock_cond:
-            if sample.kind == zenoh.SampleKind.PUT:
-                if name in self._gone:  # came back while the run goes on: heard of at its tock
-                    self._fresh.add(name)
-                self._alive.add(name)
-                self._gone.discard(name)
-            else:
-                self._alive.discard(name)
-                self._gone.add(name)
-            self._tock_cond.notify_all()
-
-    def _due_from(self, tick: int) -> list[str]:
-        """The producers whose output due at ``tick`` has not all come (those that are gone,
-        or back but not heard from yet, are not waited for)."""
-        waiting = []
+    def _missing(self, clock: Clock) -> list[str]:
+        """The producers of which a message that ``clock`` counts has not come yet."""
         received = {r.key: r.tagged.received for r in self._readers if r.tagged is not None}
-        for name, clock in self._clocks.items():
-            up = name in self._alive or (bool(clock.tocks) and name not in self._gone)
-            if not up or name in self._fresh:
-                continue
+        waiting = []
+        for name, due in clock.tocks.items():
             mine = {k: n for k, n in received.items() if producer_of(k) == name}
-            due = tick - clock.latency
-            ran = next((t for t in reversed(self._ran) if t <= due), None)
-            if not clock.complete(tick, mine, ran if ran is not None or not self._ran else -1):
+            if not mine:
+                continue
+            known = self._clocks.setdefault(name, ProducerClock(name, 0))
+            if due.seq not in known.tocks:
+                known.put(TockInfo(due.seq, dict(due.sent)))
+            if not known.complete(due.seq, mine):
                 waiting.append(name)
         return waiting
 
-    def begin_tick(self, tick: int) -> None:
-        """Exact lockstep: wait until everything due at ``tick`` has come, then show it (and
-        apply the control requests that became due)."""
+    def begin_tick(self, tick: int, clock: Clock | None = None) -> None:
+        """Exact lockstep: wait until every message that the scan's ``clock`` counts has come
+        (they were sent before the tocks that let the simulator send the scan, so they are
+        here or on their way), show what is visible at ``tick``, and apply the control
+        requests that became due."""
         self.tick = tick
         if self.lockstep is None:
             return
-        if self._ran and tick <= self._ran[-1]:
-            self._ran.clear()  # the simulator restarted
-        self._ran.append(tick)
+        clock = clock or Clock(tocks={})
         started = time.monotonic()
         deadline = started + self.lockstep.wait_timeout_s
-        with self._tock_cond:
-            while True:
-                self.drain_readers()
-                self._waiting = self._due_from(tick)
-                if not self._waiting or self.stopping.is_set():
-                    break
-                if time.monotonic() >= deadline:
-                    self.lockstep_timeouts += 1
-                    self.log.warning(
-                        "lockstep", f"tick {tick}: gave up waiting for {', '.join(self._waiting)}"
-                    )
-                    break
-                # a tock wakes this; data (by FIFO, sent before the tock) is looked at again
-                self._tock_cond.wait(TOCK_POLL_S)
-            self._waiting = []
-            self.lockstep_wait_s += time.monotonic() - started
-            requests = [
-                request for clock in self._clocks.values()
-                for request in clock.new_requests(tick, self.name)
-            ]  # fmt: skip
+        while True:
+            self.drain_readers()
+            self._waiting = self._missing(clock)
+            if not self._waiting or self.stopping.is_set():
+                break
+            if time.monotonic() >= deadline:
+                self.lockstep_timeouts += 1
+                self.log.warning(
+                    "lockstep", f"tick {tick}: gave up waiting for {', '.join(self._waiting)}"
+                )
+                break
+            self.stopping.wait(DATA_POLL_S)
+        self._waiting = []
+        self.lockstep_wait_s += time.monotonic() - started
         for reader in self._readers:
             if reader.tagged is not None:
                 reader.tagged.show(tick)
-        for request in requests:
-            self._apply_control(request)
+        for request in clock.requests:
+            if request.get("service") == self.name and isinstance(request.get("request"), dict):
+                self._apply_control(request["request"])
 
     def _apply_control(self, request: dict[str, Any]) -> None:
         if self._control_handler is None:
@@ -563,12 +507,16 @@ class Service:
         self._requests = []
         self._put_tock(tock)
 
+    def say_ready(self) -> None:
+        """Exact lockstep: a tock of tick -1, until the first scan comes. The simulator sends
+        tick 0 only once it has one from every service of the run: then the declarations
+        made before it (the scan's subscriber) have reached it too."""
+        if self.lockstep is not None and self.name in LOCKSTEP_SERVICES:
+            self._put_tock(Tock(service=self.name, seq=-1, sent={}))
+
     def lockstep_reset(self) -> None:
         """The simulator went back to tick 0: forget what was heard of the other run."""
-        with self._tock_cond:
-            for clock in self._clocks.values():
-                clock.tocks.clear()
-                clock.requests_done = -(1 << 62)
+        self._clocks.clear()
         for reader in self._readers:
             if reader.tagged is not None:
                 reader.tagged.reset()
@@ -825,7 +773,10 @@ class ScanService(Service):
         timing = None
         if times is not None:
             p50, p99 = np.percentile(times, [50, 99])
-            timing = {"p50": float(p50), "p99": float(p99), "max": float(times.max())}
+            timing = {
+                "p50": float(p50), "p99": float(p99), "max": float(times.max()),
+                "mean": float(times.mean()),
+            }  # fmt: skip
         return {**super().state(), "handle_ms": timing, "handled": len(self.handle_ms)}
 
     def tock_state(self) -> str | None:
@@ -838,15 +789,17 @@ class ScanService(Service):
         while not self.stopping.is_set():
             assert self.lockstep is not None
             wait = None if self.odometry == "none" else self.lockstep.wait_timeout_s
+            if self.tick < 0:
+                self.say_ready()
             got = self.ticks.next_in_order(timeout=0.1, exact=exact, odometry_wait=wait)
             self.drain_readers()
             self.between_scans()
             if got is None:
                 continue
-            tick, pair = got
-            if tick <= self.tick:
+            scan_of_tick, pair = got
+            if scan_of_tick.seq <= self.tick:
                 self.lockstep_reset()
-            self.begin_tick(tick)
+            self.begin_tick(scan_of_tick.seq, scan_of_tick.clock)
             if pair is not None:
                 scan, odom = pair
                 self._handle_scan(scan, None if self.odometry == "none" else odom)

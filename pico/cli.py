@@ -136,6 +136,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="run under the secure profile of DIR (deploy/secure): passwords, access control",
     )
+    run.add_argument(
+        "--start-order",
+        metavar="NAMES",
+        help="start the simulator and the mission's services in this order, comma-separated "
+        "(default sim,localizer,mapper,planner,controller,supervisor); a lockstep run is the same "
+        "in any order",
+    )
     run.set_defaults(func=_run)
 
     bench = sub.add_parser(

@@ -18,7 +18,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -26,6 +26,7 @@ from typing import Any, TypeVar
 import zenoh
 from pydantic import BaseModel
 
+from common.config import did_you_mean
 from common.geometry import wrap_angle
 from common.keys import Keys
 from common.messages import (
@@ -237,6 +238,23 @@ def _follow(
                 next_progress += PROGRESS_EVERY_S
 
 
+def mission_services(mission: str) -> list[str]:
+    """The services a mission runs besides the simulator (the viewer is optional)."""
+    if mission == "hospital":
+        return ["localizer", "mapper", "planner", "controller", "supervisor"]
+    return ["controller", "supervisor"]
+
+
+def checked_start_order(names: Sequence[str], run: list[str]) -> list[str]:
+    """``names`` if it names each of ``run`` exactly once; else ValueError with one line."""
+    for name in names:
+        if name not in run:
+            raise ValueError(f"--start-order: '{name}' is not in this run{did_you_mean(name, run)}")
+    if sorted(names) != sorted(run):
+        raise ValueError(f"--start-order: name each of {', '.join(run)} once")
+    return list(names)
+
+
 def run_mission(
     world_name: str,
     *,
@@ -256,10 +274,12 @@ def run_mission(
     config: Path | None = None,
     prefixes: dict[str, list[str]] | None = None,
     secure: Path | None = None,
+    start_order: Sequence[str] | None = None,
     quiet: bool = False,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given).
-    ``prefixes`` run processes by name under a command (``Stack``'s)."""
+    ``prefixes`` run processes by name under a command (``Stack``'s); ``start_order`` names
+    the simulator and the mission's services in the order to start them."""
     world: World = load_world(world_name)
     mission = mission or ("escape" if world.sim.finish is not None else "hospital")
     if mission == "escape":
@@ -281,6 +301,8 @@ def run_mission(
             )
         if not cabinets:
             raise ValueError(f"{world.source}: cabinets: the hospital mission needs cabinets")
+    ours = mission_services(mission)
+    order = None if start_order is None else checked_start_order(start_order, ["sim", *ours])
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     keys = Keys()
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
@@ -297,25 +319,23 @@ def run_mission(
         pace = "lockstep" if lockstep else f"realtime x{speed}"
         say(f"pico run: {world.name}, mission {mission}, {pace}, router {endpoint}")
         stack.start_router()
-        sim_flags = ["--world", str(world.source), *clock, "--paused"]
-        if seed is not None:
-            sim_flags += ["--seed", str(seed)]
-        stack.start_service("sim", *sim_flags)
-        ours = ["controller", "supervisor"]
-        ours += ["localizer", "mapper", "planner"] if mission == "hospital" else []
-        # every tick in order, the latency model; each waits for the run's services from tick 0
+        # every tick in order, the latency model; the simulator waits for the run's services
+        # from tick 0
         exact = ["--lockstep", ",".join(sorted(ours))] if lockstep else []
+        flags: dict[str, list[str]] = {"sim": ["--world", str(world.source), *clock, "--paused"]}
+        flags["sim"] += [*exact, *(["--seed", str(seed)] if seed is not None else [])]
         if mission == "hospital":
             for name in ("localizer", "mapper"):
-                stack.start_service(name, "--world", str(world.source), *exact)
-            stack.start_service("planner", *exact)
-        stack.start_service("controller", "--mission", mission, *exact)
-        supervisor = ["--mission", mission, *exact]
+                flags[name] = ["--world", str(world.source), *exact]
+            flags["planner"] = list(exact)
+        flags["controller"] = ["--mission", mission, *exact]
+        flags["supervisor"] = ["--mission", mission, *exact]
         if mission == "hospital":
             assert cabinets is not None
-            supervisor += ["--world", str(world.source), "--cabinets", *map(str, cabinets)]
-            supervisor += ["--progress", str(stack.log_dir / "supervisor-progress.json")]
-        stack.start_service("supervisor", *supervisor)
+            flags["supervisor"] += ["--world", str(world.source), "--cabinets", *map(str, cabinets)]
+            flags["supervisor"] += ["--progress", str(stack.log_dir / "supervisor-progress.json")]
+        for name in order or flags:
+            stack.start_service(name, *flags[name])
         viewer = snapshots is not None or video is not None or http is not None
         if viewer:
             address = http or f"127.0.0.1:{free_port()}"
@@ -531,6 +551,7 @@ def main_run(args: Any) -> int:
             record=args.record,
             config=args.config,
             secure=args.secure,
+            start_order=None if args.start_order is None else args.start_order.split(","),
         )
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)

@@ -13,13 +13,17 @@ import zenoh
 from pydantic import Field
 
 from common.config import StrictModel
-from common.lockstep import LOCKSTEP_SERVICES
+from common.lockstep import LOCKSTEP_SERVICES, LockstepConfig, TickGate, tock_info
 from common.messages import (
+    Clock,
+    MessageError,
     Odometry,
     OpenDoor,
     Pose,
     Scan,
+    Tock,
     Twist,
+    decode,
 )
 from common.service import Service
 from common.session import SessionOptions
@@ -112,22 +116,54 @@ class SimService(Service):
         # gone the simulator waits for it
         self.seen_alive: set[str] = set()
         self.alive: set[str] = set()
+        self.fresh: set[str] = set()  # back after a loss, no tock of the new life yet
+        self.gate = TickGate(LockstepConfig())  # the tocks of the lockstep services
+        self._gate_cond = threading.Condition()
+        self._tocks_awaited: list[str] = []
         if clock == "lockstep":
             self._declared.append(
                 self.session.liveliness().declare_subscriber(
                     self.keys.all_alive, self._on_token, history=True
                 )
             )
+            self._declared.append(
+                self.session.declare_subscriber(self.keys.all_lockstep, self._on_tock)
+            )
+
+    def enable_lockstep(self, config: LockstepConfig, run: frozenset[str] = frozenset()) -> None:
+        """The latency model and the run's lockstep services, whose tocks each tick waits for
+        from the first on (other services' once they have sent one)."""
+        if self.clock != "lockstep":
+            raise ValueError("--lockstep needs --clock lockstep")
+        self.lockstep = config
+        with self._gate_cond:
+            self.gate = TickGate(config, run)
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         if name not in LOCKSTEP_SERVICES:
             return
-        if sample.kind == zenoh.SampleKind.PUT:
-            self.alive.add(name)
-            self.seen_alive.add(name)
-        else:
-            self.alive.discard(name)
+        with self._gate_cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                if name in self.seen_alive and name not in self.alive:
+                    self.fresh.add(name)
+                self.alive.add(name)
+                self.seen_alive.add(name)
+            else:
+                self.alive.discard(name)
+            self._gate_cond.notify_all()
+
+    def _on_tock(self, sample: zenoh.Sample) -> None:
+        try:
+            tock = decode(sample.payload.to_bytes(), Tock)
+        except MessageError as exc:
+            self.reject(self.keys.all_lockstep, str(exc))
+            return
+        with self._gate_cond:
+            self.gate.put(tock.service, tock_info(tock))
+            if tock.seq >= 0:  # (a tock of -1 says "ready", not that a tick was handled)
+                self.fresh.discard(tock.service)
+            self._gate_cond.notify_all()
 
     def waiting_for(self) -> list[str]:
         """Lockstep: the services of the run that are gone (the next tick waits for them)."""
@@ -222,11 +258,27 @@ class SimService(Service):
                 range_max=RANGE_MAX,
                 ranges=tick.ranges,
                 odom_seq=None if self.odom_out == tick.seq else self.odom_out,
+                clock=self._clock(tick.seq),
             )
         )
 
+    def _clock(self, seq: int) -> Clock | None:
+        """Lockstep: what the scan of ``seq`` lets its tick see (the gate's tocks and the
+        requests that became due), and note that it went out."""
+        if self.clock != "lockstep":
+            return None
+        with self._gate_cond:
+            self.gate.sent(seq)
+            return Clock.model_validate(self.gate.clock(seq))
+
     def _advance(self) -> Tick:
         """Apply what arrived since the last tick, step once, publish."""
+        tick = self._step()
+        self._publish(tick)
+        return tick
+
+    def _step(self) -> Tick:
+        """Apply what arrived since the last tick and step once (not published yet)."""
         self.tick = self.core.seq + 1
         with self._core_lock:
             self._seen_command, twist = self.commands.take(self._seen_command)
@@ -238,11 +290,12 @@ class SimService(Service):
             tick = self.core.step()
         for index in opened:
             tick.events.append(SimEvent("door", f"door {index} is opening", {"door": index}))
-        self._publish(tick)
         return tick
 
     def _restart(self) -> Tick:
         self._late_odometry.clear()
+        with self._gate_cond:
+            self.gate.reset()
         self.odom_out = -1
         with self._core_lock:
             tick = self.core.observe()
@@ -322,6 +375,61 @@ class SimService(Service):
                 return True
         return False
 
+    def _lockstep_tick(self) -> None:
+        """Lockstep: once the Twist answering this tick has come, step (while the services
+        finish this tick), and send the next tick once every tock due at it has come."""
+        if not self._wait_for_answer(self.core.seq) or not self._wait_for_services():
+            return
+        tick = self._step()
+        self._wait_for_tocks(tick.seq)
+        if self.core.seq == tick.seq:  # not restarted meanwhile (a pause still sends it)
+            self._publish(tick)
+
+    def _wait_until_heard(self) -> bool:
+        """Lockstep: before tick 0, wait until every service of the run has said it is ready
+        (False on a control request that restarted or paused the simulation)."""
+        deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
+        while not self.stopping.is_set():
+            with self._gate_cond:
+                self._tocks_awaited = self.gate.unheard()
+                if not self._tocks_awaited:
+                    return True
+                self._gate_cond.wait(WAIT_SLICE_S)
+            if self._serve_control() or self.paused:
+                return False
+            if time.monotonic() >= deadline:
+                self.lockstep_timeouts += 1
+                self.log.warning("lockstep", f"no word from {', '.join(self._tocks_awaited)}")
+                self._tocks_awaited = []
+                return True
+        return False
+
+    def _wait_for_tocks(self, tick: int) -> bool:
+        """Lockstep: wait until every tock due at ``tick`` has come (those of services that
+        are back but not heard from yet are not waited for); False on a restart, a pause or a
+        timeout."""
+        deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
+        while not self.stopping.is_set():
+            with self._gate_cond:
+                self._tocks_awaited = self.gate.waiting(tick, frozenset(self.fresh))
+                if not self._tocks_awaited:
+                    return True
+                self._gate_cond.wait(WAIT_SLICE_S)
+            if self._serve_control() or self.paused:
+                return False
+            if self.waiting_for():
+                if not self._wait_for_services():
+                    return False
+                deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
+            if time.monotonic() >= deadline:
+                self.lockstep_timeouts += 1
+                self.log.warning(
+                    "lockstep", f"tick {tick}: no tock from {', '.join(self._tocks_awaited)}"
+                )
+                self._tocks_awaited = []
+                return False
+        return False
+
     def _wait_for_services(self) -> bool:
         """Lockstep: hold the next tick while a service of the run is gone; False when a
         control request restarted or paused the simulation meanwhile."""
@@ -342,12 +450,14 @@ class SimService(Service):
                 self.stopping.wait(WAIT_SLICE_S)
                 continue
             if not started:  # tick 0 goes out when the simulation first runs
+                if self.clock == "lockstep" and not self._wait_until_heard():
+                    continue
                 self._restart()
                 started, next_time = True, time.monotonic()
                 continue
             if self.clock == "lockstep":
-                if not self._wait_for_answer(self.core.seq) or not self._wait_for_services():
-                    continue
+                self._lockstep_tick()
+                continue
             else:
                 next_time += DT / self.speed
                 delay = next_time - time.monotonic()
@@ -368,7 +478,7 @@ class SimService(Service):
             "speed": self.speed,
             "paused": self.paused,
             "lockstep_timeouts": self.lockstep_timeouts,
-            "waiting_for": self.waiting_for(),
+            "waiting_for": sorted({*self.waiting_for(), *self._tocks_awaited}),
             "commands_applied": self.commands_applied,
             "dropped_scans": self.dropped_scans,
             "odom_delay_s": self.sim_config.odom_delay_s,

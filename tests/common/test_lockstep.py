@@ -5,7 +5,15 @@ from __future__ import annotations
 import pytest
 from pydantic import ValidationError
 
-from common.lockstep import OUTPUTS, LockstepConfig, ProducerClock, Tagged, TockInfo, producer_of
+from common.lockstep import (
+    OUTPUTS,
+    LockstepConfig,
+    ProducerClock,
+    Tagged,
+    TickGate,
+    TockInfo,
+    producer_of,
+)
 
 
 @pytest.mark.parametrize("latency", [1, 2, 5])
@@ -86,10 +94,10 @@ def test_requests_are_handed_out_once_at_the_tick_they_become_visible():
     clock = ProducerClock("supervisor", latency=1)
     clock.put(TockInfo(2, {}, (("planner", {"cmd": "replan"}), ("mapper", {"cmd": "reset"}))))
     clock.put(TockInfo(3, {}, (("planner", {"cmd": "replan", "fine": True}),)))
-    assert clock.new_requests(2, "planner") == []
-    assert clock.new_requests(3, "planner") == [{"cmd": "replan"}]
-    assert clock.new_requests(3, "planner") == []
-    assert clock.new_requests(4, "planner") == [{"cmd": "replan", "fine": True}]
+    assert clock.new_requests(2) == []
+    assert clock.new_requests(3) == [("planner", {"cmd": "replan"}), ("mapper", {"cmd": "reset"})]
+    assert clock.new_requests(3) == []
+    assert clock.new_requests(4) == [("planner", {"cmd": "replan", "fine": True})]
 
 
 def test_a_restart_of_the_simulator_forgets_the_tocks_of_the_old_run():
@@ -147,3 +155,60 @@ def test_after_a_dropped_scan_the_tick_before_it_is_what_is_due():
     # tick 5's scan was dropped: no one handles tick 5, so at 6 the tock of 4 is enough
     assert not clock.complete(6, {"goal": 1})
     assert clock.complete(6, {"goal": 1}, ran=4)
+
+
+def gate_with(run: set[str], **latency: int) -> TickGate:
+    return TickGate(LockstepConfig(**latency), frozenset(run))
+
+
+def test_the_next_tick_waits_for_each_tock_due_at_it_and_no_other():
+    gate = gate_with({"localizer", "mapper"}, mapper=2)
+    for tick in range(3):
+        gate.sent(tick)
+    assert gate.waiting(1) == ["localizer"]  # the mapper's tick 0 is not due before tick 2
+    gate.put("localizer", TockInfo(0, {"pose": 1}))
+    assert gate.waiting(1) == []
+    assert gate.waiting(2) == ["localizer", "mapper"]
+    gate.put("mapper", TockInfo(0, {"grid": 1}))
+    gate.put("localizer", TockInfo(1, {"pose": 2}))
+    assert gate.waiting(2) == []
+    assert gate.waiting(2, skip=frozenset({"mapper"})) == []
+
+
+def test_a_scan_that_did_not_go_out_is_not_waited_for():
+    gate = gate_with({"localizer"})
+    gate.sent(0)
+    gate.sent(2)  # tick 1's scan was dropped: no one handles it
+    gate.put("localizer", TockInfo(0, {"pose": 1}))
+    assert gate.waiting(2) == []  # the newest tick up to 1 that went out is 0
+    assert gate.waiting(3) == ["localizer"]
+
+
+def test_the_clock_shows_a_tock_exactly_d_ticks_later_with_its_requests_once():
+    gate = gate_with({"supervisor"}, supervisor=3)
+    request = {"service": "planner", "request": {"cmd": "replan"}}
+    gate.put("supervisor", TockInfo(4, {"goal": 2}, (("planner", {"cmd": "replan"}),)))
+    assert gate.clock(6) == {"tocks": {}, "requests": []}
+    assert gate.clock(7) == {"tocks": {"supervisor": {"seq": 4, "sent": {"goal": 2}}},
+                             "requests": [request]}  # fmt: skip
+    assert gate.clock(8)["requests"] == []  # handed out once
+    assert gate.clock(8)["tocks"]["supervisor"]["seq"] == 4  # still the newest visible
+
+
+def test_tick_0_waits_until_every_service_of_the_run_said_it_is_ready():
+    gate = gate_with({"controller", "supervisor"})
+    assert gate.unheard() == ["controller", "supervisor"]
+    gate.put("controller", TockInfo(-1, {}))
+    gate.put("viewer", TockInfo(-1, {}))  # not a lockstep service: ignored
+    assert gate.unheard() == ["supervisor"]
+    gate.sent(0)
+    assert gate.waiting(1) == ["controller", "supervisor"]  # ready is not done with tick 0
+
+
+def test_a_service_outside_the_run_is_waited_for_once_it_has_tocked():
+    gate = gate_with(set())
+    gate.sent(0)
+    assert gate.waiting(1) == []
+    gate.put("planner", TockInfo(0, {"path": 0}))
+    gate.sent(1)
+    assert gate.waiting(2) == ["planner"]

@@ -254,15 +254,17 @@ def test_lockstep_hands_out_every_scan_in_order_with_its_reading_however_late_it
     for seq in (0, 1, 2):
         ticks.put_scan(_scan(seq))
     ticks.put_odometry(_odom(0))
-    tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=0.0)
-    assert tick == scan.seq == odom.seq == 0
+    of_tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=0.0)
+    assert of_tick is scan and scan.seq == odom.seq == 0
     late = threading.Timer(0.2, ticks.put_odometry, [_odom(1)])
     late.start()
-    tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=5.0)
+    of_tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=5.0)
     late.join()
-    assert tick == 1 and odom is not None and odom.seq == 1  # waited: not the newest, nor none
-    tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=None)
-    assert tick == 2 and odom is None  # a service without odometry does not wait for it
+    assert (
+        of_tick.seq == 1 and odom is not None and odom.seq == 1
+    )  # waited: not the newest, nor none
+    of_tick, (scan, odom) = ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=None)
+    assert of_tick.seq == 2 and odom is None  # a service without odometry does not wait for it
     assert ticks.next_in_order(timeout=0.0, exact=False, odometry_wait=None) is None
 
 
@@ -273,7 +275,7 @@ def test_lockstep_exact_pairs_follow_the_reading_that_went_out_with_the_scan():
     ticks.put_odometry(_odom(0))
     ticks.put_odometry(_odom(1))
     pairs = [ticks.next_in_order(timeout=0.0, exact=True, odometry_wait=0.0) for _ in range(4)]
-    assert [tick for tick, _ in pairs] == [0, 1, 2, 3]
+    assert [of_tick.seq for of_tick, _ in pairs] == [0, 1, 2, 3]
     assert [None if p is None else (p[0].seq, p[1].seq) for _, p in pairs] == [
         None, None, (0, 0), (1, 1),
     ]  # fmt: skip

@@ -61,3 +61,10 @@ def test_an_unknown_lockstep_service_is_named_before_any_session_opens():
     line = refused(["-m", "services.planner", "--lockstep", "planer,mapper",
                     "--connect", f"tcp/127.0.0.1:{port}"])  # fmt: skip
     assert "--lockstep: unknown service 'planer' (did you mean 'planner'?)" in line
+
+
+def test_a_start_order_must_name_each_service_of_the_run_once(tmp_path):
+    line = run_refused(tmp_path, "hospital", "--start-order", "sim,planer")
+    assert "--start-order: 'planer' is not in this run (did you mean 'planner'?)" in line
+    line = run_refused(tmp_path, "escape_small_exit", "--start-order", "sim,controller")
+    assert "--start-order: name each of sim, controller, supervisor once" in line

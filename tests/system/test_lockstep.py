@@ -1,5 +1,6 @@
-"""Exact lockstep: ``pico run`` twice with one seed gives byte-identical traces, one of the runs
-with two busy processes saturating both cores; and strict verdicts end to end."""
+"""Exact lockstep: ``pico run`` with one seed gives byte-identical traces, whether two busy
+processes saturate both cores or the services start in another order; and strict verdicts end
+to end."""
 
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ def without_wall_time(report: dict) -> dict:
     }
 
 
-def test_a_hospital_leg_gives_the_same_trace_idle_and_under_load(tmp_path):
+def test_a_hospital_leg_gives_the_same_trace_idle_under_load_and_started_backwards(tmp_path):
     leg = ("hospital", "--cabinets", "0", "--timeout", "60")
     idle, idle_trace, idle_report = run(tmp_path, "idle", *leg)
     assert idle.returncode == 0, idle.stdout + idle.stderr
@@ -45,12 +46,18 @@ def test_a_hospital_leg_gives_the_same_trace_idle_and_under_load(tmp_path):
     assert len(rows) > 200  # a real leg: several seconds of ticks
     assert idle_trace.read_bytes() == loaded_trace.read_bytes()
     assert without_wall_time(idle_report) == without_wall_time(loaded_report)
+    backwards = ["--start-order", "supervisor,controller,planner,mapper,localizer,sim"]
+    reordered, reordered_trace, reordered_report = run(tmp_path, "backwards", *leg, *backwards)
+    assert reordered.returncode == 0, reordered.stdout + reordered.stderr
+    assert idle_trace.read_bytes() == reordered_trace.read_bytes()
+    assert without_wall_time(idle_report) == without_wall_time(reordered_report)
 
 
-def test_an_escape_gives_the_same_trace_twice(tmp_path):
+def test_an_escape_gives_the_same_trace_twice_the_second_started_backwards(tmp_path):
     room = ("escape_small_exit", "--mission", "escape", "--timeout", "60")
     first, first_trace, first_report = run(tmp_path, "first", *room)
-    second, second_trace, second_report = run(tmp_path, "second", *room)
+    backwards = ("--start-order", "supervisor,controller,sim")
+    second, second_trace, second_report = run(tmp_path, "second", *room, *backwards)
     assert first.returncode == 0 and second.returncode == 0, first.stdout + second.stdout
     assert first_trace.read_bytes() == second_trace.read_bytes()
     assert without_wall_time(first_report) == without_wall_time(second_report)
