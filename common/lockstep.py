@@ -60,7 +60,7 @@ class LockstepConfig(StrictModel):
     supervisor: int = Field(1, ge=1, le=300)
     controller: int = Field(1, ge=1, le=1)  # the contract: the answer to scan k acts at k + 1
     wait_timeout_s: float = Field(
-        10.0, gt=0, description="wall seconds a consumer waits for a producer before going on"
+        10.0, gt=0, description="wall seconds a consumer waits for counted messages on their way"
     )
 
     def latency(self, service: str) -> int:

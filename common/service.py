@@ -422,7 +422,8 @@ class Service:
         self.session.get(self.keys.control(service), payload=pack(request), timeout=1.0)
 
     def on_control(self, model: type[M], handle: Callable[[M], dict[str, Any]]) -> None:
-        """How this service handles a control request that comes in another's tock."""
+        """How this service handles a control request that comes in a scan's clock (another
+        service's, relayed by the simulator at the tick the latency model says)."""
         self._control_handler = (model, handle)
 
     # --- exact lockstep -------------------------------------------------------------------

@@ -404,22 +404,24 @@ class SimService(Service):
                 return True
         return False
 
-    def _wait_for_tocks(self, tick: int) -> bool:
+    def _wait_for_tocks(self, tick: int) -> None:
         """Lockstep: wait until every tock due at ``tick`` has come (those of services that
-        are back but not heard from yet are not waited for); False on a restart, a pause or a
-        timeout."""
+        are back but not heard from yet are not waited for), or a control request restarted
+        or paused the simulation, or ``lockstep_timeout_s`` went by."""
         deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
         while not self.stopping.is_set():
             with self._gate_cond:
                 self._tocks_awaited = self.gate.waiting(tick, frozenset(self.fresh))
                 if not self._tocks_awaited:
-                    return True
+                    return
                 self._gate_cond.wait(WAIT_SLICE_S)
             if self._serve_control() or self.paused:
-                return False
+                self._tocks_awaited = []
+                return
             if self.waiting_for():
                 if not self._wait_for_services():
-                    return False
+                    self._tocks_awaited = []
+                    return
                 deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
             if time.monotonic() >= deadline:
                 self.lockstep_timeouts += 1
@@ -427,8 +429,7 @@ class SimService(Service):
                     "lockstep", f"tick {tick}: no tock from {', '.join(self._tocks_awaited)}"
                 )
                 self._tocks_awaited = []
-                return False
-        return False
+                return
 
     def _wait_for_services(self) -> bool:
         """Lockstep: hold the next tick while a service of the run is gone; False when a

@@ -12,7 +12,19 @@ import numpy as np
 import pytest
 
 from common.keys import Keys
-from common.messages import Event, Scan, Twist, decode, encode, pack, unpack_map
+from common.lockstep import LockstepConfig
+from common.messages import (
+    Clock,
+    DueTock,
+    Event,
+    Scan,
+    Tock,
+    Twist,
+    decode,
+    encode,
+    pack,
+    unpack_map,
+)
 from common.session import SessionOptions
 from pico.stack import alive_services
 from services.sim.service import SimService
@@ -81,6 +93,32 @@ def test_lockstep_waits_for_each_answer_and_survives_malformed_commands(client, 
     assert state["rejected"] == {KEYS.cmd_vel: 3 * len(garbage)}
     assert state["lockstep_timeouts"] == 0
     assert state["truth"][0] == pytest.approx(0.3 * 60 / 30)
+
+
+def test_lockstep_sends_a_tick_once_the_tocks_due_at_it_have_come_and_relays_them(
+    client, start_sim
+):
+    sim = start_sim(square_room(4.0), clock="lockstep")
+    sim.enable_lockstep(LockstepConfig(), frozenset({"supervisor"}))
+    scans, _sub = collect_scans(client)
+    cmd = client.declare_publisher(KEYS.cmd_vel)
+    tock = client.declare_publisher(KEYS.lockstep("supervisor"))
+    assert control(client, cmd="resume")["ok"]
+    time.sleep(0.3)
+    assert scans.empty() and sim_state(client)["waiting_for"] == ["supervisor"]  # not ready
+    tock.put(encode(Tock(service="supervisor", seq=-1, sent={})))
+    scan0 = scans.get(timeout=5.0)
+    assert scan0.seq == 0 and scan0.clock == Clock(tocks={})  # "ready" is no tick's output
+    cmd.put(encode(Twist(stamp=scan0.stamp, seq=0, vx=0.0, vy=0.0, va=0.0)))
+    time.sleep(0.3)  # the answer alone does not make tick 1: the supervisor's tock of 0 is due
+    assert scans.empty() and sim_state(client)["waiting_for"] == ["supervisor"]
+    replan = {"service": "planner", "request": {"cmd": "replan"}}
+    tock.put(encode(Tock(service="supervisor", seq=0, sent={"goal": 1}, requests=[replan])))
+    scan1 = scans.get(timeout=5.0)
+    assert scan1.seq == 1 and scan1.clock is not None
+    assert scan1.clock.tocks == {"supervisor": DueTock(seq=0, sent={"goal": 1})}
+    assert scan1.clock.requests == [replan]
+    assert sim.lockstep_timeouts == 0
 
 
 def test_realtime_ticks_at_30_hz_times_speed(client, start_sim):
