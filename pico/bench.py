@@ -200,6 +200,14 @@ def bare_chain_factor(world: World) -> float:
     return bench_zenoh_lockstep(world, BARE_CHAIN_TICKS) / RATE_HZ
 
 
+def pockets_of(world: str) -> int:
+    """How many dead-end pockets a generated room has (a shipped room: none)."""
+    path = Path(world)
+    if not path.is_file():
+        return 0
+    return len(json.loads(path.read_text()).get("_room", {}).get("pockets", []))
+
+
 def speed_line(factors: list[float], bare: list[float]) -> str:
     """The stack's median realtime factor against the bare chain measured in the same run."""
     stack, chain = statistics.median(factors), statistics.median(bare)
@@ -218,8 +226,8 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         path.write_text(json.dumps(random_escape_room(k)))
         worlds.append(str(path))
     print(f"pico bench escape: {len(worlds)} rooms in lockstep, {os.cpu_count()} cores", flush=True)
-    columns = ("room", "ok", "time_s", "bound_s", "ratio", "coll", "clear_m")
-    widths = (-28, 3, 7, 7, 6, 4, 7)
+    columns = ("room", "pockets", "ok", "time_s", "bound_s", "ratio", "coll", "clear_m")
+    widths = (-28, 7, 3, 7, 7, 6, 4, 7)
     header = " ".join(
         f"{name:{'<' if w < 0 else '>'}{abs(w)}}" for name, w in zip(columns, widths, strict=True)
     )
@@ -246,9 +254,11 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         ratio = result["sim_time_s"] / bound if result["success"] and bound else float("inf")
         result["ratio"] = ratio
         result["trace_digest"] = trace_digest(trace)
+        result["pockets"] = pockets_of(world)
         results.append(result)
         print(
-            f"{result['world']:<28} {'yes' if result['success'] else 'NO':>3} "
+            f"{result['world']:<28} {result['pockets']:>7} "
+            f"{'yes' if result['success'] else 'NO':>3} "
             f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions'] or 0:>4} "
             f"{result['min_clearance_m'] or 0.0:7.3f} {result['trace_digest']}",
             flush=True,

@@ -69,7 +69,7 @@ def _world_check(args: argparse.Namespace) -> int:
 
 
 def _world_generate(args: argparse.Namespace) -> int:
-    data = random_escape_room(args.seed)
+    data = random_escape_room(args.seed, pockets=not args.no_pockets)
     world_from_dict(data, f"generated room (seed {args.seed})")
     text = json.dumps(data, indent=1) + "\n"
     if args.out is None:
@@ -187,9 +187,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     check.add_argument("worlds", nargs="+", help="world files or shipped names")
     check.set_defaults(func=_world_check)
-    generate = world_sub.add_parser("generate", help="a random escape room, seeded")
+    generate = world_sub.add_parser(
+        "generate", help="a random escape room, seeded, with 0 to 2 dead-end pockets"
+    )
     generate.add_argument("--seed", type=int, default=0)
     generate.add_argument("--out", type=Path, help="file to write (default: standard output)")
+    generate.add_argument(
+        "--no-pockets",
+        action="store_true",
+        help="leave out the room's dead-end pockets (the same room, without its traps)",
+    )
     generate.set_defaults(func=_world_generate)
 
     state = sub.add_parser("state", help="a table of every service's state and liveliness")

@@ -15,7 +15,7 @@ where the laser's range simply ends is not a jamb.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -26,6 +26,7 @@ from common.features import FeatureParams, FloatArray, Segment, intersect, split
 from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, wrap_angle
 
 State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
+Verdict = Literal["exit", "dead_end", "unknown"]
 
 
 class ExitParams(StrictModel):
@@ -39,6 +40,9 @@ class ExitParams(StrictModel):
     break_distance: float = 0.12  # segment ends further apart than this are a jump or a gap
     corridor_reach: float = 0.3  # a corridor wall is seen at least this far out of the room
     min_overlap: float = 0.3  # two corridor walls side by side along at least this length
+    exit_depth: float = 1.5  # a corridor runs on at least this far beyond its mouth; a pocket not
+    band_margin: float = 0.12  # m inside each jamb's line: hits nearer to it are a corridor wall
+    settle_beams: int = 3  # beams it takes to call a mouth an exit or a dead end
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,7 @@ class Mouth:
     near: FloatArray
     far: FloatArray
     normal: FloatArray
+    verdict: Verdict = "unknown"  # what a look through it showed (``look_through``)
 
     @property
     def mid(self) -> FloatArray:
@@ -66,14 +71,18 @@ class Mouth:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         rot = np.array([[c, -s], [s, c]])
         shift = np.array(pose[:2])
-        return Mouth(rot @ self.near + shift, rot @ self.far + shift, rot @ self.normal)
+        return Mouth(
+            rot @ self.near + shift, rot @ self.far + shift, rot @ self.normal, self.verdict
+        )
 
     def into_frame(self, pose: tuple[float, float, float]) -> Mouth:
         """The inverse of ``from_frame``: this mouth seen from ``pose``."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         rot = np.array([[c, s], [-s, c]])
         shift = np.array(pose[:2])
-        return Mouth(rot @ (self.near - shift), rot @ (self.far - shift), rot @ self.normal)
+        return Mouth(
+            rot @ (self.near - shift), rot @ (self.far - shift), rot @ self.normal, self.verdict
+        )
 
 
 def _other_jamb(
@@ -163,6 +172,48 @@ def sees_through(points: FloatArray, mouth: Mouth, beyond: float = 0.2) -> bool:
     return len(ranges) == 0 or float(ranges.max()) > float(np.linalg.norm(mouth.mid)) + beyond
 
 
+def look_through(
+    ranges: FloatArray,
+    angles: FloatArray,
+    valid: NDArray[np.bool_],
+    mouth: Mouth,
+    params: ExitParams = ExitParams(),
+) -> Verdict:
+    """What the laser sees through ``mouth`` (robot frame), beam by beam: ``ranges`` (m) at
+    ``angles`` (rad); ``valid`` says which returned (give a beam that did not the laser's
+    maximum range: it saw free space that far).
+
+    Only beams that cross the mouth line between the jambs, ``band_margin`` inside them, count.
+    One that still runs inside that band ``exit_depth`` beyond the mouth sees a corridor that
+    runs on: ``"exit"``. One that hits something inside the band before that depth sees a wall
+    across it: ``"dead_end"`` (a corridor's own walls lie on the jambs' lines, outside the band).
+    Too few beams either way (a mouth seen at a grazing angle, or out of view): ``"unknown"``.
+    """
+    half = mouth.width / 2 - params.band_margin
+    if half <= 0:
+        return "unknown"
+    u = np.column_stack([np.cos(angles), np.sin(angles)])
+    along = u @ mouth.normal  # depth gained per metre of beam
+    offset = float(mouth.mid @ mouth.normal)  # the mouth line's depth ahead of the robot
+    out = along > 1e-6
+    s_mouth = np.where(out, offset / np.where(out, along, 1.0), np.inf)
+    s_deep = np.where(out, (offset + params.exit_depth) / np.where(out, along, 1.0), np.inf)
+
+    def lateral(s: FloatArray) -> FloatArray:  # across the mouth, of the point s m along a beam
+        return np.asarray((u * s[:, None] - mouth.mid) @ mouth.tangent)
+
+    crosses = out & (s_mouth > 0) & (np.abs(lateral(np.where(out, s_mouth, 0.0))) < half)
+    crosses &= ranges > s_mouth  # not stopped in the room
+    deep = crosses & (ranges >= s_deep) & (np.abs(lateral(np.where(out, s_deep, 0.0))) < half)
+    hit_lateral = lateral(ranges)
+    across = crosses & valid & (ranges < s_deep) & (np.abs(hit_lateral) < half)
+    if int(deep.sum()) >= params.settle_beams:
+        return "exit"
+    if int(across.sum()) >= params.settle_beams:
+        return "dead_end"
+    return "unknown"
+
+
 def find_exits(
     segments: list[Segment], params: ExitParams = ExitParams(), points: FloatArray | None = None
 ) -> list[Mouth]:
@@ -207,6 +258,9 @@ class EscapeParams(StrictModel):
     blocked_scans: int = 5  # a mouth seen closed in this many scans running was a mistake
     same_mouth: float = 0.5  # a detection this close to the known mouth refines it
     forget_after: float = 6.0  # s after which a mouth found closed may be tried again
+    dead_end_scans: int = 2  # the chosen mouth seen a dead end in this many scans running: dropped
+    stall_s: float = 6.0  # s without getting progress_m nearer the goal in the corridor: dropped
+    progress_m: float = 0.1
 
 
 def max_tilt(width: float, params: EscapeParams) -> float:
@@ -270,8 +324,53 @@ class EscapeFSM:
     turn_goal: float | None = None
     entering: bool = False
     blocked_scans: int = 0
+    dead_end_scans: int = 0
     rejected: list[tuple[float, FloatArray]] = field(default_factory=list)
+    dead_ends: list[FloatArray] = field(default_factory=list)  # mouths of pockets: never again
     transitions: list[tuple[float, State, State]] = field(default_factory=list)
+    changes: list[tuple[float, str]] = field(default_factory=list)  # each mind change, its reason
+    _progress: tuple[float, float] = (0.0, math.inf)  # (when, how far from the goal) last gained
+
+    def _dead(self, mouth: Mouth) -> bool:
+        return any(
+            float(np.linalg.norm(mouth.mid - mid)) < self.params.same_mouth
+            for mid in self.dead_ends
+        )
+
+    def _drop(self, stamp: float, reason: str, dead: bool) -> None:
+        """Give up the chosen mouth, remember it, and look for another."""
+        assert self.mouth is not None
+        if dead:
+            self.dead_ends.append(self.mouth.mid)
+        else:
+            self.rejected.append((stamp, self.mouth.mid))
+        self.changes.append((stamp, reason))
+        self.mouth, self.entering, self.blocked_scans, self.dead_end_scans = None, False, 0, 0
+        self._go(stamp, "EXPLORING")
+
+    def _choose(self, stamp: float, mouth: Mouth) -> None:
+        self.mouth, self.entering, self.blocked_scans, self.dead_end_scans = mouth, False, 0, 0
+        self._progress = (stamp, math.inf)
+        if self.state != "EXECUTING":
+            self._go(stamp, "EXECUTING")
+
+    def _check(self, stamp: float, position: FloatArray, verdict: Verdict, blocked: bool) -> None:
+        """Keep checking the chosen mouth: closed, a dead end, or no nearer its goal lately."""
+        assert self.mouth is not None
+        self.blocked_scans = self.blocked_scans + 1 if blocked else 0
+        self.dead_end_scans = self.dead_end_scans + 1 if verdict == "dead_end" else 0
+        if verdict == "exit" and self.mouth.verdict != "exit":
+            self.mouth = replace(self.mouth, verdict="exit")
+        goal = self.mouth.mid + self.mouth.normal * self.params.deep
+        distance = float(np.linalg.norm(goal - position))
+        if distance < self._progress[1] - self.params.progress_m:
+            self._progress = (stamp, distance)
+        if self.blocked_scans >= self.params.blocked_scans:
+            self._drop(stamp, "a wall stands in the mouth", dead=False)
+        elif self.dead_end_scans >= self.params.dead_end_scans:
+            self._drop(stamp, "a dead end: a wall across it within the exit depth", dead=True)
+        elif stamp - self._progress[0] > self.params.stall_s:
+            self._drop(stamp, f"no progress for {self.params.stall_s:g} s", dead=False)
 
     def _rejected(self, stamp: float, mouth: Mouth) -> bool:
         """Whether ``mouth`` was found closed lately (a rejection is forgotten after a while:
@@ -281,6 +380,9 @@ class EscapeFSM:
             float(np.linalg.norm(mouth.mid - mid)) < self.params.same_mouth
             for _, mid in self.rejected
         )
+
+    def _same(self, a: Mouth, b: Mouth) -> bool:
+        return float(np.linalg.norm(a.mid - b.mid)) < self.params.same_mouth
 
     def _go(self, stamp: float, state: State) -> None:
         self.transitions.append((stamp, self.state, state))
@@ -293,20 +395,26 @@ class EscapeFSM:
         mouths: list[Mouth],
         centroid: FloatArray | None,
         blocked: bool = False,
+        verdict: Verdict = "unknown",
     ) -> Target:
-        """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points, and
-        whether the scan shows a wall across the mouth the robot is heading for."""
+        """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points,
+        whether the scan shows a wall before the mouth the robot is heading for, and what a look
+        through that mouth shows now (``look_through``). Mouths seen to be dead ends are never
+        taken; the chosen one is dropped when it turns out closed or a dead end, or when the
+        robot gets no nearer for a while, and swapped for one seen to be an exit."""
         position = np.array(pose[:2])
         if self.state == "EXECUTING" and self.mouth is not None:
-            self.blocked_scans = self.blocked_scans + 1 if blocked else 0
-            if self.blocked_scans >= self.params.blocked_scans:
-                self.rejected.append((stamp, self.mouth.mid))
-                self.mouth, self.entering, self.blocked_scans = None, False, 0
-                self._go(stamp, "EXPLORING")
-        mouths = [m for m in mouths if not self._rejected(stamp, m)]
+            self._check(stamp, position, verdict, blocked)
+        self.dead_ends += [m.mid for m in mouths if m.verdict == "dead_end" and not self._dead(m)]
+        mouths = [m for m in mouths if not self._rejected(stamp, m) and not self._dead(m)]
+        mouths = sorted(mouths, key=lambda m: m.verdict != "exit")  # (stable: nearest first)
         if self.state in ("INITIALIZING", "EXPLORING") and mouths:
-            self.mouth = mouths[0]
-            self._go(stamp, "EXECUTING")
+            self._choose(stamp, mouths[0])
+        elif self.state == "EXECUTING" and self.mouth is not None and self.mouth.verdict != "exit":
+            other = [m for m in mouths if m.verdict == "exit" and not self._same(m, self.mouth)]
+            if other:
+                self.changes.append((stamp, "a corridor that runs on, seen elsewhere"))
+                self._choose(stamp, other[0])
         if self.state == "EXECUTING" and self.mouth is not None:
             depth = float((position - self.mouth.mid) @ self.mouth.normal)
             if depth < self.params.update_until:
@@ -315,8 +423,9 @@ class EscapeFSM:
                     for m in mouths
                     if float(np.linalg.norm(m.mid - self.mouth.mid)) < self.params.same_mouth
                 ]
-                if near:
-                    self.mouth = near[0]
+                if near:  # a refined estimate; once seen to be an exit, it stays one
+                    verified = self.mouth.verdict == "exit"
+                    self.mouth = replace(near[0], verdict="exit") if verified else near[0]
             if depth >= self.params.deep - 0.3:
                 self._go(stamp, "REACHED")
             else:
@@ -342,16 +451,48 @@ class EscapeFSM:
         )
 
 
+@dataclass(frozen=True)
+class Beams:
+    """One scan beam by beam, robot frame: ``reach`` (m; a beam without return gets the
+    laser's maximum range), ``angles`` (rad) and which beams returned (``valid``)."""
+
+    reach: FloatArray
+    angles: FloatArray
+    valid: NDArray[np.bool_]
+
+    @classmethod
+    def of(
+        cls, ranges: FloatArray, angle_min: float, increment: float, lo: float, hi: float
+    ) -> Beams:
+        r = np.asarray(ranges, dtype=float)
+        valid = (r >= lo) & (r <= hi)
+        angles = np.asarray(angle_min + np.arange(len(r)) * increment, dtype=float)
+        return cls(np.where(valid, r, hi), angles, valid)
+
+    def points(self) -> FloatArray:
+        """The returns as Cartesian points ``(N, 2)`` (as ``features.scan_points``)."""
+        r, a = self.reach[self.valid], self.angles[self.valid]
+        return np.column_stack([r * np.cos(a), r * np.sin(a)])
+
+
 def perceive(
     points: FloatArray,
     beams: NDArray[np.int64],
     pose: tuple[float, float, float],
     features: FeatureParams = FeatureParams(),
     exits: ExitParams = ExitParams(),
+    scan: Beams | None = None,
 ) -> tuple[list[Mouth], FloatArray | None]:
-    """Exits seen in one scan and the centroid of its points, both in the frame ``pose`` is in."""
+    """Exits seen in one scan and the centroid of its points, both in the frame ``pose`` is in;
+    with the whole ``scan``, each mouth with what a look through it shows."""
     segments = split_and_merge(points, beams, features)
-    mouths = [m.from_frame(pose) for m in find_exits(segments, exits, points)]
+    found = find_exits(segments, exits, points)
+    if scan is not None:
+        found = [
+            replace(m, verdict=look_through(scan.reach, scan.angles, scan.valid, m, exits))
+            for m in found
+        ]
+    mouths = [m.from_frame(pose) for m in found]
     if len(points) == 0:
         return mouths, None
     # head for the far part of what is seen: what is far is what is seen worst
@@ -360,6 +501,30 @@ def perceive(
     c, s = math.cos(pose[2]), math.sin(pose[2])
     centroid = np.array([[c, -s], [s, c]]) @ far.mean(axis=0) + np.array(pose[:2])
     return mouths, centroid
+
+
+def decide(
+    fsm: EscapeFSM,
+    stamp: float,
+    pose: tuple[float, float, float],
+    scan: Beams,
+    features: FeatureParams = FeatureParams(),
+    exits: ExitParams = ExitParams(),
+) -> Target:
+    """One scan through perception and the state machine (``pose`` in the odometry frame):
+    the exits seen and what a look through each shows, whether the chosen mouth is closed or a
+    dead end, and the target that follows."""
+    points = scan.points()
+    beams = np.flatnonzero(scan.valid).astype(np.int64)
+    mouths, centroid = perceive(points, beams, pose, features, exits, scan)
+    chosen = None if fsm.mouth is None else fsm.mouth.into_frame(pose)
+    blocked = chosen is not None and mouth_blocked(points, chosen)
+    verdict: Verdict = (
+        "unknown"
+        if chosen is None
+        else look_through(scan.reach, scan.angles, scan.valid, chosen, exits)
+    )
+    return fsm.update(stamp, pose, mouths, centroid, blocked, verdict)
 
 
 def mouth_blocked(points: FloatArray, mouth: Mouth, within: float = 4.0) -> bool:

@@ -24,7 +24,7 @@ from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Spe
 from common.service import ScanService, Service
 from common.session import SessionOptions
 from common.world import World, load_world
-from services.supervisor.escape import EscapeFSM, EscapeParams, ExitParams, mouth_blocked, perceive
+from services.supervisor.escape import Beams, EscapeFSM, EscapeParams, ExitParams, decide
 from services.supervisor.hospital import HospitalFSM, HospitalParams, PathNews
 from services.viewer.render import Scene, render_pov
 from worlds import DEFAULT_WORLD
@@ -152,17 +152,16 @@ class EscapeSupervisor(SupervisorService):
         if odom is None:
             return
         pose = (odom.x, odom.y, odom.a)
-        points, beams = scan_points(
+        whole = Beams.of(
             scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
         )
-        mouths, centroid = perceive(
-            points, beams, pose, self.settings.features, self.settings.exits
+        before, changes = self.fsm.state, len(self.fsm.changes)
+        target = decide(
+            self.fsm, scan.stamp, pose, whole, self.settings.features, self.settings.exits
         )
-        blocked = self.fsm.mouth is not None and mouth_blocked(
-            points, self.fsm.mouth.into_frame(pose)
-        )
-        before = self.fsm.state
-        target = self.fsm.update(scan.stamp, pose, mouths, centroid, blocked)
+        for stamp, reason in self.fsm.changes[changes:]:
+            self.logger.info("t=%.2f s: %s", stamp, reason)
+            self.publish_event("exit_dropped", reason, stamp, {"reason": reason})
         if self.fsm.state != before:
             self.transition_event(scan.stamp, before, self.fsm.state)
         if self._changed(target.x, target.y, target.a):

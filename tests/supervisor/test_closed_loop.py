@@ -3,22 +3,22 @@
 import numpy as np
 import pytest
 
-from common.features import scan_points
-from common.world import load_world
+from common.world import load_world, world_from_dict
 from pico.evaluation import escape_lower_bound, past_finish
 from services.controller.potential_field import PotentialField
-from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, SimCore
-from services.supervisor.escape import EscapeFSM, mouth_blocked, perceive
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
+from services.supervisor.escape import Beams, EscapeFSM, decide
+from worlds.escape import Pocket, escape_room
 
 
-def escape(world, timeout=60.0):
-    core, fsm, controller = SimCore(world), EscapeFSM(), PotentialField()
+def escape(world, timeout=60.0, fsm=None):
+    core, controller = SimCore(world), PotentialField()
+    fsm = fsm or EscapeFSM()
     tick = core.observe()
     while tick.stamp < timeout:
-        points, beams = scan_points(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, 0.01, 10.0)
-        mouths, centroid = perceive(points, beams, tick.odom)
-        blocked = fsm.mouth is not None and mouth_blocked(points, fsm.mouth.into_frame(tick.odom))
-        target = fsm.update(tick.stamp, tick.odom, mouths, centroid, blocked)
+        scan = Beams.of(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)
+        target = decide(fsm, tick.stamp, tick.odom, scan)
+        points = scan.points()
         command, _ = controller.step(tick.stamp, tick.odom, (target.x, target.y, target.a), points)
         core.set_command(*command)
         tick = core.step()
@@ -35,3 +35,18 @@ def test_the_seed_rooms_are_escaped_without_contact_close_to_the_lower_bound(nam
     finish_t, collisions = escape(world)
     assert collisions == 0
     assert finish_t <= 1.3 * escape_lower_bound(world)
+
+
+def test_a_pocket_facing_the_start_with_the_exit_behind_is_seen_through_and_escaped():
+    corners = np.array([[0, 0], [5, 0], [5, 4], [0, 4]], dtype=float)
+    pocket = Pocket(side=0, start=2.1, width=0.8, depth=0.7)  # x 2.1-2.9 at y = 0, facing PICO
+    data = escape_room("t", corners, 2, 2.0, 0.9, 4.0, (2.5, 2.0, -np.pi / 2), pockets=[pocket])
+    world = world_from_dict(data)
+    fsm = EscapeFSM()
+    finish_t, collisions = escape(world, fsm=fsm)
+    assert collisions == 0
+    # a robot that trusts the pocket stalls in it for seconds: 26 s here against a bound of 10 s
+    assert finish_t <= 1.3 * escape_lower_bound(world), fsm.changes
+    # the odometry frame starts at the start pose, facing the pocket 2 m ahead: remembered there
+    assert any(np.linalg.norm(mid - np.array([2.0, 0.0])) < 0.15 for mid in fsm.dead_ends)
+    assert [b for _, _, b in fsm.transitions] == ["EXECUTING"]  # straight for the real exit

@@ -14,11 +14,12 @@ from services.supervisor.escape import (
     Mouth,
     escape_target,
     find_exits,
+    look_through,
     mouth_blocked,
     perceive,
     sees_through,
 )
-from worlds.escape import escape_room
+from worlds.escape import Pocket, escape_room
 
 
 def segments_seen(world, pose):
@@ -200,3 +201,56 @@ def test_sees_through_a_real_opening_but_not_a_wall_seen_edge_on():
     assert sees_through(np.array([[0.0, 3.0]]), mouth)  # nothing returned that way
     wall = np.column_stack([np.full(50, 2.05), np.linspace(-1, 1, 50)])
     assert not sees_through(wall, mouth)
+
+
+SQUARE = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
+
+
+def look(pockets, pose, gap_world, normal_world, exit_start=1.5):
+    """``look_through`` the gap from ``gap_world[0]`` to ``[1]`` (world frame) from ``pose``,
+    in a 4 m square room whose exit is the top side's gap 1.5-2.5 m from (4, 4)."""
+    world = world_from_dict(
+        escape_room("t", SQUARE, 2, exit_start, 1.0, 4.0, (2.0, 2.0, 0.0), pockets=pockets)
+    )
+    ranges = cast(pose, world.walls, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    valid = ranges <= 10.0
+    angles = ANGLE_MIN + np.arange(BEAMS) * ANGLE_INCREMENT
+    near, far = (np.array(relative(pose, (x, y, 0.0))[:2]) for x, y in gap_world)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    normal = np.array([[c, s], [-s, c]]) @ np.array(normal_world, dtype=float)
+    mouth = Mouth(near, far, normal)
+    return look_through(np.where(valid, ranges, 10.0), angles, valid, mouth)
+
+
+EXIT = ([(2.5, 4.0), (1.5, 4.0)], (0.0, 1.0))  # the top side's gap, out of the room is +y
+POCKET_BELOW = Pocket(side=0, start=1.5, width=0.8, depth=0.7)  # x 1.5-2.3 at y = 0, 0.7 m deep
+POCKET_BELOW_GAP = ([(1.5, 0.0), (2.3, 0.0)], (0.0, -1.0))
+
+
+def test_a_corridor_that_runs_on_is_an_exit():
+    assert look([], (2.0, 2.0, math.pi / 2), *EXIT) == "exit"
+
+
+def test_a_pocket_as_wide_as_a_corridor_is_a_dead_end():
+    assert look([POCKET_BELOW], (2.0, 2.0, -math.pi / 2), *POCKET_BELOW_GAP) == "dead_end"
+
+
+def test_a_corridor_seen_at_10_degrees_is_not_settled_yet():
+    pose = (3.6, 3.72, math.pi)  # the mouth's middle 10 degrees off the line of its wall
+    assert math.degrees(math.atan2(4.0 - 3.72, 3.6 - 2.0)) == pytest.approx(10, abs=0.5)
+    assert look([], pose, *EXIT) == "unknown"
+
+
+def test_a_pocket_beside_the_real_exit_is_told_apart_from_it():
+    beside = Pocket(side=2, start=0.5, width=0.7, depth=0.6)  # x 3.5-2.8 at y = 4, next to the exit
+    pose = (2.6, 1.5, math.pi / 2)
+    assert look([beside], pose, *EXIT) == "exit"
+    assert look([beside], pose, [(3.5, 4.0), (2.8, 4.0)], (0.0, 1.0)) == "dead_end"
+
+
+def test_find_exits_takes_a_pocket_for_a_mouth_that_look_through_then_rejects():
+    world = world_from_dict(
+        escape_room("t", SQUARE, 2, 1.5, 1.0, 4.0, (2.0, 2.0, 0.0), pockets=[POCKET_BELOW])
+    )
+    mouths = find_exits(segments_seen(world, (2.0, 2.0, -math.pi / 2)))
+    assert any(abs(m.width - 0.8) < 0.1 and m.mid[0] > 1.5 for m in mouths)  # it looks like one

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from common.geometry import footprint_clearance
+from common.raycast import cast
 from common.world import load_world, world_from_dict
-from worlds.escape import random_escape_room
+from worlds.escape import POCKET_DEPTH, POCKET_GAP, POCKET_WIDTH, random_escape_room
 
 SEEDS = range(200)
 ROBOT_WIDTH = 0.2  # the footprint's narrow side: a gap narrower than this cannot be driven through
@@ -70,6 +71,17 @@ def _gaps(walls, a, b):
     return gaps
 
 
+def _assert_closed_at(world, corners, side, at, depth):
+    """A beam from just inside the room, out through the point ``at`` m along ``side``, hits a
+    wall ``depth`` m beyond the side: the pocket is closed there."""
+    a, b = corners[side], corners[(side + 1) % 4]
+    d, out = (b - a) / np.linalg.norm(b - a), _outward_normal(a, b)
+    origin = a + d * at - out * 0.05
+    heading = math.atan2(out[1], out[0])
+    (reach,) = cast((origin[0], origin[1], heading), world.walls, 0.0, 1.0, 1)
+    assert reach == pytest.approx(depth + 0.05, abs=0.01)
+
+
 def _room(data):
     meta = data["_room"]
     return np.array(meta["corners"], dtype=float), meta
@@ -126,10 +138,19 @@ def test_random_room(seed):
     lo, hi = exit_gaps[0]
     assert lo <= t - meta["exit_width"] / 2 + ON_LINE
     assert hi >= t + meta["exit_width"] / 2 - ON_LINE
-    # every other gap in the room's walls is too narrow for the robot
-    others = [g for i, (p, q) in enumerate(_sides(corners)) for g in _gaps(world.walls, p, q)]
-    others.remove(exit_gaps[0])
-    assert all(hi - lo < ROBOT_WIDTH for lo, hi in others), others
+    # every other gap in the room's walls is too narrow for the robot, or a pocket's mouth
+    others = [(i, g) for i, (p, q) in enumerate(_sides(corners)) for g in _gaps(world.walls, p, q)]
+    others.remove((meta["exit_side"], exit_gaps[0]))
+    for side, start, width, depth in meta["pockets"]:
+        found = [  # (a block wall may leave a gap narrower than the robot next to it)
+            g
+            for i, g in others
+            if i == side and g[0] <= start + ON_LINE and g[1] >= start + width - ON_LINE
+        ]
+        assert found and found[0][1] - found[0][0] < width + ROBOT_WIDTH
+        others.remove((side, found[0]))
+        _assert_closed_at(world, corners, side, start + width / 2, depth)
+    assert all(hi - lo < ROBOT_WIDTH for _, (lo, hi) in others), others
 
     # the corridor: two walls leaving the ends of the exit, perpendicular to the side
     corridor = [w for w in world.walls if max((w[0:2] - a) @ outward, (w[2:4] - a) @ outward) > 1]
@@ -144,15 +165,52 @@ def test_random_room(seed):
     assert footprint_clearance((start["x"], start["y"], start["a"]), world.walls) > 0.2
 
 
+def test_rooms_have_0_1_or_2_pockets_apart_from_the_exit_and_each_other():
+    counts = set()
+    for seed in SEEDS:
+        data = random_escape_room(seed)
+        corners, meta = _room(data)
+        counts.add(len(meta["pockets"]))
+        taken = [(meta["exit_side"], *_exit_interval(data, corners, meta))]
+        for side, start, width, depth in meta["pockets"]:
+            assert POCKET_WIDTH[0] <= width <= POCKET_WIDTH[1] and POCKET_DEPTH[0] <= depth
+            assert depth <= POCKET_DEPTH[1]
+            length = float(np.linalg.norm(corners[(side + 1) % 4] - corners[side]))
+            assert start >= POCKET_GAP - ON_LINE and start + width <= length - POCKET_GAP + ON_LINE
+            for other, lo, hi in taken:
+                assert (
+                    other != side
+                    or start >= hi + POCKET_GAP - ON_LINE
+                    or (start + width <= lo - POCKET_GAP + ON_LINE)
+                ), seed
+            taken.append((side, start, start + width))
+    assert counts == {0, 1, 2}
+
+
+def test_a_room_without_its_pockets_is_the_same_room():
+    for seed in range(20):
+        full, bare = random_escape_room(seed), random_escape_room(seed, pockets=False)
+        assert full["sim"] == bare["sim"] and full["_room"]["corners"] == bare["_room"]["corners"]
+        assert bare["_room"]["pockets"] == []
+
+
+def _exit_interval(data, corners, meta):
+    a, b = corners[meta["exit_side"]], corners[(meta["exit_side"] + 1) % 4]
+    f0, f1 = np.array(data["sim"]["finish"], dtype=float)
+    d, out = (b - a) / np.linalg.norm(b - a), _outward_normal(a, b)
+    ends = sorted(float((f - 3.0 * out - a) @ d) for f in (f0, f1))
+    return ends[0], ends[1]
+
+
 def test_some_random_rooms_have_block_walls():
-    wall_counts = [len(random_escape_room(seed)["walls"]) for seed in SEEDS]
+    wall_counts = [len(random_escape_room(seed, pockets=False)["walls"]) for seed in SEEDS]
     assert any(n > 8 for n in wall_counts)
     assert any(n <= 8 for n in wall_counts)
 
 
-def test_solid_random_rooms_have_only_the_exit_gap():
+def test_solid_random_rooms_without_their_pockets_have_only_the_exit_gap():
     for seed in SEEDS:
-        data = random_escape_room(seed)
+        data = random_escape_room(seed, pockets=False)
         if len(data["walls"]) > 8:
             continue
         corners, meta = _room(data)
