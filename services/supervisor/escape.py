@@ -257,6 +257,7 @@ class EscapeParams(StrictModel):
     lookahead: float = 1.0  # the carrot on the centre line, this far ahead of the robot
     blocked_scans: int = 5  # a mouth seen closed in this many scans running was a mistake
     same_mouth: float = 0.5  # a detection this close to the known mouth refines it
+    same_width: float = 0.25  # m: and a dead end is the same one only if about as wide
     forget_after: float = 6.0  # s after which a mouth found closed may be tried again
     dead_end_scans: int = 2  # the chosen mouth seen a dead end in this many scans running: dropped
     stall_s: float = 6.0  # s without getting progress_m nearer the goal in the corridor: dropped
@@ -326,22 +327,24 @@ class EscapeFSM:
     blocked_scans: int = 0
     dead_end_scans: int = 0
     rejected: list[tuple[float, FloatArray]] = field(default_factory=list)
-    dead_ends: list[FloatArray] = field(default_factory=list)  # mouths of pockets: never again
+    dead_ends: list[Mouth] = field(default_factory=list)  # mouths of pockets: never again
     transitions: list[tuple[float, State, State]] = field(default_factory=list)
     changes: list[tuple[float, str]] = field(default_factory=list)  # each mind change, its reason
     _progress: tuple[float, float] = (0.0, math.inf)  # (when, how far from the goal) last gained
 
     def _dead(self, mouth: Mouth) -> bool:
+        """Whether ``mouth`` is one seen to be a dead end: near it and as wide (a wrong, wider
+        estimate that overlaps a real exit must not rule that exit out)."""
         return any(
-            float(np.linalg.norm(mouth.mid - mid)) < self.params.same_mouth
-            for mid in self.dead_ends
+            self._same(mouth, dead) and abs(mouth.width - dead.width) < self.params.same_width
+            for dead in self.dead_ends
         )
 
     def _drop(self, stamp: float, reason: str, dead: bool) -> None:
         """Give up the chosen mouth, remember it, and look for another."""
         assert self.mouth is not None
         if dead:
-            self.dead_ends.append(self.mouth.mid)
+            self.dead_ends.append(self.mouth)
         else:
             self.rejected.append((stamp, self.mouth.mid))
         self.changes.append((stamp, reason))
@@ -405,7 +408,7 @@ class EscapeFSM:
         position = np.array(pose[:2])
         if self.state == "EXECUTING" and self.mouth is not None:
             self._check(stamp, position, verdict, blocked)
-        self.dead_ends += [m.mid for m in mouths if m.verdict == "dead_end" and not self._dead(m)]
+        self.dead_ends += [m for m in mouths if m.verdict == "dead_end" and not self._dead(m)]
         mouths = [m for m in mouths if not self._rejected(stamp, m) and not self._dead(m)]
         mouths = sorted(mouths, key=lambda m: m.verdict != "exit")  # (stable: nearest first)
         if self.state in ("INITIALIZING", "EXPLORING") and mouths:

@@ -48,5 +48,5 @@ def test_a_pocket_facing_the_start_with_the_exit_behind_is_seen_through_and_esca
     # a robot that trusts the pocket stalls in it for seconds: 26 s here against a bound of 10 s
     assert finish_t <= 1.3 * escape_lower_bound(world), fsm.changes
     # the odometry frame starts at the start pose, facing the pocket 2 m ahead: remembered there
-    assert any(np.linalg.norm(mid - np.array([2.0, 0.0])) < 0.15 for mid in fsm.dead_ends)
+    assert any(np.linalg.norm(m.mid - np.array([2.0, 0.0])) < 0.15 for m in fsm.dead_ends)
     assert [b for _, _, b in fsm.transitions] == ["EXECUTING"]  # straight for the real exit

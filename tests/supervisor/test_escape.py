@@ -254,3 +254,15 @@ def test_find_exits_takes_a_pocket_for_a_mouth_that_look_through_then_rejects():
     )
     mouths = find_exits(segments_seen(world, (2.0, 2.0, -math.pi / 2)))
     assert any(abs(m.width - 0.8) < 0.1 and m.mid[0] > 1.5 for m in mouths)  # it looks like one
+
+
+def test_a_dead_end_rules_out_only_mouths_as_wide_as_it():
+    fsm = EscapeFSM()
+    wide = Mouth(np.array([3.0, -0.9]), np.array([3.0, 0.8]), np.array([1.0, 0.0]), "dead_end")
+    real = Mouth(np.array([3.0, -0.5]), np.array([3.0, 0.4]), np.array([1.0, 0.0]))
+    fsm.update(0.0, (0.0, 0.0, 0.0), [wide], None)
+    assert fsm.state == "INITIALIZING" and len(fsm.dead_ends) == 1  # never taken
+    fsm.update(0.1, (0.0, 0.0, 0.0), [wide, real], None)
+    assert fsm.state == "EXECUTING" and fsm.mouth is real  # 0.1 m off, but 0.8 m narrower
+    again = Mouth(wide.near + 0.05, wide.far + 0.05, wide.normal)
+    assert fsm._dead(again)
