@@ -22,7 +22,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.config import StrictModel
-from common.features import FeatureParams, FloatArray, Segment, intersect, split_and_merge
+from common.features import (
+    FeatureParams,
+    FloatArray,
+    Segment,
+    intersect,
+    scan_points,
+    split_and_merge,
+)
 from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, wrap_angle
 
 State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
@@ -457,11 +464,14 @@ class EscapeFSM:
 @dataclass(frozen=True)
 class Beams:
     """One scan beam by beam, robot frame: ``reach`` (m; a beam without return gets the
-    laser's maximum range), ``angles`` (rad) and which beams returned (``valid``)."""
+    laser's maximum range), ``angles`` (rad) and which beams returned (``valid``); and the
+    returns as ``features.scan_points`` gives them (``points`` and their beam ``indices``)."""
 
     reach: FloatArray
     angles: FloatArray
     valid: NDArray[np.bool_]
+    points: FloatArray
+    indices: NDArray[np.int64]
 
     @classmethod
     def of(
@@ -470,12 +480,8 @@ class Beams:
         r = np.asarray(ranges, dtype=float)
         valid = (r >= lo) & (r <= hi)
         angles = np.asarray(angle_min + np.arange(len(r)) * increment, dtype=float)
-        return cls(np.where(valid, r, hi), angles, valid)
-
-    def points(self) -> FloatArray:
-        """The returns as Cartesian points ``(N, 2)`` (as ``features.scan_points``)."""
-        r, a = self.reach[self.valid], self.angles[self.valid]
-        return np.column_stack([r * np.cos(a), r * np.sin(a)])
+        points, indices = scan_points(r, angle_min, increment, lo, hi)
+        return cls(np.where(valid, r, hi), angles, valid, points, indices)
 
 
 def perceive(
@@ -517,9 +523,8 @@ def decide(
     """One scan through perception and the state machine (``pose`` in the odometry frame):
     the exits seen and what a look through each shows, whether the chosen mouth is closed or a
     dead end, and the target that follows."""
-    points = scan.points()
-    beams = np.flatnonzero(scan.valid).astype(np.int64)
-    mouths, centroid = perceive(points, beams, pose, features, exits, scan)
+    points = scan.points
+    mouths, centroid = perceive(points, scan.indices, pose, features, exits, scan)
     chosen = None if fsm.mouth is None else fsm.mouth.into_frame(pose)
     blocked = chosen is not None and mouth_blocked(points, chosen)
     verdict: Verdict = (

@@ -18,8 +18,8 @@ def escape(world, timeout=60.0, fsm=None):
     while tick.stamp < timeout:
         scan = Beams.of(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)
         target = decide(fsm, tick.stamp, tick.odom, scan)
-        points = scan.points()
-        command, _ = controller.step(tick.stamp, tick.odom, (target.x, target.y, target.a), points)
+        goal = (target.x, target.y, target.a)
+        command, _ = controller.step(tick.stamp, tick.odom, goal, scan.points)
         core.set_command(*command)
         tick = core.step()
         if past_finish(world, tick.truth):
