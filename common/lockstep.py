@@ -195,6 +195,14 @@ class ProducerClock:
                 return self.tocks[seq]
         return None
 
+    def resync(self, received: dict[str, int]) -> None:
+        """What has arrived (``received``, per key) is all of the newest tock's messages that
+        ever will: the rest was lost (put before the producer's session knew of this
+        consumer, say, after either restarted). Without this, each lost message would keep
+        every later tick waiting out its timeout."""
+        if self._last is not None:
+            self.offset = {k: self._last.sent.get(k, 0) - n for k, n in received.items()}
+
     def complete(self, tick: int, received: dict[str, int], ran: int | None = None) -> bool:
         """Whether everything the producer made for ``tick`` is here: a tock of ``tick -
         latency`` or later, and every message the visible one counts on the keys the consumer

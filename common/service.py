@@ -440,12 +440,19 @@ class Service:
         if self.name in LOCKSTEP_SERVICES:
             self._put_tock = self.publisher(self.keys.lockstep(self.name))
 
+    def _received_from(self, producer: str) -> dict[str, int]:
+        """How many messages have arrived on each key ``producer`` puts that this one reads."""
+        return {
+            r.key: r.tagged.received
+            for r in self._readers
+            if r.tagged is not None and producer_of(r.key) == producer
+        }
+
     def _missing(self, clock: Clock) -> list[str]:
         """The producers of which a message that ``clock`` counts has not come yet."""
-        received = {r.key: r.tagged.received for r in self._readers if r.tagged is not None}
         waiting = []
         for name, due in clock.tocks.items():
-            mine = {k: n for k, n in received.items() if producer_of(k) == name}
+            mine = self._received_from(name)
             if not mine:
                 continue
             known = self._clocks.setdefault(name, ProducerClock(name, 0))
@@ -476,6 +483,8 @@ class Service:
                 self.log.warning(
                     "lockstep", f"tick {tick}: gave up waiting for {', '.join(self._waiting)}"
                 )
+                for name in self._waiting:  # what has not come by now never will
+                    self._clocks[name].resync(self._received_from(name))
                 break
             self.stopping.wait(DATA_POLL_S)
         self._waiting = []

@@ -212,3 +212,16 @@ def test_a_service_outside_the_run_is_waited_for_once_it_has_tocked():
     gate.put("planner", TockInfo(0, {"path": 0}))
     gate.sent(1)
     assert gate.waiting(2) == ["planner"]
+
+
+def test_after_a_loss_and_a_resync_later_tocks_are_complete_again():
+    clock = ProducerClock("localizer", latency=0)
+    clock.put(TockInfo(10, {"pose": 3}))
+    assert clock.complete(10, {"pose": 3})
+    clock.put(TockInfo(11, {"pose": 4}))
+    assert not clock.complete(11, {"pose": 3})  # pose 4 was lost on the way
+    clock.resync({"pose": 3})
+    assert clock.complete(11, {"pose": 3})
+    clock.put(TockInfo(12, {"pose": 5}))
+    assert not clock.complete(12, {"pose": 3})  # the next one is waited for as before
+    assert clock.complete(12, {"pose": 4})
