@@ -83,6 +83,16 @@ class Mover(StrictModel):
     final_pose: XYA
 
 
+class Teleport(StrictModel):
+    """Extension: at ``at_s`` of simulated time the robot is carried to ``(x, y, a)``, and no
+    sensor tells (a kidnapping, the standard test of global relocalization)."""
+
+    at_s: StrictFloat = Field(ge=0)
+    x: StrictFloat
+    y: StrictFloat
+    a: StrictFloat = 0.0
+
+
 class SimBlock(StrictModel):
     start: Pose2 | None = None
     doors_closed: list[Index] = []
@@ -91,6 +101,7 @@ class SimBlock(StrictModel):
     finish: tuple[XY, XY] | None = None
     noise: Noise = Noise()
     seed: StrictInt | None = None
+    teleports: list[Teleport] = []
 
 
 class _RawWorld(StrictModel):
@@ -269,12 +280,21 @@ def _check_sim(
             raise _fail(source, f"sim.movers[{i}]", "init_pose and final_pose are the same place")
     if sim.finish is not None and np.allclose(sim.finish[0], sim.finish[1]):
         raise _fail(source, "sim.finish", "the finish line has zero length")
-    if sim.start is None:
-        return
-    pose = (sim.start.x, sim.start.y, sim.start.a)
-    solids: list[tuple[str, FloatArray, FloatArray | None]] = [
-        (f"walls[{i}]", walls[i : i + 1], None) for i in range(len(walls))
-    ]
+    solids = _solids(sim, walls, cabinets, doors)
+    if sim.start is not None:
+        _check_free((sim.start.x, sim.start.y, sim.start.a), solids, source, "sim.start")
+    for i, jump in enumerate(sim.teleports):
+        _check_free((jump.x, jump.y, jump.a), solids, source, f"sim.teleports[{i}]")
+
+
+Solid = tuple[str, FloatArray, FloatArray | None]  # name, segments, polygon (None: a wall)
+
+
+def _solids(
+    sim: SimBlock, walls: FloatArray, cabinets: list[Cabinet], doors: list[FloatArray]
+) -> list[Solid]:
+    """What the robot may not overlap at tick 0, by the name an error gives it."""
+    solids: list[Solid] = [(f"walls[{i}]", walls[i : i + 1], None) for i in range(len(walls))]
     solids += [(f"cabinets[{c.id}]", polygon_segments(c.polygon), c.polygon) for c in cabinets]
     solids += [(f"doors[{i}]", doors[i], None) for i in sim.doors_closed]
     solids += [
@@ -284,13 +304,17 @@ def _check_sim(
     for i, mover in enumerate(sim.movers):
         box = box_polygon(*mover.init_pose, mover.length, mover.width)
         solids.append((f"sim.movers[{i}]", polygon_segments(box), box))
+    return solids
+
+
+def _check_free(
+    pose: tuple[float, float, float], solids: list[Solid], source: str, where: str
+) -> None:
     for name, segs, polygon in solids:
         inside = polygon is not None and point_in_polygon((pose[0], pose[1]), polygon)
         if inside or footprint_clearance(pose, segs) <= 0.0:
             raise _fail(
-                source,
-                "sim.start",
-                f"the robot's footprint at ({pose[0]}, {pose[1]}) overlaps {name}",
+                source, where, f"the robot's footprint at ({pose[0]}, {pose[1]}) overlaps {name}"
             )
 
 

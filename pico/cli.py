@@ -53,8 +53,15 @@ def _bench(args: argparse.Namespace) -> int:
         return run_latency_bench(args.world, args.cabinets, args.runs, args.report)
     if args.suite == "localizer":
         from pico.localizer_bench import run_localizer_bench
+        from pico.relocalization_bench import run_relocalization_bench
 
-        return run_localizer_bench(args.world, args.runs, args.starts, args.report)
+        code = 0
+        if args.runs or args.starts:
+            code = run_localizer_bench(args.world, args.runs, args.starts, args.report)
+        if args.hospitals:
+            report = args.report and args.report.with_name(f"{args.report.stem}-hospitals.json")
+            code |= run_relocalization_bench(args.hospitals, args.kidnaps, args.seed, report)
+        return code
     return run_sim_bench(args.world, args.repeats, args.report)
 
 
@@ -173,6 +180,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument(
         "--starts", type=int, default=20, help="localizer: random start poses (default 20)"
+    )
+    bench.add_argument(
+        "--hospitals",
+        type=int,
+        default=20,
+        help="localizer: generated hospitals that differ from their map (closed doors, clutter,"
+        " people), each with a start and kidnappings (default 20; 0 to leave out)",
+    )
+    bench.add_argument(
+        "--kidnaps", type=int, default=1, help="localizer: kidnappings per hospital (default 1)"
     )
     bench.add_argument("--repeats", type=int, default=7, help="runs per figure; medians are quoted")
     bench.add_argument(

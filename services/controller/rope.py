@@ -28,6 +28,8 @@ class RopeParams(StrictModel):
     stale_s: float = Field(0.3, gt=0)  # no pose this fresh: stand still
     stop_distance: float = Field(0.04, gt=0)  # anything this near the footprint ahead: stop
     repel_speed: float = Field(0.25, gt=0)  # m/s while following the repulsive field
+    turn_speed: float = Field(0.6, gt=0)  # rad/s of a turn on the spot (a search's full view)
+    turn_clearance: float = Field(0.3, gt=0)  # m: nearer than this, step away before turning
 
 
 def rope_target(
@@ -67,6 +69,16 @@ def blocked_ahead(points: FloatArray, velocity: tuple[float, float], stop_distan
         return False
     ahead = points @ (np.array(velocity) / speed) > 0
     return bool(((footprint_distance(points) < stop_distance) & ahead).any())
+
+
+def turn_on_spot(points: FloatArray, params: RopeParams) -> tuple[float, float, float]:
+    """A turn on the spot, or a step away from the nearest laser point while anything is
+    nearer than ``turn_clearance`` (the footprint's corners sweep 0.22 m from its centre).
+    Needs no pose: it is what the robot does while the localizer searches."""
+    if len(points) and float(np.hypot(points[:, 0], points[:, 1]).min()) < params.turn_clearance:
+        vx, vy = away_from_nearest(points, params.repel_speed)
+        return (vx, vy, 0.0)
+    return (0.0, 0.0, params.turn_speed)
 
 
 def away_from_nearest(points: FloatArray, speed: float) -> tuple[float, float]:

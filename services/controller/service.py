@@ -23,7 +23,13 @@ from common.messages import Goal, Odometry, Path, PoseEstimate, Scan, Twist
 from common.service import ScanService, Service
 from common.session import SessionOptions
 from services.controller.potential_field import CONTROLLERS, FieldParams
-from services.controller.rope import RopeParams, away_from_nearest, blocked_ahead, rope_target
+from services.controller.rope import (
+    RopeParams,
+    away_from_nearest,
+    blocked_ahead,
+    rope_target,
+    turn_on_spot,
+)
 
 STOP_EVENT_EVERY_S = 1.0
 
@@ -35,9 +41,10 @@ class ControllerConfig(StrictModel):
 
 
 class ControlRequest(StrictModel):
-    """``repel``: follow the repulsive field for ``seconds`` of simulated time."""
+    """``repel``: follow the repulsive field for ``seconds`` of simulated time; ``turn``
+    (extension): turn on the spot for ``seconds``, pose or not (the localizer searching)."""
 
-    cmd: Literal["repel"]
+    cmd: Literal["repel", "turn"]
     seconds: float = Field(1.5, gt=0, le=10)
 
 
@@ -65,6 +72,8 @@ class ControllerService(ScanService):
         self.on_control(ControlRequest, self._handle)
         self.repel_seconds = 0.0
         self.repel_until = -math.inf
+        self.turn_seconds = 0.0
+        self.turn_until = -math.inf
         self.last_stop_event = -math.inf
         self.fields: dict[str, Any] | None = None  # debug data of the last step, sent after it
         self.answered = 0
@@ -84,7 +93,11 @@ class ControllerService(ScanService):
         return cls(options, config, mission=args.mission)  # type: ignore[arg-type]
 
     def _handle(self, request: ControlRequest) -> dict[str, Any]:
-        self.repel_seconds = request.seconds  # counted from the next scan
+        # counted from the next scan
+        if request.cmd == "turn":
+            self.turn_seconds = request.seconds
+        else:
+            self.repel_seconds = request.seconds
         return {"ok": True}
 
     def between_scans(self) -> None:
@@ -99,6 +112,8 @@ class ControllerService(ScanService):
         )
         if self.repel_seconds:
             self.repel_until, self.repel_seconds = scan.stamp + self.repel_seconds, 0.0
+        if self.turn_seconds:
+            self.turn_until, self.turn_seconds = scan.stamp + self.turn_seconds, 0.0
         if odom is None:
             command = (0.0, 0.0, 0.0)
         elif self.mission == "escape":
@@ -154,6 +169,8 @@ class ControllerService(ScanService):
     ) -> tuple[float, float, float]:
         rope = self.settings.rope
         pose = self._pose_now(scan, odom)
+        if scan.stamp < self.turn_until and pose is None:
+            return turn_on_spot(points, rope)
         if pose is None:
             return (0.0, 0.0, 0.0)
         if scan.stamp < self.repel_until:

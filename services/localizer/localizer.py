@@ -50,6 +50,8 @@ from services.localizer.search import (
     LikelihoodField,
     SearchParams,
     SearchResult,
+    beam_evidence,
+    distinct,
     grid_positions,
     inlier_fraction,
     positions_in_polygon,
@@ -78,6 +80,9 @@ class LocalizerParams(StrictModel):
     start_area_slack: float = Field(0.3, ge=0)  # a start-area fit may end this far outside it
     check_points: int = Field(200, ge=10)  # scan points of the per-scan fit check
     lost_inliers: float = Field(0.3, ge=0, le=1)
+    lost_beyond: float = Field(0.15, ge=0, le=1)  # more beams than this through walls: bad
+    check_stride: int = Field(4, ge=1)  # every this-th beam is cast for the fit check
+    recover_fit: float = Field(0.9, gt=0, le=1)  # a search around a lost pose must fit this
     lost_after_s: float = Field(1.0, ge=0)
     max_position_std: float = Field(0.25, gt=0)
     max_yaw_std: float = Field(0.15, gt=0)
@@ -87,6 +92,7 @@ class LocalizerParams(StrictModel):
         position_step=0.2, yaw_step=math.radians(4.0), kernel=0.24, score_points=80
     )
     global_retry_s: float = Field(1.0, ge=0)
+    local_recover_s: float = Field(2.0, ge=0)  # lost this long: search the whole map
     weak_margin: float = Field(0.02, ge=0)  # a lead this small must hold for `confirm` searches
     confirm: int = Field(3, ge=1)
     correct_distance: float = Field(0.1, ge=0)  # m driven since the last correction ...
@@ -114,7 +120,11 @@ class Localizer:
         self.params = params if params is not None else LocalizerParams()
         self.world = world
         self.landmarks: MapLandmarks = map_landmarks(world)
-        self.field = LikelihoodField(self.landmarks.segments, self.params.search.resolution)
+        # a door may be open or closed: a point on it fits, and no beam must find it there
+        self.doors: FloatArray = np.vstack([np.zeros((0, 4)), *world.doors])
+        self.field = LikelihoodField(
+            np.vstack([self.landmarks.segments, self.doors]), self.params.search.resolution
+        )
         self.status: Status = "initializing"
         self.mu = np.zeros(3)
         self.sigma = np.diag([1e3, 1e3, math.pi**2])
@@ -123,6 +133,8 @@ class Localizer:
         self.last_good: Pose | None = None
         self.driven_since_good = 0.0
         self.bad_since: float | None = None
+        self.lost_since = -math.inf
+        self.beyond = 0.0  # share of checked beams through walls at the last correction
         self.searches = 0
         self.search_ms = 0.0
         self.times_lost = 0
@@ -142,51 +154,79 @@ class Localizer:
         self.driven_since_good = 0.0
 
     def _search(self, scan: LaserScan, points: FloatArray, stamp: float, odom: Pose) -> Pose | None:
-        """Search for the pose as the status asks; the pose once it is sure of one."""
-        wide = self.status == "initializing" and self.start_area_failed
+        """Search for the pose as the status asks; the pose once it is sure of one.
+
+        Initializing: the start area, then (not sure there) the whole map. Lost: the box
+        around the estimate, grown by the distance driven since the last good pose, and after
+        ``local_recover_s`` without success the whole map (the pose held before was wrong, or
+        the robot was carried off)."""
+        wide = self._wide(stamp)
         retry = self.params.global_retry_s if wide else self.params.retry_s
         if stamp - self.last_search_stamp < retry:
             return None
         self.last_search_stamp = stamp
         started = time.perf_counter()
         p = self.params.search
-        yaws = np.arange(-math.pi, math.pi, p.yaw_step)
-        result: SearchResult | None = None
-        if self.status == "lost":
+        if wide:
+            g = self.params.global_search
+            result = self._run_search(scan, points, self._global_positions(), g)
+        elif self.status == "lost":
             half = self.params.recover_radius + self.params.recover_growth * self.driven_since_good
             centre = np.array(self.mu[:2])
-            positions = grid_positions(
+            box = grid_positions(
                 self.field, centre - half, centre + half, p.position_step, p.clearance
             )
-            result = search(self.field, self.landmarks.segments, scan, points, positions, yaws, p)
-        elif not wide and self.world.start_area is not None:
-            positions = positions_in_polygon(
+            result = self._verified(scan, points, self._run_search(scan, points, box, p))
+        else:
+            assert self.world.start_area is not None
+            area = positions_in_polygon(
                 self.field, self.world.start_area, p.position_step, p.clearance
             )
-            result = search(self.field, self.landmarks.segments, scan, points, positions, yaws, p)
+            result = self._run_search(scan, points, area, p)
             if result is not None and not self._near_start_area(result.pose):
                 result = None  # refined out of the area: the scan fits somewhere else better
-        else:
-            g = self.params.global_search
-            result = search(
-                self.field,
-                self.landmarks.segments,
-                scan,
-                points,
-                self._global_positions(),
-                np.arange(-math.pi, math.pi, g.yaw_step),
-                g,
-            )
         self.searches += 1
         self.search_ms = (time.perf_counter() - started) * 1000
         self.last_search = result
-        accepted = self._accept(result, odom)
+        # lost, only a confident pose will do: the same view searched again while standing
+        # still would confirm an ambiguous lead
+        accepted = (
+            self._accept(result, odom)
+            if self.status != "lost" or result is None or result.confident
+            else None
+        )
         if self.status == "initializing" and not wide:
             # a weak lead in the start area is confirmed there; anything less: search the map
             self.start_area_failed = accepted is None and self.pending is None
             if self.start_area_failed:
                 self.last_search_stamp = -math.inf  # search the whole map at the next scan
         return accepted
+
+    def _verified(
+        self, scan: LaserScan, points: FloatArray, local: SearchResult | None
+    ) -> SearchResult | None:
+        """A pose found around a lost estimate, if the whole map agrees: the box may not
+        hold the pose (a kidnapping), and a view that fits there may fit as well elsewhere."""
+        if local is None or local.fit < self.params.recover_fit:
+            return None
+        g = self.params.global_search
+        whole = self._run_search(scan, points, self._global_positions(), g)
+        if whole is None or not whole.confident:
+            return None
+        return whole if distinct(whole.pose, [local.pose], g) else local
+
+    def _wide(self, stamp: float) -> bool:
+        """Whether the next search covers the whole map."""
+        if self.status == "lost":
+            return stamp - self.lost_since >= self.params.local_recover_s
+        return self.start_area_failed or self.world.start_area is None
+
+    def _run_search(
+        self, scan: LaserScan, points: FloatArray, positions: FloatArray, params: SearchParams
+    ) -> SearchResult | None:
+        yaws = np.arange(-math.pi, math.pi, params.yaw_step)
+        segments = self.landmarks.segments
+        return search(self.field, segments, scan, points, positions, yaws, params, self.doors)
 
     def _accept(self, result: SearchResult | None, odom: Pose) -> Pose | None:
         """A confident search, or a weakly leading pose that the last ``confirm`` searches
@@ -286,16 +326,27 @@ class Localizer:
         nu = ekf.innovations(z[rows], z_hat)
         self.mu, self.sigma = ekf.update(self.mu, self.sigma, nu, h, q[rows])
 
-    def _check(self, points: FloatArray, stamp: float) -> float:
-        """Fit of the scan at the estimate; marks the localizer lost when it stays poor or the
-        covariance is past its bounds."""
+    def _check(self, scan: LaserScan, points: FloatArray, stamp: float) -> float:
+        """Fit of the scan at the estimate; marks the localizer lost when it stays poor (few
+        points near a wall, or beams that reach through walls: a wrong pose that happens to
+        put points near walls) or the covariance is past its bounds."""
+        pose = (float(self.mu[0]), float(self.mu[1]), float(self.mu[2]))
         inliers = inlier_fraction(
             self.field,
             subsample(points, self.params.check_points),
-            (float(self.mu[0]), float(self.mu[1]), float(self.mu[2])),
+            pose,
             self.params.search.inlier_distance,
         )
-        if inliers >= self.params.lost_inliers:
+        _, beyond = beam_evidence(
+            scan,
+            self.landmarks.segments,
+            pose,
+            self.params.search.beam_tolerance,
+            self.doors,
+            self.params.check_stride,
+        )
+        self.beyond = beyond
+        if inliers >= self.params.lost_inliers and beyond <= self.params.lost_beyond:
             self.bad_since = None
         elif self.bad_since is None:
             self.bad_since = stamp
@@ -307,6 +358,8 @@ class Localizer:
         stale = self.bad_since is not None and stamp - self.bad_since >= self.params.lost_after_s
         if too_wide or stale:
             self.status = "lost"
+            self.lost_since = stamp
+            self.last_search_stamp = -math.inf  # search at once
             self.times_lost += 1
             self.bad_since = None
         elif self.bad_since is None:
@@ -358,7 +411,7 @@ class Localizer:
         )
         lines = self._fuse_lines(obs)
         matched = self._fuse_points(obs)
-        inliers = self._check(points, stamp)
+        inliers = self._check(scan, points, stamp)
         debug = {
             "lines": obs.line_segments.tolist(),
             "corners": [

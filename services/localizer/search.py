@@ -217,20 +217,67 @@ def inlier_fraction(
 
 
 def beam_agreement(
-    scan: LaserScan, segments: FloatArray, pose: tuple[float, float, float], tolerance: float
+    scan: LaserScan,
+    segments: FloatArray,
+    pose: tuple[float, float, float],
+    tolerance: float,
+    doors: FloatArray | None = None,
 ) -> float:
     """Fraction of beams whose range agrees with the map cast from ``pose``, minus the fraction
-    that reach farther than the map allows. No return and nothing within range agree."""
-    expected = cast(pose, segments, scan.angle_min, scan.angle_increment, len(scan.ranges))
-    expected = np.where(expected > scan.range_max, np.inf, expected)
-    measured = np.where(
-        (scan.ranges < scan.range_min) | (scan.ranges > scan.range_max), np.inf, scan.ranges
+    that reach farther than the map allows (see ``beam_evidence``)."""
+    agree, beyond = beam_evidence(scan, segments, pose, tolerance, doors)
+    return agree - beyond
+
+
+def beam_evidence(
+    scan: LaserScan,
+    segments: FloatArray,
+    pose: tuple[float, float, float],
+    tolerance: float,
+    doors: FloatArray | None = None,
+    stride: int = 1,
+) -> tuple[float, float]:
+    """``(agree, beyond)``: the fractions of beams (every ``stride``-th) whose range agrees
+    with the map cast from ``pose``, and that reach farther than the map allows. No return
+    and nothing within range agree; a shorter beam (a person in front) counts for neither.
+
+    A door may be open or closed (the map cannot know): a beam agrees with the map cast with
+    the ``doors`` shut or with it cast through them, and only reaching past the walls behind
+    an open door counts against the pose."""
+    beams = LaserScan(
+        scan.ranges[::stride],
+        scan.angle_min,
+        scan.angle_increment * stride,
+        scan.range_min,
+        scan.range_max,
     )
+    through = _expected(beams, segments, pose)
+    shut = (
+        through
+        if doors is None or len(doors) == 0
+        else _expected(beams, np.vstack([segments, doors]), pose)
+    )
+    measured = np.where(
+        (beams.ranges < beams.range_min) | (beams.ranges > beams.range_max), np.inf, beams.ranges
+    )
+    agree = _agrees(measured, through, tolerance) | _agrees(measured, shut, tolerance)
+    with np.errstate(invalid="ignore"):
+        beyond = ~(np.isinf(through) & np.isinf(measured)) & (measured > through + tolerance)
+    return float(agree.mean()), float(beyond.mean())
+
+
+def _expected(
+    scan: LaserScan, segments: FloatArray, pose: tuple[float, float, float]
+) -> FloatArray:
+    """The ranges the map gives from ``pose`` (inf beyond the laser's range)."""
+    expected = cast(pose, segments, scan.angle_min, scan.angle_increment, len(scan.ranges))
+    return np.where(expected > scan.range_max, np.inf, expected)
+
+
+def _agrees(measured: FloatArray, expected: FloatArray, tolerance: float) -> NDArray[np.bool_]:
     both_open = np.isinf(expected) & np.isinf(measured)
     with np.errstate(invalid="ignore"):
-        agree = both_open | (np.abs(measured - expected) <= tolerance)
-        beyond = ~both_open & (measured > expected + tolerance)
-    return float(agree.mean() - beyond.mean())
+        return both_open | (np.abs(measured - expected) <= tolerance)
 
 
 def subsample(points: FloatArray, count: int) -> FloatArray:
@@ -239,9 +286,11 @@ def subsample(points: FloatArray, count: int) -> FloatArray:
     return points[::stride]
 
 
-def _distinct(
+def distinct(
     pose: tuple[float, float, float], others: list[tuple[float, float, float]], params: SearchParams
 ) -> bool:
+    """Whether ``pose`` is another hypothesis than each of ``others`` (apart by more than
+    ``distinct_position`` or ``distinct_yaw``)."""
     return all(
         math.hypot(pose[0] - o[0], pose[1] - o[1]) > params.distinct_position
         or abs(wrap_angle(pose[2] - o[2])) > params.distinct_yaw
@@ -257,9 +306,11 @@ def search(
     positions: FloatArray,
     yaws: FloatArray,
     params: SearchParams,
+    doors: FloatArray | None = None,
 ) -> SearchResult | None:
     """The best pose among ``positions x yaws`` for a scan (and its valid points in the robot
-    frame), refined; None when there is nothing to search (no positions or too few points)."""
+    frame), refined; None when there is nothing to search (no positions or too few points).
+    ``doors`` are segments that may be open or closed (see ``beam_agreement``)."""
     if len(positions) == 0 or len(points) < 10:
         return None
     sample = subsample(points, params.score_points)
@@ -269,17 +320,18 @@ def search(
     for flat in order:
         i, k = divmod(int(flat), len(yaws))
         pose = (float(positions[i, 0]), float(positions[i, 1]), float(yaws[k]))
-        if _distinct(pose, seeds, params):
+        if distinct(pose, seeds, params):
             seeds.append(pose)
             if len(seeds) == params.refine_candidates:
                 break
-    refined = [refine(sample, segments, seed, params.refine_iterations) for seed in seeds]
-    fits = [beam_agreement(scan, segments, pose, params.beam_tolerance) for pose in refined]
+    solid = segments if doors is None or len(doors) == 0 else np.vstack([segments, doors])
+    refined = [refine(sample, solid, seed, params.refine_iterations) for seed in seeds]
+    fits = [beam_agreement(scan, segments, pose, params.beam_tolerance, doors) for pose in refined]
     best = int(np.argmax(fits))
     others = [
         (fit, pose)
         for pose, fit in zip(refined, fits, strict=True)
-        if _distinct(pose, [refined[best]], params)
+        if distinct(pose, [refined[best]], params)
     ]
     runner_up, runner_up_pose = max(others, default=(0.0, None))
     return SearchResult(

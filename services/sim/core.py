@@ -109,6 +109,8 @@ class SimCore:
         self.obstacles = self._obstacles()
         self.min_clearance = footprint_clearance(self.truth, self.obstacles)
         self.distance = 0.0
+        self.teleports = 0
+        self._scheduled = sorted(sim.teleports, key=lambda t: t.at_s)  # the world's kidnappings
 
     @property
     def stamp(self) -> float:
@@ -118,6 +120,18 @@ class SimCore:
         """A new velocity command (robot frame), clipped to the caps; it holds for 0.5 s."""
         self.command = clip_command(vx, vy, va)
         self.command_stamp = self.stamp
+
+    def teleport(self, pose: tuple[float, float, float]) -> None:
+        """Move the robot to ``pose`` at once, telling no sensor (a kidnapping: odometry goes
+        on from where it was). ``ValueError`` if the footprint would touch anything there."""
+        if not all(math.isfinite(v) for v in pose):
+            raise ValueError(f"teleport pose must be finite, got {pose}")
+        clearance = footprint_clearance(pose, self._obstacles())
+        if clearance <= 0.0:
+            raise ValueError(f"teleport to ({pose[0]:.2f}, {pose[1]:.2f}) would touch an obstacle")
+        self.truth = (pose[0], pose[1], wrap_angle(pose[2]))
+        self.in_contact = False
+        self.teleports += 1
 
     def open_doors_near_robot(self) -> list[int]:
         """Start opening every closed door whose line is within 1 m; their indices."""
@@ -172,6 +186,12 @@ class SimCore:
     def step(self) -> Tick:
         """Advance one tick of 1/30 s and return what the sensors see afterwards."""
         events: list[SimEvent] = []
+        while self._scheduled and self._scheduled[0].at_s <= self.stamp + 1e-9:
+            jump = self._scheduled.pop(0)
+            try:
+                self.teleport((jump.x, jump.y, jump.a))
+            except ValueError as exc:  # a mover or a door stands there now: the robot stays
+                events.append(SimEvent("teleport", f"teleport refused: {exc}", {"at_s": jump.at_s}))
         if self.stamp - self.command_stamp > COMMAND_TIMEOUT_S + 1e-9:
             self.command = (0.0, 0.0, 0.0)
         for mover in self.movers:
@@ -215,6 +235,7 @@ class SimCore:
             "collisions": self.collisions,
             "min_clearance_m": self.min_clearance,
             "distance_m": self.distance,
+            "teleports": self.teleports,
             "doors": [d.state for d in self.doors],
             "movers": [[m.x, m.y, m.a] for m in self.movers],
             "in_start_area": self.world.start_area is not None

@@ -61,8 +61,11 @@ class ControlRequest(StrictModel):
     """``metrics``: the collisions, minimum clearance and distance as they were at tick
     ``at`` (a lockstep run ends at a tick the simulator has gone past)."""
 
-    cmd: Literal["reset", "pause", "resume", "step", "set_world", "metrics"]
+    cmd: Literal["reset", "pause", "resume", "step", "set_world", "metrics", "teleport"]
     n: int = Field(1, ge=1, le=100_000)
+    x: float | None = None  # teleport (extension): where the robot is carried, telling no one
+    y: float | None = None
+    a: float = 0.0
     world: str | None = None
     seed: int | None = None
     at: int | None = None
@@ -324,6 +327,14 @@ class SimService(Service):
         elif request.cmd == "step":
             for _ in range(request.n):
                 self._advance()
+        elif request.cmd == "teleport":
+            if request.x is None or request.y is None:
+                return {"ok": False, "error": "teleport needs 'x' and 'y'"}, False
+            try:
+                with self._core_lock:
+                    self.core.teleport((request.x, request.y, request.a))
+            except ValueError as exc:
+                return {"ok": False, "error": str(exc)}, False
         elif request.cmd == "metrics":
             at = self.core.seq if request.at is None else request.at
             if at not in self.metrics:

@@ -17,6 +17,12 @@ FINISHED; transitions I to X as the seed numbers them:
   announce, take the snapshot.
 - X    TASK_MANAGER -> FINISHED: the queue is empty.
 
+While the localizer does not track (not sure yet, or lost), nothing moves on: the controller
+stands still, and after ``turn_after_s`` the machine asks it to turn on the spot, ``turn_s`` at a
+time, so that the localizer's search sees all around. Once it tracks again after such a wait,
+the clocks of the state move on by the wait, and a goal that was under way is sent again under
+a new id (``relocalized``): the path was planned from a pose that may have been wrong.
+
 A cabinet whose plans keep failing is skipped with its reason, and the mission goes on: an
 attempt is an empty path (at most one per ``retry_s``, so that a person in a doorway can walk
 on) or no path within ``plan_timeout_s``; ``max_plan_attempts`` of them skip the cabinet. The
@@ -67,6 +73,8 @@ class HospitalParams(StrictModel):
     recovery_attempts: int = Field(2, ge=0)  # fine replans before the repulsive field
     repel_s: float = Field(1.5, gt=0)
     positioning_timeout_s: float = Field(20.0, gt=0)
+    turn_after_s: float = Field(1.0, ge=0)  # not tracking this long: turn on the spot
+    turn_s: float = Field(2.0, gt=0, le=10)  # one turn request's length
 
 
 @dataclass
@@ -79,6 +87,7 @@ class Actions:
     replan_fine: bool = False
     reset_map: bool = False  # forget what was mapped (a person's trail out of sight, say)
     repel_s: float = 0.0  # follow the repulsive field this long
+    turn_s: float = 0.0  # turn on the spot this long (the localizer searching)
     skipped: tuple[int, str] | None = None
 
 
@@ -109,6 +118,8 @@ class HospitalFSM:
     anchor: tuple[float, float, float] | None = None  # (x, y, t) of the last progress
     repel_until: float = -math.inf
     seen_paths: int = 0
+    untracked_since: float | None = None  # when the localizer stopped tracking
+    turn_until: float = -math.inf
 
     def _go(self, stamp: float, to: State, label: str) -> None:
         self.transitions.append((stamp, self.state, to, label))
@@ -178,6 +189,10 @@ class HospitalFSM:
         act = Actions()
         if self.state == "IDLE":
             self._go(stamp, "INITIALIZING", "I")
+        if not tracking and self.state != "FINISHED":
+            self._search_turn(stamp, act)
+        elif tracking and self.untracked_since is not None:
+            self._regained(stamp, act)
         if self.state == "INITIALIZING" and tracking:
             self._go(stamp, "TASK_MANAGER", "II")
         if self.state == "TASK_MANAGER":
@@ -241,6 +256,28 @@ class HospitalFSM:
             elif stamp - self.since > self.params.positioning_timeout_s:
                 self._skip(stamp, act, "could not position in time")
         return act
+
+    def _search_turn(self, stamp: float, act: Actions) -> None:
+        """Not tracking: after ``turn_after_s``, keep the robot turning on the spot."""
+        if self.untracked_since is None:
+            self.untracked_since = stamp
+        if stamp - self.untracked_since >= self.params.turn_after_s and stamp >= self.turn_until:
+            act.turn_s = self.params.turn_s
+            self.turn_until = stamp + self.params.turn_s
+
+    def _regained(self, stamp: float, act: Actions) -> None:
+        """Tracking again: the wait does not count, and a goal under way is sent again."""
+        assert self.untracked_since is not None
+        waited, self.untracked_since = stamp - self.untracked_since, None
+        self.turn_until = -math.inf
+        if self.state in ("IDLE", "INITIALIZING", "FINISHED", "TASK_MANAGER"):
+            return
+        self.shift(waited)
+        if waited >= self.params.turn_after_s and self.current is not None:
+            self.goal_id += 1
+            self.anchor = None
+            act.goal = (self.goal_id, self.cabinets[self.current])
+            self._go(stamp, "PLANNING", "relocalized")
 
     def _stalled(self, stamp: float, pose: Pose) -> bool:
         if self.anchor is None:

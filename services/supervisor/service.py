@@ -270,7 +270,7 @@ class HospitalSupervisor(SupervisorService):
         """The needed services that were up and whose tokens are gone."""
         return sorted((self.seen_alive & NEEDED) - self.alive)
 
-    def _missing(self, stamp: float) -> bool:
+    def _services_gone(self, stamp: float) -> bool:
         """Whether a service the mission needs has lost its token: then the mission waits (the
         controller stops the robot without a fresh pose or path). When it is back, the wait is
         taken off the state's clocks, the goal goes out again and a new plan is asked for."""
@@ -310,7 +310,7 @@ class HospitalSupervisor(SupervisorService):
         return current + list(self.fsm.queue)
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
-        if self._missing(scan.stamp):
+        if self._services_gone(scan.stamp):
             if scan.seq % FSM_DEBUG_EVERY == 0:
                 self._publish_fsm(scan)
             return
@@ -354,6 +354,8 @@ class HospitalSupervisor(SupervisorService):
             self.request("planner", {"cmd": "replan", "fine": True})
         if act.repel_s:
             self.request("controller", {"cmd": "repel", "seconds": act.repel_s})
+        if act.turn_s:
+            self.request("controller", {"cmd": "turn", "seconds": act.turn_s})
         if act.skipped is not None:
             cabinet, reason = act.skipped
             self.logger.warning("cabinet %d skipped: %s", cabinet, reason)

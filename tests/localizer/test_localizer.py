@@ -60,6 +60,29 @@ def test_a_kidnapped_robot_is_reported_lost_and_found_again():
     assert localizer.times_lost == 1
 
 
+def test_a_robot_carried_across_the_map_is_lost_within_2_s_and_found_again_while_turning():
+    core, localizer = SimCore(HOSPITAL, seed=5), Localizer(HOSPITAL)
+    tick = core.observe()
+    assert localize_tick(localizer, tick)[0].status == "tracking"
+    core.teleport((6.0, 4.5, 1.0))  # from the start area into the hallway's far end
+    statuses, wrong_s = [], 0.0
+    while tick.stamp < 12.0:
+        tick = core.step()
+        estimate, _ = localize_tick(localizer, tick)
+        statuses.append(estimate.status)
+        off = error(estimate, tick.truth) > 0.3
+        if estimate.status == "tracking" and off:
+            wrong_s += 1 / 30
+        if estimate.status == "tracking" and not off and "lost" in statuses:
+            break
+        # what the supervisor asks for while the localizer searches: turn on the spot
+        core.set_command(0.0, 0.0, 0.0 if estimate.status == "tracking" else 0.6)
+    assert "lost" in statuses and wrong_s <= 2.0
+    assert estimate.status == "tracking" and error(estimate, tick.truth) < 0.03
+    assert abs(wrap_angle(estimate.mu[2] - tick.truth[2])) < math.radians(1.0)
+    assert tick.stamp <= 10.0
+
+
 def test_a_localizer_started_in_the_middle_of_a_drive_finds_the_pose_without_the_start_area():
     core = SimCore(HOSPITAL, seed=3)
     follower = RouteFollower(HOSPITAL_ROUTE[:5])  # to room 1, far from the start area

@@ -15,12 +15,13 @@ from services.localizer.search import (
     LikelihoodField,
     SearchParams,
     beam_agreement,
+    beam_evidence,
     grid_positions,
     refine,
     search,
 )
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
-from tests.conftest import square_room
+from tests.conftest import door_room, square_room
 
 HOSPITAL = load_world("hospital")
 
@@ -64,6 +65,27 @@ def test_beam_agreement_is_high_at_the_truth_and_punishes_seeing_through_walls()
     assert at_truth > 0.85
     # half a metre to the left, some beams now end beyond the map's walls
     assert beam_agreement(laser(tick), segments, (6.0, 2.5, 0.5), 0.05) < 0.3
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_a_door_in_either_state_agrees_with_the_map_and_only_a_closed_one_cuts_beams(closed):
+    # facing a door 2 m ahead, 1 m wide: the beams within atan(0.5 / 2) of ahead meet it
+    world = door_room(1.0, 0.5, -1.0, doors_closed=[0] if closed else [])
+    tick = SimCore(world, seed=4).observe()
+    pose = (-1.0, 0.0, 0.0)
+    segments, doors = world.walls, np.vstack(world.doors)
+    angles = ANGLE_MIN + ANGLE_INCREMENT * np.arange(len(tick.ranges))
+    on_door = float((np.abs(angles) <= math.atan2(0.5, 2.0)).mean())
+    agree, beyond = beam_evidence(laser(tick), segments, pose, 0.05, doors)
+    assert agree == pytest.approx(1.0, abs=0.005) and beyond == 0.0
+    # a map that takes the door for an opening: a closed door's beams agree with nothing
+    agree_open, beyond_open = beam_evidence(laser(tick), segments, pose, 0.05)
+    assert agree_open == pytest.approx(1.0 - on_door if closed else 1.0, abs=0.005)
+    assert beyond_open == 0.0
+    # every 4th beam gives the same shares
+    assert beam_evidence(laser(tick), segments, pose, 0.05, doors, stride=4)[0] == pytest.approx(
+        1.0, abs=0.01
+    )
 
 
 def test_a_featureless_square_room_is_not_a_confident_fit():

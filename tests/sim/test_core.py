@@ -1,10 +1,11 @@
+import copy
 import math
 
 import numpy as np
 import pytest
 
 from common.geometry import footprint_clearance
-from common.world import world_from_dict
+from common.world import WorldError, world_from_dict
 from services.sim.core import (
     ANGLE_INCREMENT,
     ANGLE_MIN,
@@ -190,3 +191,36 @@ def test_standing_still_adds_no_drift_and_runs_are_reproducible():
     ta, tb = run(a, 50, (0.2, 0.1, 0.3)), run(b, 50, (0.2, 0.1, 0.3))
     np.testing.assert_array_equal(ta.ranges, tb.ranges)
     assert ta.odom == tb.odom
+
+
+def test_a_teleport_moves_the_robot_and_not_its_odometry():
+    core = SimCore(square_room(6.0, noise=QUIET))
+    run(core, 15, (0.3, 0.0, 0.0))
+    core.set_command(0.0, 0.0, 0.0)
+    odom_before = core.odometry.pose
+    core.teleport((-1.5, 1.0, 2.0))
+    assert core.truth == (-1.5, 1.0, 2.0)
+    assert core.teleports == 1
+    tick = core.step()  # standing still: odometry goes on from where it was
+    assert tick.odom == pytest.approx(odom_before)
+    assert tick.truth[:2] == pytest.approx((-1.5, 1.0))
+    with pytest.raises(ValueError, match="touch"):
+        core.teleport((2.95, 0.0, 0.0))  # the footprint would cross the wall at x = 3
+    with pytest.raises(ValueError, match="finite"):
+        core.teleport((math.nan, 0.0, 0.0))
+    assert core.truth == (-1.5, 1.0, 2.0)
+
+
+def test_the_worlds_teleports_happen_at_their_tick_and_a_blocked_one_is_reported():
+    world = square_room(6.0, noise=QUIET, teleports=[{"at_s": 0.5, "x": 1.0, "y": 1.0, "a": 0.5}])
+    core = SimCore(world)
+    run(core, 14)  # 14 ticks: 0.467 s
+    assert core.truth[:2] == pytest.approx((0.0, 0.0))
+    run(core, 2)  # the step that starts at 0.5 s carries it
+    assert core.truth == pytest.approx((1.0, 1.0, 0.5))
+    # a teleport onto an object in the world file is refused when the file is read
+    raw = copy.deepcopy(world.raw)
+    raw["sim"]["objects"] = [{"polygon": [[1.8, 1.8], [2.2, 1.8], [2.2, 2.2], [1.8, 2.2]]}]
+    raw["sim"]["teleports"] = [{"at_s": 1.0, "x": 2.0, "y": 2.0}]
+    with pytest.raises(WorldError, match=r"sim\.teleports\[0\].*sim\.objects\[0\]"):
+        world_from_dict(raw, "room")

@@ -191,3 +191,41 @@ def test_a_fault_waited_out_counts_neither_as_planning_time_nor_as_no_progress()
     assert fsm.state == "PLANNING" and fsm.plan_attempts == 0 and not actions[0].replan_fine
     _, actions = run(fsm, [(6.1, FAR, True, None, False)])  # 1.1 s of planning time: too long
     assert fsm.plan_attempts == 1 and actions[0].replan_fine
+
+
+def test_not_tracking_turns_the_robot_on_the_spot_and_tracking_again_sends_the_goal_anew():
+    params = HospitalParams(turn_after_s=1.0, turn_s=2.0)
+    fsm = HospitalFSM(CABINETS, [0, 3], params)
+    path = PathNews(1, False, 1)
+    run(fsm, [(0.0, FAR, True, None, False), (0.1, FAR, True, path, False)])
+    assert fsm.state == "EXECUTING" and fsm.goal_id == 1
+    lost = [(t, FAR, False, path, False) for t in (2.0, 2.5, 3.0, 4.9, 5.0, 7.0)]
+    _, actions = run(fsm, lost)
+    # turns start 1 s after tracking stopped, one request of 2 s at a time, nothing else
+    assert [a.turn_s for a in actions] == [0.0, 0.0, 2.0, 0.0, 2.0, 2.0]
+    assert all(a.goal is None and not a.replan_fine for a in actions)
+    assert fsm.state == "EXECUTING"
+    labels, actions = run(fsm, [(7.2, FAR, True, path, False)])
+    assert labels[-1] == "relocalized" and fsm.state == "PLANNING"
+    assert actions[0].goal is not None and actions[0].goal == (2, CABINETS[0])
+    assert actions[0].turn_s == 0.0
+    # the old path (goal 1) does not count for the new goal
+    run(fsm, [(7.3, FAR, True, path, False)])
+    assert fsm.state == "PLANNING"
+
+
+def test_a_short_gap_in_tracking_neither_turns_nor_replans():
+    fsm = HospitalFSM(CABINETS, [0], HospitalParams(turn_after_s=1.0))
+    path = PathNews(1, False, 1)
+    run(fsm, [(0.0, FAR, True, None, False), (0.1, FAR, True, path, False)])
+    _, actions = run(fsm, [(0.5, FAR, False, path, False), (0.8, FAR, True, path, False)])
+    assert not any(a.turn_s or a.goal for a in actions)
+    assert fsm.state == "EXECUTING" and fsm.goal_id == 1
+
+
+def test_initializing_without_a_pose_turns_until_the_localizer_is_sure():
+    fsm = HospitalFSM(CABINETS, [0], HospitalParams(turn_after_s=1.0, turn_s=2.0))
+    _, actions = run(fsm, [(t, None, False, None, False) for t in (0.0, 1.0, 2.0, 3.0)])
+    assert [a.turn_s for a in actions] == [0.0, 2.0, 0.0, 2.0]
+    labels, actions = run(fsm, [(3.5, FAR, True, None, False)])
+    assert labels[-2:] == ["II", "III"] and actions[0].goal is not None
