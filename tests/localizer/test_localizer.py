@@ -3,7 +3,7 @@
 import math
 
 from common.geometry import compose, relative, wrap_angle
-from common.world import load_world
+from common.world import World, load_world, world_from_dict
 from pico.localizer_bench import drive, localize_tick
 from pico.route import HOSPITAL_ROUTE, RouteFollower
 from services.localizer.localizer import Localizer
@@ -130,3 +130,54 @@ def test_scans_correct_only_after_enough_motion_or_time_and_predict_in_between()
     assert follower.done
     assert 0 < len(gaps) < 0.8 * tick.stamp * 30  # well under one correction per scan
     assert max(gaps) <= p.correct_interval + 1e-9
+
+
+def hallway(box: bool) -> World:
+    """A 10 x 2 m hallway along x with a room above its middle behind a closed door (|x| <=
+    0.5 on y = 1), the start area in the middle, the robot facing the door. Without ``box`` the
+    hallway with its door shut looks the same turned half round: facing the wall at y = -1.
+    With it, a box in the bottom-right end tells the two apart."""
+    xy = [(-5, -1), (5, -1), (5, 1), (-5, 1), (-0.5, 1), (0.5, 1), (-2, 1), (2, 1),
+          (-2, 4), (2, 4), (-0.4, -0.4), (0.4, -0.4), (0.4, 0.4), (-0.4, 0.4),
+          (4.0, -1.0), (4.6, -1.0), (4.6, -0.6), (4.0, -0.6)]  # fmt: skip
+    walls = [[0, 1], [1, 2], [2, 5], [4, 3], [3, 0], [6, 8], [8, 9], [9, 7]]
+    raw = {
+        "points": [{"x": x, "y": y} for x, y in xy],
+        "walls": walls + ([[14, 15], [15, 16], [16, 17], [17, 14]] if box else []),
+        "doors": [[[4, 5]]],
+        "start_area": [[[10, 11], [11, 12], [12, 13], [13, 10]]],
+        "sim": {"start": {"x": 0.1, "y": 0.0, "a": math.pi / 2}, "doors_closed": [0]},
+    }
+    return world_from_dict(raw, "hallway")
+
+
+def turn_until_sure(world: World, seconds: float) -> tuple[list[str], float, float]:
+    """Turn on the spot while the localizer is not tracking: its statuses, the longest time
+    tracking more than 0.3 m or 0.3 rad off (s), and the error when it first tracked."""
+    core, localizer = SimCore(world, seed=6), Localizer(world)
+    tick, statuses, wrong_s, first = core.observe(), [], 0.0, math.inf
+    while tick.stamp < seconds:
+        estimate, _ = localize_tick(localizer, tick)
+        statuses.append(estimate.status)
+        off = (
+            error(estimate, tick.truth) > 0.3
+            or abs(wrap_angle(estimate.mu[2] - tick.truth[2])) > 0.3
+        )
+        if estimate.status == "tracking":
+            wrong_s += off / 30
+            first = min(first, error(estimate, tick.truth)) if first == math.inf else first
+        core.set_command(0.0, 0.0, 0.0 if estimate.status == "tracking" else 0.6)
+        tick = core.step()
+    return statuses, wrong_s, first
+
+
+def test_a_hallway_that_looks_the_same_both_ways_with_its_door_shut_gives_no_confident_pose():
+    statuses, wrong_s, _ = turn_until_sure(hallway(box=False), 10.0)
+    assert wrong_s == 0.0
+    assert statuses[-1] == "initializing"  # not sure, and says so, after 10 s of turning
+
+
+def test_with_one_thing_to_tell_the_ends_apart_the_turn_finds_the_right_pose():
+    statuses, wrong_s, first = turn_until_sure(hallway(box=True), 10.0)
+    assert wrong_s == 0.0
+    assert "tracking" in statuses and first < 0.05
