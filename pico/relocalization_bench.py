@@ -3,10 +3,12 @@
 Each hospital is a bench variant of the shipped one (``worlds.hospital_variants``: its own start,
 unmapped objects, one random closed door, the walking people), and more: the door nearest the
 start area closed (every other hospital) and a trolley parked 0.1 m beside the start area
-(every third). The robot starts there, then is carried off (``SimCore.teleport``) to random free
+(every third), and a person walking back and forth past the start area, where there is
+room for one. The robot starts there, then is carried off (``SimCore.teleport``) to random free
 poses, ``kidnaps`` times, ``every_s`` apart. In between it does what the stack does: while the
-localizer does not track it turns on the spot (the supervisor's ask), and while it tracks it
-wanders on the truth's laser, so the estimate is judged while it moves. The simulator core and
+localizer does not track it turns on the spot as the controller does when the supervisor asks
+(``turn_on_spot``: first a step away from anything too near), and while it tracks it wanders on
+the truth's laser, so the estimate is judged while it moves. The simulator core and
 the ``Localizer`` run tick by tick in this process, without middleware.
 
 Per start or kidnapping (an episode) it measures the simulated time to the first correct track
@@ -17,6 +19,7 @@ over every tracking estimate after an episode's first correct one.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import statistics
@@ -26,7 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from common.features import scan_points
 from common.geometry import (
+    FloatArray,
     box_polygon,
     footprint_clearance,
     point_in_polygon,
@@ -35,8 +40,9 @@ from common.geometry import (
 )
 from common.world import World, world_from_dict
 from pico.localizer_bench import localize_tick
+from services.controller.rope import RopeParams, turn_on_spot
 from services.localizer.localizer import Localizer
-from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, SimCore, Tick
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore, Tick
 from worlds.hospital_variants import hospital_variant
 
 CORRECT_M, CORRECT_RAD = 0.1, 0.1  # a track this close to the truth is correct
@@ -45,6 +51,7 @@ WRONG_LIMIT_S = 2.0  # wrong this long while tracking: a wrong-confident track
 FOUND_WITHIN_S = 10.0  # the targets: initialized and found again within this
 FREE_CLEARANCE_M = 0.3  # a kidnapping's pose is this far from anything
 TURN_RAD_S, WANDER_M_S = 0.6, 0.25
+TURN = RopeParams(turn_speed=TURN_RAD_S)  # the controller's turn while the localizer searches
 EPISODE_S = 15.0  # simulated time from a start or a kidnapping to the next kidnapping
 
 
@@ -84,6 +91,7 @@ def robust_world(seed: int) -> tuple[World, list[int], bool]:
         )
         closed = sorted({*closed, nearest})
     trolley = seed % 3 == 0 and _park_trolley(raw, base)
+    _add_walker(raw, world_from_dict(raw, raw["name"]), seed)  # clear of the trolley too
     raw["sim"]["doors_closed"] = closed
     raw["name"] = f"{raw['name']}_robust"
     return world_from_dict(raw, raw["name"]), closed, trolley
@@ -109,6 +117,52 @@ def _park_trolley(raw: dict[str, Any], base: World) -> bool:
     return False
 
 
+def _add_walker(raw: dict[str, Any], base: World, seed: int) -> bool:
+    """A person walking back and forth past the start area, 3 m each way, passing 0.8 to 2 m
+    from its centre, where the walk is indoors and clear of walls, cabinets and objects by
+    0.05 m (the first such walk in an order drawn from ``seed``)."""
+    area = base.start_area
+    assert area is not None
+    walks = list(itertools.product(np.arange(16) * math.pi / 8, (0.8, 1.2, 1.6, 2.0), (0, -1, 1)))
+    for i in np.random.default_rng([seed, 3]).permutation(len(walks)):
+        heading, offset, shift = walks[int(i)]
+        side = np.array([math.cos(heading), math.sin(heading)])
+        along = np.array([-side[1], side[0]])
+        mid = area.mean(axis=0) + side * offset + along * shift
+        a, b = mid - along * 1.5, mid + along * 1.5
+        walk = float(heading + math.pi / 2)
+        if _clear_walk(base, a, b, walk):
+            raw["sim"]["movers"].append(
+                {
+                    "length": 0.3,
+                    "width": 0.5,
+                    "velocity": 0.5,
+                    "trigger_radius": 4.0,
+                    "repeat": True,
+                    "init_pose": [float(a[0]), float(a[1]), walk],
+                    "final_pose": [float(b[0]), float(b[1]), walk],
+                }
+            )
+            return True
+    return False
+
+
+def _clear_walk(base: World, a: FloatArray, b: FloatArray, heading: float) -> bool:
+    """Whether a 0.3 x 0.5 m walker from ``a`` to ``b`` stays indoors, out of the start area
+    and 0.05 m from everything solid."""
+    area = base.start_area
+    assert area is not None
+    low, high = base.walls.reshape(-1, 2).min(axis=0), base.walls.reshape(-1, 2).max(axis=0)
+    corners = np.vstack(
+        [box_polygon(float(x), float(y), heading, 0.3, 0.5) for x, y in np.linspace(a, b, 41)]
+    )
+    return (
+        bool(np.all((corners > low) & (corners < high)))
+        and float(point_segment_distance(corners, base.static_segments()).min()) > 0.05
+        and not any(point_in_polygon((float(x), float(y)), area) for x, y in corners)
+    )
+
+
 def free_pose(core: SimCore, rng: np.random.Generator) -> tuple[float, float, float]:
     """A random pose inside the building, ``FREE_CLEARANCE_M`` from anything, any heading."""
     world = core.world
@@ -132,6 +186,10 @@ def wander(tick: Tick) -> tuple[float, float, float]:
     hits = ahead[ahead > 0]
     clear = len(hits) == 0 or float(hits.min()) > 1.0
     return (WANDER_M_S, 0.0, 0.0) if clear else (0.0, 0.0, TURN_RAD_S)
+
+
+def _points(tick: Tick) -> FloatArray:
+    return scan_points(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)[0]
 
 
 def run_hospital(seed: int, kidnaps: int, every_s: float) -> HospitalRun:
@@ -160,8 +218,7 @@ def run_hospital(seed: int, kidnaps: int, every_s: float) -> HospitalRun:
                 break
             core.teleport(free_pose(core, rng))
             episode, wrong_since = Episode("kidnap", tick.stamp), None
-        turn = (0.0, 0.0, TURN_RAD_S)
-        core.set_command(*(wander(tick) if tracking else turn))
+        core.set_command(*(wander(tick) if tracking else turn_on_spot(_points(tick), TURN)))
         tick = core.step()
     out.collisions = core.collisions
     return out

@@ -95,6 +95,8 @@ class LocalizerParams(StrictModel):
     local_recover_s: float = Field(2.0, ge=0)  # lost this long: search the whole map
     weak_margin: float = Field(0.02, ge=0)  # a lead this small must hold for `confirm` searches
     confirm: int = Field(3, ge=1)
+    confirm_turn: float = Field(0.3, ge=0)  # rad turned since a counted view: a new view
+    confirm_move: float = Field(0.2, ge=0)  # ... or metres moved
     correct_distance: float = Field(0.1, ge=0)  # m driven since the last correction ...
     correct_angle: float = Field(0.1, ge=0)  # ... or rad turned ...
     correct_interval: float = Field(0.2, ge=0)  # ... or s passed: correct on this scan
@@ -188,13 +190,7 @@ class Localizer:
         self.searches += 1
         self.search_ms = (time.perf_counter() - started) * 1000
         self.last_search = result
-        # lost, only a confident pose will do: the same view searched again while standing
-        # still would confirm an ambiguous lead
-        accepted = (
-            self._accept(result, odom)
-            if self.status != "lost" or result is None or result.confident
-            else None
-        )
+        accepted = self._accept(result, odom)
         if self.status == "initializing" and not wide:
             # a weak lead in the start area is confirmed there; anything less: search the map
             self.start_area_failed = accepted is None and self.pending is None
@@ -229,8 +225,10 @@ class Localizer:
         return search(self.field, segments, scan, points, positions, yaws, params, self.doors)
 
     def _accept(self, result: SearchResult | None, odom: Pose) -> Pose | None:
-        """A confident search, or a weakly leading pose that the last ``confirm`` searches
-        agreed on (moved by the odometry in between)."""
+        """A confident search, or a weakly leading pose that ``confirm`` searches from as many
+        views agreed on (moved by the odometry in between). A view counts once the robot has
+        turned ``confirm_turn`` or moved ``confirm_move`` since the last one that counted:
+        the same view searched again confirms nothing, whatever it leads to."""
         if result is None:
             return None
         if result.confident:
@@ -250,12 +248,21 @@ class Localizer:
                 math.hypot(expected[0] - result.pose[0], expected[1] - result.pose[1]) < 0.2
                 and abs(wrap_angle(expected[2] - result.pose[2])) < 0.2
             )
+            if same and not self._new_view(then, odom):
+                return None  # the lead holds, but from the view that counted already
             count = seen + 1 if same else 1
         self.pending = (result.pose, odom, count)
         if count >= self.params.confirm:
             self.pending = None
             return result.pose
         return None
+
+    def _new_view(self, then: Pose, now: Pose) -> bool:
+        p = self.params
+        return (
+            math.hypot(now[0] - then[0], now[1] - then[1]) >= p.confirm_move
+            or abs(wrap_angle(now[2] - then[2])) >= p.confirm_turn
+        )
 
     def _near_start_area(self, pose: Pose) -> bool:
         area = self.world.start_area
