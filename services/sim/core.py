@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
+from common.config import StrictModel
 from common.geometry import (
     MAX_VA,
     MAX_VX,
@@ -34,8 +36,18 @@ BEAMS = 1000
 ANGLE_MIN, ANGLE_MAX = -2.0, 2.0
 ANGLE_INCREMENT = (ANGLE_MAX - ANGLE_MIN) / (BEAMS - 1)
 RANGE_MIN, RANGE_MAX = 0.01, 10.0
-COMMAND_TIMEOUT_S = 0.5
 CONTACT_SEARCH_STEPS = 10
+
+
+class BaseParams(StrictModel):
+    """The base's watchdog, as on a real robot base: with no command for ``cmd_timeout_s``
+    (simulated seconds) it brakes to zero, by ``brake_linear`` m/s^2 and ``brake_angular``
+    rad/s^2. A controller that dies then costs at most 0.08 m at full speed. In lockstep every
+    tick waits for its command, so the watchdog fires only when a command is lost."""
+
+    cmd_timeout_s: float = Field(0.15, gt=0, le=5.0)
+    brake_linear: float = Field(5.0, gt=0)
+    brake_angular: float = Field(10.0, gt=0)
 
 
 @dataclass(frozen=True)
@@ -66,6 +78,18 @@ def clip_command(vx: float, vy: float, va: float) -> tuple[float, float, float]:
     )
 
 
+def brake(
+    command: tuple[float, float, float], base: BaseParams, dt: float
+) -> tuple[float, float, float]:
+    """``command`` slowed by one step of ``dt`` at the base's braking limits: the linear
+    velocity along its own direction, the turn rate on its own; never past zero."""
+    vx, vy, va = command
+    speed = math.hypot(vx, vy)
+    scale = max(0.0, speed - base.brake_linear * dt) / speed if speed > 0 else 0.0
+    turn = max(0.0, abs(va) - base.brake_angular * dt)
+    return (vx * scale, vy * scale, math.copysign(turn, va))
+
+
 def body_motion(vx: float, vy: float, va: float, dt: float) -> tuple[float, float, float]:
     """Exact displacement ``(dx, dy, da)`` in the start frame for a constant body twist over dt."""
     da = va * dt
@@ -78,8 +102,11 @@ def body_motion(vx: float, vy: float, va: float, dt: float) -> tuple[float, floa
 class SimCore:
     """The simulated world and robot; deterministic for a given world and seed."""
 
-    def __init__(self, world: World, seed: int | None = None) -> None:
+    def __init__(
+        self, world: World, seed: int | None = None, base: BaseParams | None = None
+    ) -> None:
         self.world = world
+        self.base = base if base is not None else BaseParams()
         self.seed = seed if seed is not None else (world.sim.seed or 0)
         self.static = world.static_segments()
         self.reset()
@@ -103,6 +130,7 @@ class SimCore:
         self.odometry = DriftingOdometry(sim.noise, self.rng)
         self.command = (0.0, 0.0, 0.0)
         self.command_stamp = -math.inf
+        self.braking = False  # the watchdog is bringing the base to a stop
         self.collisions = 0
         self.in_contact = False
         self._obstacles_of: tuple[Any, ...] | None = None
@@ -117,9 +145,21 @@ class SimCore:
         return self.seq * DT
 
     def set_command(self, vx: float, vy: float, va: float) -> None:
-        """A new velocity command (robot frame), clipped to the caps; it holds for 0.5 s."""
+        """A new velocity command (robot frame), clipped to the caps; it holds until the next,
+        or until the watchdog's ``cmd_timeout_s`` has passed."""
         self.command = clip_command(vx, vy, va)
         self.command_stamp = self.stamp
+        self.braking = False
+
+    def _watchdog(self, events: list[SimEvent]) -> None:
+        """No command for ``cmd_timeout_s``: brake the base one tick's worth towards zero."""
+        if self.stamp - self.command_stamp <= self.base.cmd_timeout_s + 1e-9:
+            return
+        if not self.braking and any(self.command):
+            self.braking = True
+            text = f"no command for {self.base.cmd_timeout_s} s: braking"
+            events.append(SimEvent("watchdog", text, {"command": list(self.command)}))
+        self.command = brake(self.command, self.base, DT)
 
     def teleport(self, pose: tuple[float, float, float]) -> None:
         """Move the robot to ``pose`` at once, telling no sensor (a kidnapping: odometry goes
@@ -192,8 +232,7 @@ class SimCore:
                 self.teleport((jump.x, jump.y, jump.a))
             except ValueError as exc:  # a mover or a door stands there now: the robot stays
                 events.append(SimEvent("teleport", f"teleport refused: {exc}", {"at_s": jump.at_s}))
-        if self.stamp - self.command_stamp > COMMAND_TIMEOUT_S + 1e-9:
-            self.command = (0.0, 0.0, 0.0)
+        self._watchdog(events)
         for mover in self.movers:
             mover.step(DT, self.truth[:2])
         for door in self.doors:

@@ -35,6 +35,7 @@ from services.sim.core import (
     DT,
     RANGE_MAX,
     RANGE_MIN,
+    BaseParams,
     SimCore,
     SimEvent,
     Tick,
@@ -55,6 +56,7 @@ class SimConfig(StrictModel):
     drop_scans: float = Field(0.0, ge=0.0, lt=1.0)  # probability per tick
     odom_delay_s: float = Field(0.0, ge=0.0, le=1.0)  # simulated seconds
     link_seed: int = 0
+    base: BaseParams = BaseParams()  # the base's watchdog
 
 
 class ControlRequest(StrictModel):
@@ -91,7 +93,7 @@ class SimService(Service):
             raise ValueError(f"--speed must be positive, got {speed}")
         super().__init__(options, config)
         self.sim_config: SimConfig = self.config  # type: ignore[assignment]
-        self.core = SimCore(world, seed)
+        self.core = SimCore(world, seed, self.sim_config.base)
         self.clock = clock
         self.speed = speed
         self.paused = paused
@@ -349,7 +351,7 @@ class SimService(Service):
                 except WorldError as exc:
                     return {"ok": False, "error": str(exc)}, False
                 with self._core_lock:
-                    self.core = SimCore(world, request.seed)
+                    self.core = SimCore(world, request.seed, self.sim_config.base)
             else:
                 with self._core_lock:
                     if request.seed is not None:

@@ -14,8 +14,10 @@ from services.sim.core import (
     MAX_VA,
     MAX_VX,
     MAX_VY,
+    BaseParams,
     SimCore,
     body_motion,
+    brake,
     clip_command,
 )
 from tests.conftest import door_room, square_room
@@ -47,14 +49,36 @@ def test_body_motion_integrates_a_constant_twist_exactly():
     assert (dx, dy, da) == pytest.approx((r, r, math.pi / 2))
 
 
-def test_command_holds_then_falls_to_zero_after_half_a_second():
-    core = SimCore(square_room(8.0, noise=QUIET))
-    core.set_command(0.3, 0.0, 0.0)
-    run(core, 15)  # exactly 0.5 s: still moving
-    moved = core.truth[0]
-    assert moved == pytest.approx(0.3 * 15 * DT)
+def test_a_command_holds_until_the_watchdog_brakes_the_base_to_a_stop():
+    core = SimCore(square_room(8.0, noise=QUIET))  # watchdog 0.15 s, braking 5 m/s^2
+    core.set_command(0.5, 0.0, 1.0)
+    # full speed for every tick that starts within 0.15 s of the command: 0, 1/30, ..., 4/30
+    tick = run(core, 5)
+    assert core.truth[0] == pytest.approx(0.5 * 5 * DT, abs=2e-3)  # (an arc: turning too)
+    assert tick.events == []
+    full = core.distance
+    # then 5 m/s^2 takes 1/6 m/s off per tick, 10 rad/s^2 takes 1/3 rad/s: 1/3, 1/6, 0 m/s
+    tick = run(core, 1)
+    assert [e.kind for e in tick.events] == ["watchdog"]
     run(core, 10)
-    assert core.truth[0] == pytest.approx(moved + 0.3 * DT, abs=1e-9)  # one more tick, then zero
+    assert core.command == (0.0, 0.0, 0.0)
+    assert core.distance - full == pytest.approx((1 / 3 + 1 / 6) * DT, rel=1e-4)  # (chords)
+    # killed right after its last command: the base stood within 0.3 s, under 0.1 m on
+    assert core.distance - 0.5 * DT < 0.1
+    stood = core.distance
+    run(core, 30)
+    assert core.distance == stood  # and stays
+    core.set_command(0.3, 0.0, 0.0)  # a command again: it drives at once
+    run(core, 1)
+    assert core.distance == pytest.approx(stood + 0.3 * DT)
+
+
+def test_braking_slows_the_linear_velocity_along_its_direction_and_never_past_zero():
+    base = BaseParams(brake_linear=3.0, brake_angular=6.0)
+    vx, vy, va = brake((0.3, 0.4, -0.5), base, 0.1)  # 0.5 m/s less 0.3: 0.2 m/s, same way
+    assert (vx, vy) == pytest.approx((0.12, 0.16)) and va == pytest.approx(0.0)
+    assert brake((0.01, 0.0, 0.2), base, 0.1) == (0.0, 0.0, 0.0)
+    assert brake((0.0, 0.0, 1.0), base, 0.1)[2] == pytest.approx(0.4)
 
 
 def test_driving_into_a_wall_stops_at_contact_and_counts_one_collision():
