@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,14 @@ def read_text(path: Path, what: str, error: type[ValueError]) -> str:
         return path.read_text(encoding="utf-8")
     except OSError as exc:
         raise error(f"{path}: cannot read {what} file: {exc.strerror}") from None
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write ``data`` as JSON so that a reader, or a crash, sees the old file or the new one,
+    never half of one."""
+    partial = path.with_suffix(".partial")
+    partial.write_text(json.dumps(data))
+    os.replace(partial, path)
 
 
 def parse_json_object(text: str, source: str, what: str, error: type[ValueError]) -> dict[str, Any]:

@@ -327,6 +327,7 @@ def run_mission(
         if mission == "hospital":
             for name in ("localizer", "mapper"):
                 flags[name] = ["--world", str(world.source), *exact]
+            flags["localizer"] += ["--pose-file", str(stack.log_dir / "localizer-pose.json")]
             flags["planner"] = list(exact)
         flags["controller"] = ["--mission", mission, *exact]
         flags["supervisor"] = ["--mission", mission, *exact]

@@ -145,6 +145,14 @@ class Localizer:
         self.pending: tuple[Pose, Pose, int] | None = None  # a weak winner, its odometry, count
         self.last_correction: tuple[float, Pose] | None = None  # stamp and odometry
         self.corrections = 0
+        self.hint: tuple[Pose, Pose] | None = None  # a pose once tracked, and its odometry
+
+    def resume(self, pose: Pose, odom: Pose) -> None:
+        """Start from a pose tracked before (a restart mid-mission): ``pose`` when odometry
+        read ``odom``. The first search covers a box around it, moved on by the odometry since;
+        a confident pose there is taken unless the whole map is sure of another, else the
+        search goes on as without."""
+        self.hint = (pose, odom)
 
     # --- hand-over between search and EKF ---------------------------------------------
     def _start_tracking(self, pose: Pose) -> None:
@@ -169,6 +177,13 @@ class Localizer:
         self.last_search_stamp = stamp
         started = time.perf_counter()
         p = self.params.search
+        if self.hint is not None:
+            found = self._from_hint(scan, points, odom)
+            self.search_ms = (time.perf_counter() - started) * 1000
+            if found is not None:
+                return found
+            self.last_search_stamp = -math.inf  # search as without a hint at the next scan
+            return None
         if wide:
             g = self.params.global_search
             result = self._run_search(scan, points, self._global_positions(), g)
@@ -197,6 +212,30 @@ class Localizer:
             if self.start_area_failed:
                 self.last_search_stamp = -math.inf  # search the whole map at the next scan
         return accepted
+
+    def _from_hint(self, scan: LaserScan, points: FloatArray, odom: Pose) -> Pose | None:
+        """The pose near the hint that the scan confidently fits, unless the whole map
+        confidently puts the robot elsewhere (tried once)."""
+        assert self.hint is not None
+        (pose, then), self.hint = self.hint, None
+        moved = compose(pose, relative(then, odom))
+        driven = math.hypot(odom[0] - then[0], odom[1] - then[1])
+        half = self.params.recover_radius + self.params.recover_growth * driven
+        p = self.params.search
+        centre = np.array(moved[:2])
+        box = grid_positions(self.field, centre - half, centre + half, p.position_step, p.clearance)
+        result = self._run_search(scan, points, box, p)
+        self.searches += 1
+        self.last_search = result
+        # confident there (clutter in view keeps a true pose under ``recover_fit``), and not
+        # beaten elsewhere: the robot may have been carried off while the localizer was down
+        if result is None or not result.confident:
+            return None
+        g = self.params.global_search
+        whole = self._run_search(scan, points, self._global_positions(), g)
+        if whole is not None and whole.confident and distinct(whole.pose, [result.pose], g):
+            return None
+        return result.pose
 
     def _verified(
         self, scan: LaserScan, points: FloatArray, local: SearchResult | None

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 from pathlib import Path as FilePath
 from typing import Any
@@ -18,7 +17,7 @@ import cv2
 import msgpack
 import zenoh
 
-from common.config import StrictModel
+from common.config import StrictModel, write_json_atomic
 from common.features import FeatureParams, scan_points
 from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, pack
 from common.service import ScanService, Service
@@ -261,9 +260,7 @@ class HospitalSupervisor(SupervisorService):
         progress = self.fsm.progress()
         if self.progress_file is None or progress == self.saved_progress:
             return
-        partial = self.progress_file.with_suffix(".partial")
-        partial.write_text(json.dumps(progress))
-        os.replace(partial, self.progress_file)
+        write_json_atomic(self.progress_file, progress)
         self.saved_progress = progress
 
     def _waiting_for(self) -> list[str]:

@@ -181,3 +181,32 @@ def test_with_one_thing_to_tell_the_ends_apart_the_turn_finds_the_right_pose():
     statuses, wrong_s, first = turn_until_sure(hallway(box=True), 10.0)
     assert wrong_s == 0.0
     assert "tracking" in statuses and first < 0.05
+
+
+def test_a_restarted_localizer_goes_on_from_its_last_pose_within_a_second():
+    core = SimCore(HOSPITAL, seed=3)
+    follower = RouteFollower(HOSPITAL_ROUTE[:5])  # to room 1, far from the start area
+    first = Localizer(HOSPITAL)
+    estimate, tick = run_until(core, first, follower, lambda e, t: follower.done, 60.0)
+    saved = ((float(estimate.mu[0]), float(estimate.mu[1]), float(estimate.mu[2])), tick.odom)
+    core.set_command(0.3, 0.0, 0.4)  # it drives on while the localizer restarts
+    for _ in range(15):
+        tick = core.step()
+    fresh = Localizer(HOSPITAL)
+    fresh.resume(*saved)
+    estimate, found = run_until(
+        core, fresh, RouteFollower([]), lambda e, t: e.status == "tracking", 1.0
+    )
+    assert error(estimate, found.truth) < 0.03
+    assert fresh.searches == 1 and not fresh.start_area_failed  # the box around the hint only
+
+
+def test_a_hint_that_does_not_fit_the_scan_is_dropped_for_the_usual_search():
+    core = SimCore(HOSPITAL, seed=3)
+    localizer = Localizer(HOSPITAL)
+    localizer.resume((6.0, 4.5, 1.0), (0.0, 0.0, 0.0))  # far from where it stands (the start)
+    estimate, tick = run_until(
+        core, localizer, RouteFollower([]), lambda e, t: e.status == "tracking", 3.0
+    )
+    assert error(estimate, tick.truth) < 0.03
+    assert localizer.searches >= 2

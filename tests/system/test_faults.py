@@ -1,6 +1,6 @@
 """Faults during a lockstep hospital mission, every service its own process: ``kill -9`` the
-localizer, then the planner, then the supervisor (``pico run`` starts each again); ten thousand
-malformed messages from an outside client. The mission completes."""
+planner, then the localizer far from the start area, then the supervisor (``pico run`` starts
+each again); ten thousand malformed messages from an outside client. The mission completes."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import numpy as np
 from zenoh import CongestionControl
 
 from common.keys import Keys
-from common.messages import Event, Pose, decode, unpack_map
+from common.messages import Event, Pose, PoseEstimate, decode, unpack_map
 from common.session import SessionOptions, open_session
 from pico.stack import alive_services, free_port, port_open
 from tests.conftest import processes_on, wait_until
@@ -43,6 +43,13 @@ def test_the_mission_survives_kill_9_of_localizer_planner_and_supervisor(tmp_pat
         session = open_session(SessionOptions(connect=(endpoint,)), wait=False)
         stamps: queue.Queue[float] = queue.Queue()
         restarted: list[str] = []
+        poses: list[tuple[float, str]] = []
+        session.declare_subscriber(
+            KEYS.pose,
+            lambda s: poses.append(
+                (lambda p: (p.stamp, p.status))(decode(s.payload.to_bytes(), PoseEstimate))
+            ),
+        )
         session.declare_subscriber(
             KEYS.truth, lambda s: stamps.put(decode(s.payload.to_bytes(), Pose).stamp)
         )
@@ -50,10 +57,12 @@ def test_the_mission_survives_kill_9_of_localizer_planner_and_supervisor(tmp_pat
             KEYS.event("restart"),
             lambda s: restarted.append(decode(s.payload.to_bytes(), Event).data["service"]),
         )
-        for victim, at in (("localizer", 5.0), ("planner", 15.0), ("supervisor", 25.0)):
+        for victim, at in (("planner", 15.0), ("localizer", 22.0), ("supervisor", 30.0)):
             while stamps.get(timeout=60) < at:
                 pass
             (pid,) = processes_on(endpoint, victim)
+            if victim == "localizer":
+                before_kill = len(poses)
             os.kill(pid, signal.SIGKILL)
             wait_until(lambda v=victim: v in restarted, timeout=30, what=f"{victim} restarted")
         assert run.wait(180) == 0, "".join(output)
@@ -66,6 +75,14 @@ def test_the_mission_survives_kill_9_of_localizer_planner_and_supervisor(tmp_pat
     assert data["success"] and data["collisions"] == 0
     assert data["restarts"] == {"localizer": 1, "planner": 1, "supervisor": 1}
     assert [c["id"] for c in data["cabinets"] if c["reached"]] == [0, 3, 1]
+    # the localizer, killed in the hallway after cabinet 0, tracks again within 1 s of
+    # simulated time from the pose it kept, not as if the robot stood in the start area
+    last = max(stamp for stamp, status in poses[:before_kill] if status == "tracking")
+    after = [stamp for stamp, status in poses[before_kill:] if stamp > last]
+    back = min(
+        stamp for stamp, status in poses[before_kill:] if stamp > last and status == "tracking"
+    )
+    assert after and back - last <= 1.0, (last, back)
 
 
 def malformed(rng: np.random.Generator, sample: dict) -> bytes:
