@@ -14,6 +14,7 @@ import argparse
 import math
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import Field
 
 from common.config import StrictModel
@@ -185,7 +186,7 @@ class ControllerService(ScanService):
             if path is None or path.goal_id != goal.id or len(path.points) < 2:
                 return (0.0, 0.0, 0.0)
             length = rope.fine_length if path.fine else rope.coarse_length
-            target = rope_target(path.points, [pose[0], pose[1]], length)
+            target = rope_target(path.points, np.array(pose[:2]), length)
         command = self._field(scan, pose, target, points)
         if blocked_ahead(points, (command[0] / MAX_VX, command[1] / MAX_VY), rope.stop_distance):
             self.emergency_stops += 1

@@ -106,11 +106,13 @@ class MapperService(MapScanService):
             self.skipped += 1
             return
         started = time.perf_counter()
-        angles = scan.angle_min + np.arange(len(scan.ranges)) * scan.angle_increment
+        angles = np.asarray(
+            scan.angle_min + np.arange(len(scan.ranges)) * scan.angle_increment, dtype=np.float64
+        )
         free, occupied = beam_cells(
             self.geometry,
             (pose.x, pose.y, pose.a),
-            scan.ranges.astype(float),
+            scan.ranges.astype(np.float64),
             angles,
             scan.range_max,
             self.settings.grid.no_return_clear,

@@ -330,17 +330,17 @@ class HospitalSupervisor(SupervisorService):
         for stamp, a, b, label in self.fsm.transitions[before:]:
             self.transition_event(stamp, a, b, label)
         if act.goal is not None:
-            goal_id, cabinet = act.goal
-            x, y, a = cabinet.target
+            goal_id, goal_cabinet = act.goal
+            tx, ty, ta = goal_cabinet.target
             self.publish_goal(
                 Goal(
                     stamp=scan.stamp,
                     id=goal_id,
-                    x=x,
-                    y=y,
-                    a=a,
+                    x=tx,
+                    y=ty,
+                    a=ta,
                     kind="cabinet",
-                    cabinet=cabinet.id,
+                    cabinet=goal_cabinet.id,
                     seq=self.tick,
                 )
             )
