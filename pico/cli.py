@@ -30,6 +30,25 @@ def _run(args: argparse.Namespace) -> int:
     return main_run(args)
 
 
+def count(text: str) -> int:
+    """An argparse type: a whole number, 0 or more."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
+def positive(text: str) -> int:
+    """An argparse type: a whole number, 1 or more."""
+    value = count(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be 1 or more, got {value}")
+    return value
+
+
 def _bench(args: argparse.Namespace) -> int:
     from pico.bench import run_escape_bench, run_sim_bench
 
@@ -50,13 +69,17 @@ def _bench(args: argparse.Namespace) -> int:
     if args.suite == "latency":
         from pico.latency_bench import run_latency_bench
 
+        if args.runs < 1:
+            print("pico bench latency: --runs must be 1 or more", file=sys.stderr)
+            return 2
+
         return run_latency_bench(args.world, args.cabinets, args.runs, args.report)
     if args.suite == "localizer":
         from pico.localizer_bench import run_localizer_bench
         from pico.relocalization_bench import run_relocalization_bench
 
         code = 0
-        if args.runs or args.starts:
+        if args.runs and args.starts:
             code = run_localizer_bench(args.world, args.runs, args.starts, args.report)
         if args.hospitals:
             report = args.report and args.report.with_name(f"{args.report.stem}-hospitals.json")
@@ -162,7 +185,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["sim", "escape", "hospital", "localizer", "mapper", "planner", "latency"],
         help="which benchmark",
     )
-    bench.add_argument("--rooms", type=int, default=50, help="escape: generated rooms (default 50)")
+    bench.add_argument(
+        "--rooms", type=positive, default=50, help="escape: generated rooms (default 50)"
+    )
     bench.add_argument(
         "--seed", type=int, default=0, help="escape, hospital: seed of the first generated world"
     )
@@ -170,28 +195,33 @@ def build_parser() -> argparse.ArgumentParser:
         "--world", default=DEFAULT_WORLD, help="world of the micro-benchmarks (default: hospital)"
     )
     bench.add_argument(
-        "--scenarios", type=int, default=20, help="hospital: generated variants (default 20)"
+        "--scenarios", type=positive, default=20, help="hospital: generated variants (default 20)"
     )
     bench.add_argument(
-        "--runs", type=int, default=3, help="localizer: scripted drives; latency: missions (3)"
+        "--runs",
+        type=count,
+        default=3,
+        help="localizer: scripted drives (0 leaves them out); latency: missions (3)",
     )
     bench.add_argument(
         "--cabinets", type=int, nargs="+", default=[0, 3], help="latency: cabinets (default 0 3)"
     )
     bench.add_argument(
-        "--starts", type=int, default=20, help="localizer: random start poses (default 20)"
+        "--starts", type=count, default=20, help="localizer: random start poses (default 20)"
     )
     bench.add_argument(
         "--hospitals",
-        type=int,
+        type=count,
         default=20,
         help="localizer: generated hospitals that differ from their map (closed doors, clutter,"
         " people), each with a start and kidnappings (default 20; 0 to leave out)",
     )
     bench.add_argument(
-        "--kidnaps", type=int, default=1, help="localizer: kidnappings per hospital (default 1)"
+        "--kidnaps", type=count, default=1, help="localizer: kidnappings per hospital (default 1)"
     )
-    bench.add_argument("--repeats", type=int, default=7, help="runs per figure; medians are quoted")
+    bench.add_argument(
+        "--repeats", type=positive, default=7, help="runs per figure; medians are quoted"
+    )
     bench.add_argument(
         "--report", type=Path, help="write the figures as JSON (escape default: bench-escape.json)"
     )
