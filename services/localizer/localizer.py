@@ -185,14 +185,9 @@ class Localizer:
             self.last_search_stamp = -math.inf  # search as without a hint at the next scan
             return None
         if wide:
-            g = self.params.global_search
-            result = self._run_search(scan, points, self._global_positions(), g)
+            result = self._whole_map(scan, points)
         elif self.status == "lost":
-            half = self.params.recover_radius + self.params.recover_growth * self.driven_since_good
-            centre = np.array(self.mu[:2])
-            box = grid_positions(
-                self.field, centre - half, centre + half, p.position_step, p.clearance
-            )
+            box = self._box(self.mu[:2], self.driven_since_good)
             result = self._verified(scan, points, self._run_search(scan, points, box, p))
         else:
             assert self.world.start_area is not None
@@ -219,21 +214,16 @@ class Localizer:
         assert self.hint is not None
         (pose, then), self.hint = self.hint, None
         moved = compose(pose, relative(then, odom))
-        driven = math.hypot(odom[0] - then[0], odom[1] - then[1])
-        half = self.params.recover_radius + self.params.recover_growth * driven
-        p = self.params.search
-        centre = np.array(moved[:2])
-        box = grid_positions(self.field, centre - half, centre + half, p.position_step, p.clearance)
-        result = self._run_search(scan, points, box, p)
+        box = self._box(np.array(moved[:2]), math.hypot(odom[0] - then[0], odom[1] - then[1]))
+        result = self._run_search(scan, points, box, self.params.search)
         self.searches += 1
         self.last_search = result
         # confident there (clutter in view keeps a true pose under ``recover_fit``), and not
         # beaten elsewhere: the robot may have been carried off while the localizer was down
         if result is None or not result.confident:
             return None
-        g = self.params.global_search
-        whole = self._run_search(scan, points, self._global_positions(), g)
-        if whole is not None and whole.confident and distinct(whole.pose, [result.pose], g):
+        whole = self._whole_map(scan, points)
+        if whole is not None and whole.confident and self._elsewhere(whole, result):
             return None
         return result.pose
 
@@ -244,11 +234,26 @@ class Localizer:
         hold the pose (a kidnapping), and a view that fits there may fit as well elsewhere."""
         if local is None or local.fit < self.params.recover_fit:
             return None
-        g = self.params.global_search
-        whole = self._run_search(scan, points, self._global_positions(), g)
+        whole = self._whole_map(scan, points)
         if whole is None or not whole.confident:
             return None
-        return whole if distinct(whole.pose, [local.pose], g) else local
+        return whole if self._elsewhere(whole, local) else local
+
+    def _box(self, centre: FloatArray, driven: float) -> FloatArray:
+        """Search positions around ``centre``: ``recover_radius`` plus ``recover_growth`` per
+        metre ``driven`` since the pose was last known."""
+        p, half = self.params.search, self.params.recover_radius
+        half += self.params.recover_growth * driven
+        return grid_positions(
+            self.field, centre - half, centre + half, p.position_step, p.clearance
+        )
+
+    def _whole_map(self, scan: LaserScan, points: FloatArray) -> SearchResult | None:
+        return self._run_search(scan, points, self._global_positions(), self.params.global_search)
+
+    def _elsewhere(self, whole: SearchResult, local: SearchResult) -> bool:
+        """Whether the whole map's best pose is another hypothesis than ``local``'s."""
+        return distinct(whole.pose, [local.pose], self.params.global_search)
 
     def _wide(self, stamp: float) -> bool:
         """Whether the next search covers the whole map."""
