@@ -248,7 +248,7 @@ class ViewerService(Service):
                 continue
             states[str(data.get("service", reply.ok.key_expr))] = data
         alive = set()  # (its own token can come back twice: from its session and the router)
-        for reply in self.session.liveliness().get(self.keys.all_alive, timeout=0.5):
+        for reply in self.session.liveliness().get(self.keys.all_alive, timeout=1.0):
             if reply.ok is not None:
                 alive.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
         with self._views_lock:

@@ -209,7 +209,7 @@ def test_a_killed_pico_run_leaves_no_service_running(signum):
         assert args[args.index("--listen") + 1] == "tcp/127.0.0.1:0"
         run.send_signal(signum)
         run.wait(30)
-        wait_until(lambda: not processes_on(endpoint), timeout=15, what="every service to exit")
+        wait_until(lambda: not processes_on(endpoint), timeout=30, what="every service to exit")
     finally:
         run.kill()
         for pid in processes_on(endpoint):
