@@ -388,12 +388,14 @@ class Localizer:
             pose,
             self.params.search.inlier_distance,
         )
+        # only the beams through walls count here, and they are the same whatever the doors
+        # (a beam is past a wall when it reaches beyond the map cast through every door)
         _, beyond = beam_evidence(
             scan,
             self.landmarks.segments,
             pose,
             self.params.search.beam_tolerance,
-            self.doors,
+            None,
             self.params.check_stride,
         )
         self.beyond = beyond
