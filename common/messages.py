@@ -184,6 +184,7 @@ class Goal(Message):
     kind: Literal["cabinet", "waypoint"]
     cabinet: int | None
     seq: int | None = None  # extension: the tick it was computed at
+    look: float | None = None  # extension: the heading (rad) to hold on the way; None: the travel
 
 
 class Path(Message):

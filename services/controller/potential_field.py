@@ -11,7 +11,10 @@
   ``d_min_t``, attractive * (d_min / d_min_t) and repulsive * (d_min_t / d_min) are averaged,
   otherwise they are added;
 - magnitude capped at 1, then scaled by the speed caps; heading turned towards the (low-pass
-  filtered) attractive vector; the filter's bandwidth drops when the goal switches rapidly.
+  filtered) attractive vector; the filter's bandwidth drops when the goal switches rapidly;
+- or, given a *look* heading (a holonomic robot looking around on its way), turned to that,
+  but never so far that the travel leaves ``look_reach`` of it: the laser (+-2 rad) keeps
+  seeing the way ahead.
 """
 
 from __future__ import annotations
@@ -55,6 +58,9 @@ class FieldParams(StrictModel):
     strip_margin: float = (
         0.01  # m beyond the footprint's swept strip that still counts as in the way
     )
+    look_reach: float = Field(
+        1.8, ge=0, le=1.9
+    )  # rad: a look heading keeps the travel at most this far off it (in the laser's view)
 
     @model_validator(mode="after")
     def _influence_beyond_d_min_t(self) -> FieldParams:
@@ -157,9 +163,11 @@ class PotentialField:
         pose: tuple[float, float, float],
         goal: tuple[float, float, float] | None,
         points: FloatArray,
+        look: float | None = None,
     ) -> tuple[tuple[float, float, float], Fields]:
         """Command ``(vx, vy, va)`` from the odometry ``pose``, an odometry-frame ``goal`` and the
-        scan ``points`` (robot frame). No goal: stand still."""
+        scan ``points`` (robot frame); ``look`` is the heading (odometry frame) to hold on the
+        way, None to face the travel. No goal: stand still."""
         if goal is None:
             return (0.0, 0.0, 0.0), Fields(np.zeros(2), np.zeros(2), np.zeros(2), math.inf)
         gx, gy, ga = relative(pose, goal)
@@ -183,10 +191,23 @@ class PotentialField:
         repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(smoothed * scale, repulsive, d_min, self.params)
-        heading_error = math.atan2(smoothed[1], smoothed[0])
+        heading_error = look_error(
+            math.atan2(smoothed[1], smoothed[0]),
+            None if look is None else wrap_angle(look - pose[2]),
+            self.params.look_reach,
+        )
         va = float(np.clip(self.params.heading_gain * wrap_angle(heading_error), -MAX_VA, MAX_VA))
         vx, vy = float(v[0]) * MAX_VX, float(v[1]) * MAX_VY
         return (vx, vy, va), Fields(attractive, repulsive, np.array([vx, vy]), d_min)
+
+
+def look_error(travel: float, look: float | None, reach: float) -> float:
+    """The heading error (rad, robot frame) to turn by: towards ``look`` (robot frame), but
+    only so far that ``travel`` (robot frame) stays within ``reach`` of the new heading; with
+    no ``look``, towards the travel."""
+    if look is None:
+        return travel
+    return travel + float(np.clip(wrap_angle(look - travel), -reach, reach))
 
 
 CONTROLLERS = {"potential_field": PotentialField}

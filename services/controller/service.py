@@ -119,7 +119,8 @@ class ControllerService(ScanService):
             command = (0.0, 0.0, 0.0)
         elif self.mission == "escape":
             target = None if goal is None else (goal.x, goal.y, goal.a)
-            command = self._field(scan, (odom.x, odom.y, odom.a), target, points)
+            look = None if goal is None else goal.look
+            command = self._field(scan, (odom.x, odom.y, odom.a), target, points, look)
         else:
             command = self._hospital(scan, odom, goal, points)
         vx, vy, va = command
@@ -140,8 +141,9 @@ class ControllerService(ScanService):
         pose: tuple[float, float, float],
         target: tuple[float, float, float] | None,
         points: Any,
+        look: float | None = None,
     ) -> tuple[float, float, float]:
-        command, fields = self.algorithm.step(scan.stamp, pose, target, points)
+        command, fields = self.algorithm.step(scan.stamp, pose, target, points, look)
         if not self.debug_wanted("fields"):
             return command
         self.fields = {

@@ -30,7 +30,7 @@ from common.features import (
     scan_points,
     split_and_merge,
 )
-from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, wrap_angle
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, wrap_angle, wrap_angles
 
 State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
 Verdict = Literal["exit", "dead_end", "unknown"]
@@ -50,6 +50,7 @@ class ExitParams(StrictModel):
     exit_depth: float = 1.5  # a corridor runs on at least this far beyond its mouth; a pocket not
     band_margin: float = 0.12  # m inside each jamb's line: hits nearer to it are a corridor wall
     settle_beams: int = 3  # beams it takes to call a mouth an exit or a dead end
+    jamb_slack: float = 0.1  # m beyond a jamb's line that a hit still counts as inside its mouth
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class Mouth:
     far: FloatArray
     normal: FloatArray
     verdict: Verdict = "unknown"  # what a look through it showed (``look_through``)
+    depth: float = 0.0  # m beyond the mouth line the laser has seen inside it (``seen_depth``)
 
     @property
     def mid(self) -> FloatArray:
@@ -78,8 +80,8 @@ class Mouth:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         rot = np.array([[c, -s], [s, c]])
         shift = np.array(pose[:2])
-        return Mouth(
-            rot @ self.near + shift, rot @ self.far + shift, rot @ self.normal, self.verdict
+        return replace(
+            self, near=rot @ self.near + shift, far=rot @ self.far + shift, normal=rot @ self.normal
         )
 
     def into_frame(self, pose: tuple[float, float, float]) -> Mouth:
@@ -87,8 +89,11 @@ class Mouth:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         rot = np.array([[c, s], [-s, c]])
         shift = np.array(pose[:2])
-        return Mouth(
-            rot @ (self.near - shift), rot @ (self.far - shift), rot @ self.normal, self.verdict
+        return replace(
+            self,
+            near=rot @ (self.near - shift),
+            far=rot @ (self.far - shift),
+            normal=rot @ self.normal,
         )
 
 
@@ -179,6 +184,34 @@ def sees_through(points: FloatArray, mouth: Mouth, beyond: float = 0.2) -> bool:
     return len(ranges) == 0 or float(ranges.max()) > float(np.linalg.norm(mouth.mid)) + beyond
 
 
+def _inside_depths(
+    ranges: FloatArray, angles: FloatArray, mouth: Mouth, slack: float
+) -> FloatArray:
+    """How deep beyond the mouth line (m) each beam's end lies, for the beams that end inside
+    the mouth: past its line and within ``slack`` of its jambs' lines (on a corridor's walls,
+    say, or a pocket's); nothing else."""
+    ends = np.column_stack([np.cos(angles), np.sin(angles)]) * ranges[:, None]
+    depth = (ends - mouth.mid) @ mouth.normal
+    lateral = (ends - mouth.mid) @ mouth.tangent
+    inside = (depth > 0) & (np.abs(lateral) <= mouth.width / 2 + slack)
+    return np.asarray(depth[inside])
+
+
+def seen_depth(
+    ranges: FloatArray,
+    angles: FloatArray,
+    valid: NDArray[np.bool_],
+    mouth: Mouth,
+    params: ExitParams = ExitParams(),
+) -> float:
+    """The deepest point (m beyond the mouth line) that the laser hits inside ``mouth`` (robot
+    frame). A pocket's walls end at its back wall, a corridor's run on: seen at a grazing
+    angle, a corridor shows its side walls deeper than a pocket of the same width can be.
+    Beams without a return do not count (one through a gap in a pocket's back wall would)."""
+    depths = _inside_depths(np.where(valid, ranges, 0.0), angles, mouth, params.jamb_slack)
+    return float(depths.max()) if len(depths) else 0.0
+
+
 def look_through(
     ranges: FloatArray,
     angles: FloatArray,
@@ -214,7 +247,12 @@ def look_through(
     deep = crosses & (ranges >= s_deep) & (np.abs(lateral(np.where(out, s_deep, 0.0))) < half)
     hit_lateral = lateral(ranges)
     across = crosses & valid & (ranges < s_deep) & (np.abs(hit_lateral) < half)
-    if int(deep.sum()) >= params.settle_beams:
+    # a side wall seen beyond the exit depth runs on: no pocket is that deep
+    walls = _inside_depths(np.where(valid, ranges, 0.0), angles, mouth, params.jamb_slack)
+    if (
+        int(deep.sum()) >= params.settle_beams
+        or int((walls >= params.exit_depth).sum()) >= params.settle_beams
+    ):
         return "exit"
     if int(across.sum()) >= params.settle_beams:
         return "dead_end"
@@ -265,10 +303,17 @@ class EscapeParams(StrictModel):
     blocked_scans: int = 5  # a mouth seen closed in this many scans running was a mistake
     same_mouth: float = 0.5  # a detection this close to the known mouth refines it
     same_width: float = 0.25  # m: and a dead end is the same one only if about as wide
+    same_normal: float = 0.35  # rad: and a refined estimate faces about the same way
+    pocket_depth: float = 1.0  # m: an unsettled mouth seen deeper than this is likely a corridor
     forget_after: float = 6.0  # s after which a mouth found closed may be tried again
     dead_end_scans: int = 2  # the chosen mouth seen a dead end in this many scans running: dropped
     stall_s: float = 6.0  # s without getting progress_m nearer the goal in the corridor: dropped
     progress_m: float = 0.1
+    field_of_view: float = 2.0  # rad each side of the heading that the laser covers
+    look_reach: float = 1.8  # rad: the heading may turn this far off the travel to look around
+    look_margin: float = 0.0  # rad: a bearing counts as looked along this far inside the field
+    look_bins: int = 72  # bearings (odometry frame) kept as looked along or not
+    look_until: float = 1.0  # m from the mouth's entry point: closer, face the corridor
 
 
 def max_tilt(width: float, params: EscapeParams) -> float:
@@ -315,11 +360,58 @@ def escape_target(
 
 @dataclass(frozen=True)
 class Target:
-    """What the supervisor asks of the controller, in the odometry frame."""
+    """What the supervisor asks of the controller, in the odometry frame: drive to ``(x, y)``
+    and turn to ``a`` there; on the way, hold the heading ``look`` (None: face the travel)."""
 
     x: float
     y: float
     a: float
+    look: float | None = None
+
+
+def bin_bearings(bins: int) -> FloatArray:
+    """The middle bearing (rad, -pi..pi) of each of ``bins`` equal sectors of the circle."""
+    return np.asarray((np.arange(bins) + 0.5) * (2 * math.pi / bins) - math.pi)
+
+
+def looked_along(seen: NDArray[np.bool_], heading: float, field_of_view: float) -> None:
+    """Mark the sectors (``bin_bearings``) that a scan at ``heading`` covers as seen, in place."""
+    seen |= np.abs(wrap_angles(bin_bearings(len(seen)) - heading)) <= field_of_view
+
+
+def look_heading(
+    travel: float,
+    seen: NDArray[np.bool_],
+    reach: float,
+    field_of_view: float,
+    current: float | None = None,
+) -> float | None:
+    """The heading (rad) that brings the most unseen sectors into the laser's view while the
+    robot travels along ``travel``: at most ``reach`` off it, so that the laser still covers
+    the way ahead; the one nearest ``travel`` among the best. The ``current`` look heading is
+    kept while it is in reach and still has something new to show: a sweep goes on to its end
+    instead of swinging to the other side as soon as this one is half seen. None when no
+    heading in reach shows anything new (then the robot simply faces its travel).
+
+    The laser covers 4 of 2 pi rad; a holonomic robot can look behind it on the way instead of
+    stopping to turn."""
+    unseen = bin_bearings(len(seen))[~seen]
+
+    def shows(headings: FloatArray) -> NDArray[np.int64]:
+        apart = np.abs(wrap_angles(unseen[None, :] - headings[:, None]))
+        return np.asarray((apart <= field_of_view).sum(axis=1))
+
+    if len(unseen) == 0:
+        return None
+    in_reach = current is not None and abs(wrap_angle(current - travel)) <= reach
+    if current is not None and in_reach and shows(np.array([current]))[0] > 0:
+        return current
+    offsets = np.linspace(-reach, reach, 65)
+    order = np.argsort(np.abs(offsets), kind="stable")  # the nearest travel wins a tie
+    headings = travel + offsets[order]
+    shown = shows(headings)
+    best = int(np.argmax(shown))
+    return None if shown[best] == 0 else float(wrap_angle(headings[best]))
 
 
 @dataclass
@@ -337,6 +429,8 @@ class EscapeFSM:
     dead_ends: list[Mouth] = field(default_factory=list)  # mouths of pockets: never again
     transitions: list[tuple[float, State, State]] = field(default_factory=list)
     changes: list[tuple[float, str]] = field(default_factory=list)  # each mind change, its reason
+    seen: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    look: float | None = None  # the heading of the sweep under way (``look_heading``)
     _progress: tuple[float, float] = (0.0, math.inf)  # (when, how far from the goal) last gained
 
     def _dead(self, mouth: Mouth) -> bool:
@@ -356,6 +450,7 @@ class EscapeFSM:
             self.rejected.append((stamp, self.mouth.mid))
         self.changes.append((stamp, reason))
         self.mouth, self.entering, self.blocked_scans, self.dead_end_scans = None, False, 0, 0
+        self.seen[:] = False  # look around again from here: what is behind may be the exit
         self._go(stamp, "EXPLORING")
 
     def _choose(self, stamp: float, mouth: Mouth) -> None:
@@ -391,6 +486,41 @@ class EscapeFSM:
             for _, mid in self.rejected
         )
 
+    def _prefer(self, stamp: float, mouths: list[Mouth]) -> None:
+        """Swap the chosen, unsettled mouth for one that ranks better (``_rank``) elsewhere:
+        a corridor seen to run on, or one seen deeper than a pocket can be."""
+        assert self.mouth is not None
+        depth = max([self.mouth.depth] + [m.depth for m in mouths if self._refines(m, self.mouth)])
+        self.mouth = replace(self.mouth, depth=depth)
+        better = [
+            m
+            for m in mouths
+            if not self._same(m, self.mouth) and self._rank(m) < self._rank(self.mouth)
+        ]
+        if better:
+            reason = (
+                "a corridor that runs on, seen elsewhere"
+                if better[0].verdict == "exit"
+                else "a mouth seen deeper than a pocket can be, elsewhere"
+            )
+            self.changes.append((stamp, reason))
+            self._choose(stamp, better[0])
+
+    def _rank(self, mouth: Mouth) -> tuple[bool, bool]:
+        """Exits seen to run on first, then mouths seen deeper than a pocket can be."""
+        return mouth.verdict != "exit", mouth.depth <= self.params.pocket_depth
+
+    def _refines(self, new: Mouth, old: Mouth) -> bool:
+        """Whether ``new`` is a better estimate of ``old``: near it, about as wide and facing
+        the same way (a corner beside the mouth seen as a jamb gives a mouth near it but
+        turned, and following that would steer into the corridor's wall)."""
+        turned = math.acos(float(np.clip(new.normal @ old.normal, -1.0, 1.0)))
+        return (
+            self._same(new, old)
+            and abs(new.width - old.width) < self.params.same_width
+            and turned < self.params.same_normal
+        )
+
     def _same(self, a: Mouth, b: Mouth) -> bool:
         return float(np.linalg.norm(a.mid - b.mid)) < self.params.same_mouth
 
@@ -411,28 +541,26 @@ class EscapeFSM:
         whether the scan shows a wall before the mouth the robot is heading for, and what a look
         through that mouth shows now (``look_through``). Mouths seen to be dead ends are never
         taken; the chosen one is dropped when it turns out closed or a dead end, or when the
-        robot gets no nearer for a while, and swapped for one seen to be an exit."""
+        robot gets no nearer for a while, and swapped for one seen to be an exit. On the way
+        to a mouth not yet seen to be an exit, and while exploring, the robot looks where the
+        laser has not looked yet (``look_heading``)."""
         position = np.array(pose[:2])
+        if len(self.seen) != self.params.look_bins:
+            self.seen = np.zeros(self.params.look_bins, dtype=bool)
+        looked_along(self.seen, pose[2], self.params.field_of_view - self.params.look_margin)
         if self.state == "EXECUTING" and self.mouth is not None:
             self._check(stamp, position, verdict, blocked)
         self.dead_ends += [m for m in mouths if m.verdict == "dead_end" and not self._dead(m)]
         mouths = [m for m in mouths if not self._rejected(stamp, m) and not self._dead(m)]
-        mouths = sorted(mouths, key=lambda m: m.verdict != "exit")  # (stable: nearest first)
+        mouths = sorted(mouths, key=self._rank)  # (stable: nearest first)
         if self.state in ("INITIALIZING", "EXPLORING") and mouths:
             self._choose(stamp, mouths[0])
         elif self.state == "EXECUTING" and self.mouth is not None and self.mouth.verdict != "exit":
-            other = [m for m in mouths if m.verdict == "exit" and not self._same(m, self.mouth)]
-            if other:
-                self.changes.append((stamp, "a corridor that runs on, seen elsewhere"))
-                self._choose(stamp, other[0])
+            self._prefer(stamp, mouths)
         if self.state == "EXECUTING" and self.mouth is not None:
             depth = float((position - self.mouth.mid) @ self.mouth.normal)
             if depth < self.params.update_until:
-                near = [
-                    m
-                    for m in mouths
-                    if float(np.linalg.norm(m.mid - self.mouth.mid)) < self.params.same_mouth
-                ]
+                near = [m for m in mouths if self._refines(m, self.mouth)]
                 if near:  # a refined estimate; once seen to be an exit, it stays one
                     verified = self.mouth.verdict == "exit"
                     self.mouth = replace(near[0], verdict="exit") if verified else near[0]
@@ -442,7 +570,10 @@ class EscapeFSM:
                 goal, heading, self.entering = escape_target(
                     pose, self.mouth, self.entering, self.params
                 )
-                return Target(float(goal[0]), float(goal[1]), heading)
+                far = float(np.linalg.norm(goal - position)) > self.params.look_until
+                unsure = self.mouth.verdict != "exit" and not self.entering and far
+                look = self._look(position, goal) if unsure else None
+                return Target(float(goal[0]), float(goal[1]), heading, look)
         if self.state == "REACHED":
             return Target(pose[0], pose[1], pose[2])
         if self.state == "INITIALIZING":
@@ -456,9 +587,16 @@ class EscapeFSM:
         if centroid is None or float(np.linalg.norm(centroid - position)) < 0.3:
             self.turn_goal = wrap_angle(pose[2] + self.params.scan_turn)
             return Target(pose[0], pose[1], self.turn_goal)
-        return Target(
-            float(centroid[0]), float(centroid[1]), math.atan2(*(centroid - position)[::-1])
-        )
+        travel = math.atan2(*(centroid - position)[::-1])
+        look = self._look(position, centroid)
+        return Target(float(centroid[0]), float(centroid[1]), travel, look)
+
+    def _look(self, position: FloatArray, goal: FloatArray) -> float | None:
+        travel = math.atan2(*(goal - position)[::-1])
+        p = self.params
+        fov = p.field_of_view - p.look_margin
+        self.look = look_heading(travel, self.seen, p.look_reach, fov, self.look)
+        return self.look
 
 
 @dataclass(frozen=True)
@@ -498,7 +636,11 @@ def perceive(
     found = find_exits(segments, exits, points)
     if scan is not None:
         found = [
-            replace(m, verdict=look_through(scan.reach, scan.angles, scan.valid, m, exits))
+            replace(
+                m,
+                verdict=look_through(scan.reach, scan.angles, scan.valid, m, exits),
+                depth=seen_depth(scan.reach, scan.angles, scan.valid, m, exits),
+            )
             for m in found
         ]
     mouths = [m.from_frame(pose) for m in found]
@@ -535,11 +677,18 @@ def decide(
     return fsm.update(stamp, pose, mouths, centroid, blocked, verdict)
 
 
-def mouth_blocked(points: FloatArray, mouth: Mouth, within: float = 4.0) -> bool:
+def mouth_blocked(
+    points: FloatArray, mouth: Mouth, within: float = 4.0, params: ExitParams = ExitParams()
+) -> bool:
     """Whether the scan (robot frame) shows a wall between the robot and the middle of ``mouth``
-    (robot frame) when that is in view: then it is no corridor entrance after all."""
+    (robot frame) when that is in view: then it is no corridor entrance after all. Only points
+    between the jambs' lines count, ``band_margin`` inside them: a jamb's own wall, seen at a
+    grazing angle, runs along the line of sight to the mouth without standing in it."""
     distance = float(np.linalg.norm(mouth.mid))
     bearing = math.atan2(mouth.mid[1], mouth.mid[0])
     if distance > within or abs(bearing) > 1.9 or len(points) == 0:
         return False
-    return bool(np.any(_ranges_towards(points, mouth.mid, 0.03) < distance - 0.15))
+    towards = np.abs(wrap_angles(np.arctan2(points[:, 1], points[:, 0]) - bearing)) < 0.03
+    nearer = np.hypot(points[:, 0], points[:, 1]) < distance - 0.15
+    between = np.abs((points - mouth.mid) @ mouth.tangent) < mouth.width / 2 - params.band_margin
+    return bool(np.any(towards & nearer & between))

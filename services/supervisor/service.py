@@ -23,7 +23,14 @@ from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Spe
 from common.service import ScanService, Service
 from common.session import SessionOptions
 from common.world import World, load_world
-from services.supervisor.escape import Beams, EscapeFSM, EscapeParams, ExitParams, decide
+from services.supervisor.escape import (
+    Beams,
+    EscapeFSM,
+    EscapeParams,
+    ExitParams,
+    Target,
+    decide,
+)
 from services.supervisor.hospital import HospitalFSM, HospitalParams, PathNews
 from services.viewer.render import Scene, render_pov
 from worlds import DEFAULT_WORLD
@@ -138,13 +145,16 @@ class EscapeSupervisor(SupervisorService):
     def tock_state(self) -> str | None:
         return self.fsm.state
 
-    def _changed(self, x: float, y: float, a: float) -> bool:
+    def _changed(self, target: Target) -> bool:
         if self.goal is None:
             return True
-        moved = math.hypot(x - self.goal.x, y - self.goal.y)
+        moved = math.hypot(target.x - self.goal.x, target.y - self.goal.y)
+        was, look = self.goal.look, target.look
+        turned = was is None or look is None or _apart(look, was) > GOAL_CHANGE_RAD
         return (
             moved > GOAL_CHANGE_M
-            or abs(math.remainder(a - self.goal.a, 2 * math.pi)) > GOAL_CHANGE_RAD
+            or _apart(target.a, self.goal.a) > GOAL_CHANGE_RAD
+            or (turned and (was, look) != (None, None))
         )
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
@@ -163,7 +173,7 @@ class EscapeSupervisor(SupervisorService):
             self.publish_event("exit_dropped", reason, stamp, {"reason": reason})
         if self.fsm.state != before:
             self.transition_event(scan.stamp, before, self.fsm.state)
-        if self._changed(target.x, target.y, target.a):
+        if self._changed(target):
             self.goal_id += 1
             self.publish_goal(
                 Goal(
@@ -175,6 +185,7 @@ class EscapeSupervisor(SupervisorService):
                     kind="waypoint",
                     cabinet=None,
                     seq=self.tick,
+                    look=target.look,
                 )
             )
         self.publish_debug("fsm", {"stamp": scan.stamp, "seq": scan.seq, "state": self.fsm.state})
@@ -415,3 +426,8 @@ class HospitalSupervisor(SupervisorService):
             "faults": self.faults,
             "waiting_for": self._waiting_for(),
         }
+
+
+def _apart(a: float, b: float) -> float:
+    """How far apart two headings are (rad, 0..pi)."""
+    return abs(math.remainder(a - b, 2 * math.pi))
