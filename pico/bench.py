@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import os
@@ -22,9 +23,11 @@ from common.raycast import cast, cast_all_pairs
 from common.router import open_router
 from common.session import SessionOptions, open_session
 from common.world import World, load_world
+from pico.evaluation import pocket_depth_reached
 from pico.stack import StackError, free_port
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, RATE_HZ, SimCore
 from services.sim.service import SimService
+from worlds.escape import pocket_openings
 
 
 def free_poses(world: World, count: int, seed: int) -> list[tuple[float, float, float]]:
@@ -208,6 +211,18 @@ def pockets_of(world: str) -> int:
     return len(json.loads(path.read_text()).get("_room", {}).get("pockets", []))
 
 
+def pocket_entry(world: str, trace: Path) -> float:
+    """How far (m) past a pocket's mouth the robot got in a run of a generated room (its trace's
+    true positions); 0.0 for a shipped room, a run without a trace, or one that stayed out."""
+    path = Path(world)
+    if not path.is_file() or not trace.is_file():
+        return 0.0
+    openings = pocket_openings(json.loads(path.read_text()).get("_room", {"corners": []}))
+    with trace.open(newline="") as f:
+        rows = [(float(r["truth_x"]), float(r["truth_y"])) for r in csv.DictReader(f)]
+    return pocket_depth_reached(openings, np.array(rows).reshape(-1, 2)) if openings else 0.0
+
+
 def speed_line(factors: list[float], bare: list[float]) -> str:
     """The stack's median realtime factor against the bare chain measured in the same run."""
     stack, chain = statistics.median(factors), statistics.median(bare)
@@ -226,8 +241,8 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         path.write_text(json.dumps(random_escape_room(k)))
         worlds.append(str(path))
     print(f"pico bench escape: {len(worlds)} rooms in lockstep, {os.cpu_count()} cores", flush=True)
-    columns = ("room", "pockets", "ok", "time_s", "bound_s", "ratio", "coll", "clear_m")
-    widths = (-28, 7, 3, 7, 7, 6, 4, 7)
+    columns = ("room", "pockets", "ok", "time_s", "bound_s", "ratio", "coll", "clear_m", "in_m")
+    widths = (-28, 7, 3, 7, 7, 6, 4, 7, 5)
     header = " ".join(
         f"{name:{'<' if w < 0 else '>'}{abs(w)}}" for name, w in zip(columns, widths, strict=True)
     )
@@ -255,12 +270,14 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         result["ratio"] = ratio
         result["trace_digest"] = trace_digest(trace)
         result["pockets"] = pockets_of(world)
+        result["pocket_entry_m"] = pocket_entry(world, trace)
         results.append(result)
         print(
             f"{result['world']:<28} {result['pockets']:>7} "
             f"{'yes' if result['success'] else 'NO':>3} "
             f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions'] or 0:>4} "
-            f"{result['min_clearance_m'] or 0.0:7.3f} {result['trace_digest']}",
+            f"{result['min_clearance_m'] or 0.0:7.3f} {result['pocket_entry_m']:5.2f} "
+            f"{result['trace_digest']}",
             flush=True,
         )
     bare.append(bare_chain_factor(load_world(SEED_ROOMS[0])))
@@ -274,6 +291,8 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         "max_ratio": ratios[-1],
         "worst": [{"world": r["world"], "ratio": r["ratio"], "reason": r["reason"]} for r in worst],
         "min_clearance_m": min(r["min_clearance_m"] or 0.0 for r in results),
+        "pockets_entered": sum(r["pocket_entry_m"] > 0 for r in results),
+        "deepest_pocket_entry_m": max(r["pocket_entry_m"] for r in results),
         "digest": suite_digest([r["trace_digest"] for r in results]),
         "speed": speed_line([r.get("realtime_factor") or 0.0 for r in results], bare),
     }
@@ -281,7 +300,9 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         f"summary: {summary['succeeded']}/{summary['rooms']} escaped, "
         f"{summary['collisions']} collisions, time/lower bound "
         f"median {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f} "
-        f"({worst[0]['world']}), min clearance {summary['min_clearance_m']:.3f} m"
+        f"({worst[0]['world']}), min clearance {summary['min_clearance_m']:.3f} m, "
+        f"pockets entered in {summary['pockets_entered']} rooms "
+        f"(deepest {summary['deepest_pocket_entry_m']:.2f} m past the mouth)"
     )
     print(f"digest: {summary['digest']} (of every trace; the same seeds give the same digest)")
     print(f"speed: {summary['speed']} (medians; the bare chain before and after the suite)")

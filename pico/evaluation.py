@@ -124,3 +124,21 @@ def cabinet_legs(world: World, cabinets: list[int]) -> list[float]:
 def hospital_lower_bound(world: World, cabinets: list[int]) -> float:
     """Seconds at 0.5 m/s along ``cabinet_legs`` to the reachable cabinets: a true lower bound."""
     return sum(leg for leg in cabinet_legs(world, cabinets) if math.isfinite(leg)) / REFERENCE_SPEED
+
+
+def pocket_depth_reached(
+    openings: list[tuple[FloatArray, FloatArray, FloatArray, float]], positions: FloatArray
+) -> float:
+    """How far (m) past its mouth line the robot's centre got into any pocket, 0.0 if it never
+    crossed one: ``openings`` as ``worlds.escape.pocket_openings`` gives them, ``positions`` the
+    true positions (N, 2) of a run. A robot that checks a mouth before it commits sees a
+    pocket's back wall from the room and never needs to go in."""
+    deepest = 0.0
+    for p0, p1, normal, _ in openings:
+        width = float(np.linalg.norm(p1 - p0))
+        along = (positions - p0) @ ((p1 - p0) / width)
+        depth = (positions - p0) @ normal
+        inside = (along >= 0) & (along <= width) & (depth > 0)
+        if inside.any():
+            deepest = max(deepest, float(depth[inside].max()))
+    return deepest

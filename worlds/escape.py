@@ -124,6 +124,17 @@ def _gap(
     return a + d * start, a + d * (start + width), np.array([d[1], -d[0]])
 
 
+def pocket_openings(room: dict[str, Any]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+    """The pockets of a generated room, from its ``_room`` record: for each, the two ends of its
+    mouth, the unit normal out of the room and its depth (m)."""
+    corners = np.asarray(room["corners"], dtype=float)
+    out = []
+    for side, start, width, depth in room.get("pockets", []):
+        p0, p1, normal = _gap(corners, int(side), float(start), float(width))
+        out.append((p0, p1, normal, float(depth)))
+    return out
+
+
 def random_pockets(
     corners: np.ndarray, exit_side: int, exit_start: float, exit_width: float, seed: int
 ) -> list[Pocket]:

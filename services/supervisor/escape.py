@@ -311,9 +311,12 @@ class EscapeParams(StrictModel):
     progress_m: float = 0.1
     field_of_view: float = 2.0  # rad each side of the heading that the laser covers
     look_reach: float = 1.8  # rad: the heading may turn this far off the travel to look around
-    look_margin: float = 0.0  # rad: a bearing counts as looked along this far inside the field
+    look_margin: float = 0.3  # rad: a bearing counts as looked along this far inside the field
     look_bins: int = 72  # bearings (odometry frame) kept as looked along or not
     look_until: float = 1.0  # m from the mouth's entry point: closer, face the corridor
+    view_from: float = 1.2  # m in front of a mouth not seen to run on: its entry point
+    explore_reached: float = 0.5  # m: exploring has got where it headed for
+    explore_s: float = 8.0  # s: or it looks again after this long on the way
 
 
 def max_tilt(width: float, params: EscapeParams) -> float:
@@ -431,6 +434,7 @@ class EscapeFSM:
     changes: list[tuple[float, str]] = field(default_factory=list)  # each mind change, its reason
     seen: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     look: float | None = None  # the heading of the sweep under way (``look_heading``)
+    explore: tuple[float, FloatArray] | None = None  # since when, and where, exploring heads
     _progress: tuple[float, float] = (0.0, math.inf)  # (when, how far from the goal) last gained
 
     def _dead(self, mouth: Mouth) -> bool:
@@ -525,6 +529,7 @@ class EscapeFSM:
         return float(np.linalg.norm(a.mid - b.mid)) < self.params.same_mouth
 
     def _go(self, stamp: float, state: State) -> None:
+        self.explore = None
         self.transitions.append((stamp, self.state, state))
         self.state = state
 
@@ -567,8 +572,12 @@ class EscapeFSM:
             if depth >= self.params.deep - 0.3:
                 self._go(stamp, "REACHED")
             else:
+                # a mouth not seen to run on is approached from in front, where a look settles it
+                unsettled = self.mouth.verdict != "exit"
+                view = {"approach": self.params.view_from}
+                params = self.params.model_copy(update=view) if unsettled else self.params
                 goal, heading, self.entering = escape_target(
-                    pose, self.mouth, self.entering, self.params
+                    pose, self.mouth, self.entering, params
                 )
                 far = float(np.linalg.norm(goal - position)) > self.params.look_until
                 unsure = self.mouth.verdict != "exit" and not self.entering and far
@@ -583,19 +592,43 @@ class EscapeFSM:
                 self._go(stamp, "EXPLORING")
             else:
                 return Target(pose[0], pose[1], self.turn_goal)
-        # EXPLORING: head for the middle of what is seen, which opens up the view of the room
+        return self._explore(stamp, pose, centroid)
+
+    def _explore(
+        self, stamp: float, pose: tuple[float, float, float], centroid: FloatArray | None
+    ) -> Target:
+        """EXPLORING: look all round, then head for the far part of what is seen, which opens
+        up the view of the room, and keep to that place until there (or for ``explore_s``): a
+        new centroid after every look would circle in the middle of a large room."""
+        position = np.array(pose[:2])
+        going = self.explore is not None and stamp - self.explore[0] < self.params.explore_s
+        if going and self.explore is not None:
+            place = self.explore[1]
+            if float(np.linalg.norm(place - position)) > self.params.explore_reached:
+                travel = math.atan2(*(place - position)[::-1])
+                return Target(float(place[0]), float(place[1]), travel)
+        self.explore = None
         if centroid is None or float(np.linalg.norm(centroid - position)) < 0.3:
             self.turn_goal = wrap_angle(pose[2] + self.params.scan_turn)
             return Target(pose[0], pose[1], self.turn_goal)
+        # with no mouth in mind, look all round before setting off (what is behind may be it)
+        look = self._look(position, centroid, math.pi)
+        if look is not None:
+            return Target(pose[0], pose[1], look)
+        self.explore = (stamp, centroid)
         travel = math.atan2(*(centroid - position)[::-1])
-        look = self._look(position, centroid)
-        return Target(float(centroid[0]), float(centroid[1]), travel, look)
+        return Target(float(centroid[0]), float(centroid[1]), travel)
 
-    def _look(self, position: FloatArray, goal: FloatArray) -> float | None:
+    def _look(
+        self, position: FloatArray, goal: FloatArray, reach: float | None = None
+    ) -> float | None:
+        """The heading to look along on the way to ``goal`` (``look_heading``); ``reach``
+        (rad) how far off the travel it may be (standing: pi)."""
         travel = math.atan2(*(goal - position)[::-1])
         p = self.params
         fov = p.field_of_view - p.look_margin
-        self.look = look_heading(travel, self.seen, p.look_reach, fov, self.look)
+        off = p.look_reach if reach is None else reach
+        self.look = look_heading(travel, self.seen, off, fov, self.look)
         return self.look
 
 

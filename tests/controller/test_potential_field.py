@@ -9,6 +9,7 @@ from services.controller.potential_field import (
     FieldParams,
     PotentialField,
     combine,
+    look_error,
     repulsive_field,
 )
 
@@ -91,3 +92,18 @@ def test_rapidly_switching_goals_get_the_slow_filter():
     controller.step(0.6, (0.0, 0.0, 0.0), (0.0, 5.0, 0.0), np.zeros((0, 2)))
     moved = controller.filtered - before
     np.testing.assert_allclose(moved, params.slow_alpha * (np.array([0.0, 1.0]) - before))
+
+
+def test_a_look_heading_is_turned_to_but_the_travel_stays_in_the_lasers_view():
+    assert look_error(0.5, 2.5, 1.8) == pytest.approx(0.5 + 1.8)  # clamped: travel 1.8 off
+    assert look_error(0.5, 1.0, 1.8) == pytest.approx(1.0)  # within reach: the look itself
+    assert look_error(0.5, None, 1.8) == 0.5  # no look: face the travel
+    assert look_error(3.0, -3.0, 1.8) == pytest.approx(3.0 + (2 * math.pi - 6.0))  # wraps
+
+
+def test_looking_aside_on_the_way_keeps_the_translation_towards_the_goal():
+    goal, nothing = (5.0, 0.0, 0.0), np.zeros((0, 2))
+    plain, _ = PotentialField().step(0.0, (0.0, 0.0, 0.0), goal, nothing)
+    looking, _ = PotentialField().step(0.0, (0.0, 0.0, 0.0), goal, nothing, look=1.0)
+    assert plain[2] == pytest.approx(0.0) and looking[2] > 0  # turns left to look
+    assert looking[:2] == pytest.approx(plain[:2])  # and still drives straight at the goal

@@ -5,7 +5,8 @@ import pytest
 
 from common.geometry import segment_distances
 from common.world import world_from_dict
-from pico.evaluation import escape_lower_bound, past_finish, shortest_path
+from pico.evaluation import escape_lower_bound, past_finish, pocket_depth_reached, shortest_path
+from worlds.escape import Pocket, escape_room, pocket_openings
 
 
 def corridor_world(start):
@@ -61,3 +62,18 @@ def test_segment_distances_hand_cases():
         [[1.0, -1.0, 1.0, 1.0], [0.0, 1.0, 2.0, 1.0], [3.0, 0.0, 4.0, 0.0], [2.0, 0.0, 3.0, 1.0]]
     )
     np.testing.assert_allclose(segment_distances(a, b), [[0.0, 1.0, 1.0, 0.0]])
+
+
+def test_how_far_a_run_got_into_a_pocket_is_measured_past_its_mouth_line():
+    square = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
+    pocket = Pocket(side=0, start=1.5, width=0.8, depth=0.7)  # x 1.5-2.3 at y = 0, out is -y
+    room = escape_room("t", square, 2, 1.5, 1.0, 4.0, (2.0, 2.0, 0.0), pockets=[pocket])
+    [(p0, p1, normal, depth)] = pocket_openings(room["_room"])
+    np.testing.assert_allclose([p0, p1, normal], [[1.5, 0.0], [2.3, 0.0], [0.0, -1.0]])
+    assert depth == pytest.approx(0.7)
+    stays_out = np.array([[2.0, 2.0], [1.9, 0.3], [1.9, 0.01]])
+    assert pocket_depth_reached([(p0, p1, normal, depth)], stays_out) == 0.0
+    goes_in = np.vstack([stays_out, [[1.9, -0.25], [1.9, -0.1]]])
+    assert pocket_depth_reached([(p0, p1, normal, depth)], goes_in) == pytest.approx(0.25)
+    beside = np.array([[1.2, -0.5], [2.6, -0.5]])  # past the line, but outside the mouth's ends
+    assert pocket_depth_reached([(p0, p1, normal, depth)], beside) == 0.0

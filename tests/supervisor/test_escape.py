@@ -1,4 +1,5 @@
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,11 +13,15 @@ from services.supervisor.escape import (
     EscapeFSM,
     EscapeParams,
     Mouth,
+    bin_bearings,
     escape_target,
     find_exits,
+    look_heading,
     look_through,
+    looked_along,
     mouth_blocked,
     perceive,
+    seen_depth,
     sees_through,
 )
 from worlds.escape import Pocket, escape_room
@@ -139,12 +144,17 @@ def test_fsm_turns_to_look_then_explores_then_executes_then_reaches():
     assert fsm.state == "INITIALIZING" and target.a == pytest.approx(fsm.params.scan_turn)
     fsm.update(1.0, (0.0, 0.0, fsm.params.scan_turn), [], np.array([2.0, 0.0]))
     assert fsm.state == "EXPLORING"
+    # the turn left a sliver unlooked at (the margin inside the field of view): look there first
     target = fsm.update(1.1, (0.0, 0.0, fsm.params.scan_turn), [], np.array([2.0, 0.0]))
-    assert (target.x, target.y) == (2.0, 0.0)
+    assert (target.x, target.y) == (0.0, 0.0) and not fsm.seen.all()
+    target = fsm.update(1.5, (0.0, 0.0, target.a), [], np.array([2.0, 0.0]))
+    assert fsm.seen.all() and (target.x, target.y) == (2.0, 0.0)
     mouth = Mouth(np.array([3.0, -0.5]), np.array([3.0, 0.5]), np.array([1.0, 0.0]))
     target = fsm.update(1.2, (0.0, 0.0, 0.0), [mouth], None)
     assert fsm.state == "EXECUTING"
-    assert target.x == pytest.approx(3.0 - fsm.params.approach) or target.x > 3.0
+    # lined up with a mouth not seen to run on yet: the carrot, from view_from in front of it
+    p = fsm.params
+    assert target.x == pytest.approx(3.0 - p.view_from + p.lookahead) and target.look is None
     fsm.update(9.0, (3.0 + fsm.params.deep, 0.0, 0.0), [], None)
     assert fsm.state == "REACHED"
     assert [s for _, _, s in fsm.transitions] == ["EXPLORING", "EXECUTING", "REACHED"]
@@ -206,9 +216,10 @@ def test_sees_through_a_real_opening_but_not_a_wall_seen_edge_on():
 SQUARE = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], dtype=float)
 
 
-def look(pockets, pose, gap_world, normal_world, exit_start=1.5):
-    """``look_through`` the gap from ``gap_world[0]`` to ``[1]`` (world frame) from ``pose``,
-    in a 4 m square room whose exit is the top side's gap 1.5-2.5 m from (4, 4)."""
+def view(pockets, pose, gap_world, normal_world, exit_start=1.5):
+    """The scan from ``pose`` (ranges, angles, which returned) and the gap from
+    ``gap_world[0]`` to ``[1]`` (world frame) as a mouth in the robot frame, in a 4 m square
+    room whose exit is the top side's gap 1.5-2.5 m from (4, 4)."""
     world = world_from_dict(
         escape_room("t", SQUARE, 2, exit_start, 1.0, 4.0, (2.0, 2.0, 0.0), pockets=pockets)
     )
@@ -218,8 +229,12 @@ def look(pockets, pose, gap_world, normal_world, exit_start=1.5):
     near, far = (np.array(relative(pose, (x, y, 0.0))[:2]) for x, y in gap_world)
     c, s = math.cos(pose[2]), math.sin(pose[2])
     normal = np.array([[c, s], [-s, c]]) @ np.array(normal_world, dtype=float)
-    mouth = Mouth(near, far, normal)
-    return look_through(np.where(valid, ranges, 10.0), angles, valid, mouth)
+    return np.where(valid, ranges, 10.0), angles, valid, Mouth(near, far, normal)
+
+
+def look(pockets, pose, gap_world, normal_world, exit_start=1.5):
+    """``look_through`` the gap (see ``view``)."""
+    return look_through(*view(pockets, pose, gap_world, normal_world, exit_start))
 
 
 EXIT = ([(2.5, 4.0), (1.5, 4.0)], (0.0, 1.0))  # the top side's gap, out of the room is +y
@@ -266,3 +281,117 @@ def test_a_dead_end_rules_out_only_mouths_as_wide_as_it():
     assert fsm.state == "EXECUTING" and fsm.mouth is real  # 0.1 m off, but 0.8 m narrower
     again = Mouth(wide.near + 0.05, wide.far + 0.05, wide.normal)
     assert fsm._dead(again)
+
+
+def test_a_corridor_at_41_degrees_is_settled_by_its_side_wall_running_on():
+    # from (0.6, 2.4) the mouth's middle (2, 4) is 41 degrees off its normal: a ray through the
+    # near jamb (1.5, 4) meets the far corridor wall (x = 2.5) at y = 2.4 + 1.6 * 1.9 / 0.9
+    pose = (0.6, 2.4, 0.9)
+    assert math.degrees(math.atan2(2.0 - 0.6, 4.0 - 2.4)) == pytest.approx(41, abs=0.5)
+    ranges, angles, valid, mouth = view([], pose, *EXIT)
+    reach = 2.4 + 1.6 * 1.9 / 0.9 - 4.0
+    assert seen_depth(ranges, angles, valid, mouth) == pytest.approx(reach, abs=0.05)
+    assert reach > EscapeParams().pocket_depth and look([], pose, *EXIT) == "exit"
+
+
+def test_a_pocket_at_the_same_angle_shows_no_more_than_its_depth():
+    pose = (0.6, 1.6, -0.9)  # the pocket below seen as the corridor above was, mirrored
+    ranges, angles, valid, mouth = view([POCKET_BELOW], pose, *POCKET_BELOW_GAP)
+    assert 0.3 < seen_depth(ranges, angles, valid, mouth) <= POCKET_BELOW.depth + 1e-6
+    assert look([POCKET_BELOW], pose, *POCKET_BELOW_GAP) != "exit"
+
+
+def test_a_jambs_own_wall_seen_edge_on_does_not_block_its_mouth():
+    mouth = Mouth(np.array([2.0, 3.5]), np.array([2.0, 4.5]), np.array([1.0, 0.0]))
+    wall = np.column_stack([np.full(200, 2.0), np.linspace(0.0, 3.5, 200)])  # up to the jamb
+    robot = np.array([1.7, 0.0])  # the mouth's middle 4.0 m away, 4 degrees off the wall
+    points = wall - robot
+    seen = Mouth(mouth.near - robot, mouth.far - robot, mouth.normal)
+    bearing = math.atan2(seen.mid[1], seen.mid[0])
+    near_sight = np.abs(np.arctan2(points[:, 1], points[:, 0]) - bearing) < 0.03
+    nearer = np.hypot(points[:, 0], points[:, 1]) < np.linalg.norm(seen.mid) - 0.15
+    assert np.any(near_sight & nearer)  # the wall runs along the line of sight, in front
+    assert not mouth_blocked(points, seen)
+    ahead = np.array([0.0, 4.0])  # seen from in front, a wall standing in it does block it
+    across = np.column_stack([np.full(20, 1.5), np.linspace(3.6, 4.4, 20)]) - ahead
+    assert mouth_blocked(across, Mouth(mouth.near - ahead, mouth.far - ahead, mouth.normal))
+
+
+def test_looked_along_marks_the_field_of_view():
+    seen = np.zeros(72, dtype=bool)
+    looked_along(seen, 1.0, 2.0)
+    assert np.array_equal(seen, np.abs(bin_bearings(72) - 1.0) <= 2.0)
+
+
+def test_the_look_heading_reaches_as_far_behind_as_it_may_and_keeps_a_sweep_going():
+    seen = np.zeros(72, dtype=bool)
+    looked_along(seen, 0.0, 2.0)  # behind, 2.28 rad, is unseen
+    heading = look_heading(0.0, seen, 1.8, 2.0)
+    assert heading is not None and abs(heading) == pytest.approx(1.8, abs=0.06)
+    looked_along(seen, -1.0, 2.0)  # half-way through a sweep to the right
+    left = np.sum(np.abs(bin_bearings(72)[~seen] - 1.8) <= 2.0)
+    right = np.sum(np.abs(np.angle(np.exp(1j * (bin_bearings(72)[~seen] + 1.8)))) <= 2.0)
+    assert right < left  # the other side has more to show now ...
+    assert look_heading(0.0, seen, 1.8, 2.0, current=-1.8) == -1.8  # ... but the sweep goes on
+
+
+def test_the_look_heading_standing_sees_all_that_is_unseen_or_nothing_when_all_is_seen():
+    seen = np.zeros(72, dtype=bool)
+    looked_along(seen, 0.0, 2.0)
+    heading = look_heading(0.0, seen, math.pi, 2.0)
+    assert heading is not None
+    gap = np.abs(np.angle(np.exp(1j * (bin_bearings(72)[~seen] - heading))))
+    assert gap.max() <= 2.0  # one heading shows the whole unseen sector
+    assert look_heading(0.0, seen, 0.0, 2.0) is None  # out of reach: face the travel
+    assert look_heading(0.0, np.ones(72, dtype=bool), math.pi, 2.0) is None
+
+
+def test_on_the_way_to_an_unsettled_mouth_the_robot_looks_around_not_to_an_exit():
+    fsm = EscapeFSM()
+    far = Mouth(np.array([5.0, 2.0]), np.array([5.0, 3.0]), np.array([1.0, 0.0]))  # not lined up
+    target = fsm.update(0.0, (0.0, 0.0, 0.0), [far], None)
+    assert fsm.state == "EXECUTING" and target.look is not None
+    off = abs(target.look - math.atan2(target.y, target.x))  # from the travel to the entry point
+    assert off == pytest.approx(fsm.params.look_reach, abs=0.1)
+    fsm = EscapeFSM()
+    target = fsm.update(0.0, (0.0, 0.0, 0.0), [replace(far, verdict="exit")], None)
+    assert target.look is None  # a corridor seen to run on: straight there
+
+
+def test_a_turned_estimate_of_the_chosen_mouth_does_not_replace_it():
+    fsm = EscapeFSM()
+    chosen = Mouth(np.array([3.0, -0.5]), np.array([3.0, 0.5]), np.array([1.0, 0.0]))
+    fsm.update(0.0, (0.0, 0.0, 0.0), [chosen], None)
+    c, s = math.cos(0.6), math.sin(0.6)
+    turn = np.array([[c, -s], [s, c]])
+    mid = chosen.mid
+    turned = Mouth(
+        mid + turn @ (chosen.near - mid), mid + turn @ (chosen.far - mid), turn @ chosen.normal
+    )
+    fsm.update(0.1, (0.0, 0.0, 0.0), [turned], None)
+    assert fsm.mouth is not None and np.allclose(fsm.mouth.normal, chosen.normal)
+    step = np.array([0.0, 0.05])
+    shifted = Mouth(chosen.near + step, chosen.far + step, chosen.normal)
+    fsm.update(0.2, (0.0, 0.0, 0.0), [shifted], None)
+    assert np.allclose(fsm.mouth.near, shifted.near)  # a refinement facing the same way
+
+
+def test_an_unsettled_mouth_gives_way_to_one_seen_deeper_than_a_pocket():
+    fsm = EscapeFSM()
+    shallow = Mouth(np.array([3.0, -0.5]), np.array([3.0, 0.5]), np.array([1.0, 0.0]), depth=0.4)
+    fsm.update(0.0, (0.0, 0.0, 0.0), [shallow], None)
+    deep = Mouth(np.array([-0.5, 3.0]), np.array([0.5, 3.0]), np.array([0.0, 1.0]), depth=1.3)
+    fsm.update(0.1, (0.0, 0.0, 0.0), [shallow, deep], None)
+    assert fsm.mouth is deep and "deeper than a pocket" in fsm.changes[-1][1]
+
+
+def test_exploring_keeps_to_where_it_set_off_for():
+    fsm = EscapeFSM(state="EXPLORING")
+    fsm.seen = np.ones(fsm.params.look_bins, dtype=bool)
+    target = fsm.update(0.0, (0.0, 0.0, 0.0), [], np.array([3.0, 0.0]))
+    assert (target.x, target.y) == (3.0, 0.0)
+    target = fsm.update(1.0, (0.5, 0.0, 0.0), [], np.array([0.5, 3.0]))  # a new view ...
+    assert (target.x, target.y) == (3.0, 0.0)  # ... does not turn it round
+    later = fsm.params.explore_s + 0.1
+    target = fsm.update(later, (1.0, 0.0, 0.0), [], np.array([1.0, 3.0]))
+    assert (target.x, target.y) == (1.0, 3.0)  # too long on the way: the newest view
