@@ -541,6 +541,7 @@ class EscapeFSM:
         centroid: FloatArray | None,
         blocked: bool = False,
         verdict: Verdict = "unknown",
+        middle: float | None = None,
     ) -> Target:
         """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points,
         whether the scan shows a wall before the mouth the robot is heading for, and what a look
@@ -548,7 +549,8 @@ class EscapeFSM:
         taken; the chosen one is dropped when it turns out closed or a dead end, or when the
         robot gets no nearer for a while, and swapped for one seen to be an exit. On the way
         to a mouth not yet seen to be an exit, and while exploring, the robot looks where the
-        laser has not looked yet (``look_heading``)."""
+        laser has not looked yet (``look_heading``). Inside the corridor, ``middle`` (where the
+        laser sees its middle, ``corridor_middle``) re-centres the chosen mouth."""
         position = np.array(pose[:2])
         if len(self.seen) != self.params.look_bins:
             self.seen = np.zeros(self.params.look_bins, dtype=bool)
@@ -569,6 +571,11 @@ class EscapeFSM:
                 if near:  # a refined estimate; once seen to be an exit, it stays one
                     verified = self.mouth.verdict == "exit"
                     self.mouth = replace(near[0], verdict="exit") if verified else near[0]
+            if depth > self.params.in_mouth and middle is not None:
+                shift = self.mouth.tangent * middle
+                self.mouth = replace(
+                    self.mouth, near=self.mouth.near + shift, far=self.mouth.far + shift
+                )
             if depth >= self.params.deep - 0.3:
                 self._go(stamp, "REACHED")
             else:
@@ -707,7 +714,29 @@ def decide(
         if chosen is None
         else look_through(scan.reach, scan.angles, scan.valid, chosen, exits)
     )
-    return fsm.update(stamp, pose, mouths, centroid, blocked, verdict)
+    inside = chosen is not None and float(-chosen.mid @ chosen.normal) > fsm.params.in_mouth
+    middle = corridor_middle(points, chosen) if chosen is not None and inside else None
+    return fsm.update(stamp, pose, mouths, centroid, blocked, verdict, middle)
+
+
+def corridor_middle(
+    points: FloatArray, mouth: Mouth, behind: float = 0.2, ahead: float = 1.0, reach: float = 1.5
+) -> float | None:
+    """Inside the corridor behind ``mouth`` (robot frame): where its middle lies across it
+    (m along the mouth's tangent, from the mouth's middle), halfway between the nearest walls
+    the laser sees on either side of the robot, from ``behind`` m behind it to ``ahead`` m
+    ahead of it along the corridor and within ``reach`` m sideways; None unless both sides
+    are seen. An estimate of the mouth taken from the room is off by a few centimetres to a
+    decimetre, and a carrot on a centre line that runs into a wall holds the robot against it."""
+    offsets = points - mouth.mid
+    depth, lateral = offsets @ mouth.normal, offsets @ mouth.tangent
+    here_depth, here = float(-mouth.mid @ mouth.normal), float(-mouth.mid @ mouth.tangent)
+    beside = (depth > here_depth - behind) & (depth < here_depth + ahead)
+    left = lateral[beside & (lateral > here) & (lateral < here + reach)]
+    right = lateral[beside & (lateral < here) & (lateral > here - reach)]
+    if len(left) < 3 or len(right) < 3:
+        return None
+    return float(left.min() + right.max()) / 2
 
 
 def mouth_blocked(

@@ -14,6 +14,7 @@ from services.supervisor.escape import (
     EscapeParams,
     Mouth,
     bin_bearings,
+    corridor_middle,
     escape_target,
     find_exits,
     look_heading,
@@ -395,3 +396,18 @@ def test_exploring_keeps_to_where_it_set_off_for():
     later = fsm.params.explore_s + 0.1
     target = fsm.update(later, (1.0, 0.0, 0.0), [], np.array([1.0, 3.0]))
     assert (target.x, target.y) == (1.0, 3.0)  # too long on the way: the newest view
+
+
+def test_inside_a_corridor_its_middle_is_where_the_laser_sees_it():
+    # a corridor along +x between walls at y = -0.3 and y = 0.5, the robot 0.6 m in at y = 0;
+    # the mouth was taken 0.1 m off: its middle at (0, 0) instead of (0, 0.1)
+    xs = np.linspace(0.0, 3.0, 100)
+    walls = np.vstack(
+        [np.column_stack([xs, np.full(100, -0.3)]), np.column_stack([xs, np.full(100, 0.5)])]
+    )
+    robot = np.array([0.6, 0.0])
+    mouth = Mouth(np.array([0.0, -0.4]) - robot, np.array([0.0, 0.4]) - robot, np.array([1.0, 0.0]))
+    assert mouth.tangent @ np.array([0.0, 1.0]) == pytest.approx(1.0)
+    assert corridor_middle(walls - robot, mouth) == pytest.approx(0.1, abs=0.01)
+    one_side = walls[walls[:, 1] > 0] - robot
+    assert corridor_middle(one_side, mouth) is None  # one wall seen: no middle
