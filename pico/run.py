@@ -474,6 +474,9 @@ def verdict_failure(result: dict[str, Any], world: World, cabinets: list[int]) -
     missed = [c["id"] for c in entries if c["t"] is not None and not c["reached"]]
     if missed:
         return f"cabinets {missed} announced but not reached by the truth"
+    doubled = [c["id"] for c in entries if c.get("announced", 0) > cabinets.count(c["id"])]
+    if doubled:
+        return f"cabinets {doubled} announced more often than asked for"
     times = [c["t"] for c in entries if c["reached"]]
     if times != sorted(times):
         return "cabinets visited out of order"
@@ -488,6 +491,21 @@ def verdict_failure(result: dict[str, Any], world: World, cabinets: list[int]) -
     return None
 
 
+def announcements(reached: list[Event]) -> tuple[dict[int, float], dict[int, set[int]]]:
+    """Per cabinet, the stamp of its first announcement, and the visits announced (the
+    ``visit`` of each ``reached`` event). A supervisor that restarts while announcing says it
+    again with the same visit, so that nothing is lost: that repeat is the same announcement,
+    a second visit is not."""
+    first: dict[int, float] = {}
+    visits: dict[int, set[int]] = {}
+    for event in reached:
+        cabinet = int(event.data.get("cabinet", -1))
+        first.setdefault(cabinet, event.stamp)
+        seen = visits.setdefault(cabinet, set())
+        seen.add(int(event.data.get("visit", len(seen))))  # without one, each is a new visit
+    return first, visits
+
+
 def _judge_cabinets(
     world: World, cabinets: list[int], rec: Recording, supervisor: dict[str, Any]
 ) -> list[dict[str, Any]]:
@@ -495,11 +513,12 @@ def _judge_cabinets(
     the robot announced it, with the position and heading errors from its target."""
     by_id = {c.id: c for c in world.cabinets}
     truths = {_tick(t.stamp): t for t in rec.truths}
-    announced = {int(e.data.get("cabinet", -1)): e.stamp for e in rec.reached}
+    announced, visits = announcements(rec.reached)
     skipped = {int(c): str(r) for c, r in supervisor.get("skipped", [])}
     out = []
     for cabinet in cabinets:
         entry: dict[str, Any] = {"id": cabinet, "reached": False, "t": None}
+        entry["announced"] = len(visits.get(cabinet, ()))
         stamp = announced.get(cabinet)
         truth = None if stamp is None else truths.get(_tick(stamp))
         if truth is not None:

@@ -82,3 +82,27 @@ def test_cabinets_out_of_order_fail_the_run():
     world = load_world("hospital")
     why = verdict_failure(result(reached(0, 30.0), reached(3, 10.0)), world, [0, 3])
     assert why == "cabinets visited out of order"
+
+
+def test_a_cabinet_announced_on_two_visits_fails_but_a_repeated_announcement_does_not():
+    from common.messages import Event
+    from pico.run import announcements
+
+    def said(stamp: float, cabinet: int, visit: int) -> Event:
+        return Event(
+            stamp=stamp, kind="reached", text="", data={"cabinet": cabinet, "visit": visit}
+        )
+
+    # a supervisor restarted while announcing says it again, with the same visit
+    first, visits = announcements([said(10.0, 0, 0), said(11.5, 0, 0), said(30.0, 3, 1)])
+    assert first == {0: 10.0, 3: 30.0} and visits == {0: {0}, 3: {1}}
+    world = load_world("hospital")
+    once = dict(reached(0, 10.0), announced=1)
+    assert verdict_failure(result(once), world, [0]) is None
+    _, visits = announcements([said(10.0, 0, 0), said(40.0, 0, 2)])  # visited again later
+    twice = dict(reached(0, 10.0), announced=len(visits[0]))
+    assert (
+        verdict_failure(result(twice), world, [0])
+        == "cabinets [0] announced more often than asked for"
+    )
+    assert verdict_failure(result(twice), world, [0, 0]) is None  # asked for twice: fine
