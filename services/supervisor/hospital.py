@@ -84,6 +84,7 @@ class Actions:
     goal: tuple[int, Cabinet] | None = None  # a new goal: its id and cabinet
     speak: str | None = None
     reached: int | None = None  # a cabinet reached: announce, snapshot, event
+    visit: int = 0  # which visit of the run that is (0, 1, ...): the announcement's number
     replan_fine: bool = False
     reset_map: bool = False  # forget what was mapped (a person's trail out of sight, say)
     repel_s: float = 0.0  # follow the repulsive field this long
@@ -120,6 +121,9 @@ class HospitalFSM:
     seen_paths: int = 0
     untracked_since: float | None = None  # when the localizer stopped tracking
     turn_until: float = -math.inf
+    # reached, but its announcement not known to be out: a restart visits it again (and says
+    # it with the same visit number, so that a repeat is recognised as one)
+    announcing: int | None = None
 
     def _go(self, stamp: float, to: State, label: str) -> None:
         self.transitions.append((stamp, self.state, to, label))
@@ -135,11 +139,16 @@ class HospitalFSM:
 
     def progress(self) -> dict[str, Any]:
         """What a restarted supervisor needs to go on: the queue (the current cabinet first),
-        what was visited and skipped, and the last goal id (new goals must be newer)."""
+        what was visited and skipped, and the last goal id (new goals must be newer). A cabinet
+        being announced counts as not visited yet: it comes first in the queue."""
         current = [] if self.current is None else [self.current]
+        visited = list(self.visited)
+        redo = []
+        if self.announcing is not None and visited and visited[-1][0] == self.announcing:
+            redo = [visited.pop()[0]]
         return {
-            "queue": current + list(self.queue),
-            "visited": [list(v) for v in self.visited],
+            "queue": redo + current + list(self.queue),
+            "visited": [list(v) for v in visited],
             "skipped": [list(v) for v in self.skipped],
             "goal_id": self.goal_id,
         }
@@ -246,6 +255,7 @@ class HospitalFSM:
                     act.replan_fine = True
         elif self.state == "POSITIONING":
             if self.at_target(pose):
+                act.visit = len(self.visited)
                 self.visited.append((self.current, stamp))
                 act.reached = self.current
                 act.speak = f"I arrived at cabinet {self.current}"

@@ -369,7 +369,12 @@ class HospitalSupervisor(SupervisorService):
             self.logger.warning("cabinet %d skipped: %s", cabinet, reason)
             self._event(scan.stamp, "skipped", f"cabinet {cabinet} skipped: {reason}", cabinet)
         if act.reached is not None:
-            self._arrived(scan, act.reached, act.speak or "")
+            # committed before it is said: if this process dies in between, the next one
+            # visits the cabinet again and says it with the same visit number
+            self.fsm.announcing = act.reached
+            self._save_progress()
+            self._arrived(scan, act.reached, act.speak or "", act.visit)
+            self.fsm.announcing = None
         self._save_progress()
         if len(self.fsm.transitions) != before or scan.seq % FSM_DEBUG_EVERY == 0:
             self._publish_fsm(scan)
@@ -387,13 +392,13 @@ class HospitalSupervisor(SupervisorService):
             },
         )
 
-    def _event(self, stamp: float, kind: str, text: str, cabinet: int) -> None:
-        self.publish_event(kind, text, stamp, {"cabinet": cabinet})
+    def _event(self, stamp: float, kind: str, text: str, cabinet: int, **data: int | str) -> None:
+        self.publish_event(kind, text, stamp, {"cabinet": cabinet, **data})
 
-    def _arrived(self, scan: Scan, cabinet: int, text: str) -> None:
+    def _arrived(self, scan: Scan, cabinet: int, text: str, visit: int) -> None:
         self.put_speak(Speak(text=text))
         self.logger.info("t=%.2f s: %s", scan.stamp, text)
-        self._event(scan.stamp, "reached", text, cabinet)
+        self._event(scan.stamp, "reached", text, cabinet, visit=visit)
         if self.snapshots is None:
             return
         points, _ = scan_points(

@@ -229,3 +229,35 @@ def test_initializing_without_a_pose_turns_until_the_localizer_is_sure():
     assert [a.turn_s for a in actions] == [0.0, 2.0, 0.0, 2.0]
     labels, actions = run(fsm, [(3.5, FAR, True, None, False)])
     assert labels[-2:] == ["II", "III"] and actions[0].goal is not None
+
+
+def test_a_cabinet_being_announced_is_visited_again_after_a_restart_as_the_same_visit():
+    fsm = HospitalFSM(CABINETS, [0, 3, 1])
+    _, actions = run(
+        fsm,
+        [
+            (0.1, FAR, True, None, False),
+            (0.2, FAR, True, PathNews(1, False, 1), False),
+            (5.0, at(0, dy=0.3), True, PathNews(1, False, 1), False),
+            (6.0, at(0), True, PathNews(1, False, 1), False),  # reached: visit 0
+        ],
+    )
+    assert actions[-1].reached == 0 and actions[-1].visit == 0
+    fsm.announcing = 0  # committed, and the process dies before it is known to be said
+    progress = fsm.progress()
+    assert progress["queue"] == [0, 3, 1] and progress["visited"] == []
+    again = HospitalFSM.resumed(CABINETS, progress, HospitalParams())
+    _, actions = run(
+        again,
+        [
+            (7.0, at(0), True, None, False),  # goal 3 (newer): cabinet 0 again
+            (7.1, at(0), True, PathNews(3, False, 1), False),
+            (7.2, at(0), True, PathNews(3, False, 1), False),
+            (7.3, at(0), True, PathNews(3, False, 1), False),
+            (7.4, at(0), True, PathNews(3, False, 1), False),
+        ],
+    )
+    said = [a for a in actions if a.reached is not None]
+    assert [(a.reached, a.visit) for a in said] == [(0, 0)]  # the same announcement again
+    fsm.announcing = None  # said: the cabinet stays visited
+    assert fsm.progress()["queue"] == [3, 1] and fsm.progress()["visited"] == [[0, 6.0]]
