@@ -148,8 +148,10 @@ def shortcut(grid: CostGrid, cells: Cells, comfort: float) -> Cells:
             grid.distance[low[:, 0], low[:, 1]].min(), grid.distance[high[:, 0], high[:, 1]].min()
         )
         need = min(comfort, float(clear[i : j + 1].min()))
-        # blocked cells have less clearance than any free one: one test covers both
-        return bool(nearest >= max(need, grid.block_below) - 1e-9)
+        # blocked cells have less clearance than any free one; the samples can still pass
+        # either side of a blocked cell's corner, which the path's validation would catch
+        enough = nearest >= max(need, grid.block_below) - 1e-9
+        return bool(enough) and path_valid(grid.blocked, cells[[i, j]])
 
     kept = [0]
     i, last = 0, len(cells) - 1

@@ -175,3 +175,40 @@ def test_a_diagonal_step_between_free_cells_is_valid_whichever_way_it_points(ste
     # a step onto a blocked cell is not
     blocked[b[0], b[1]] = True
     assert not path_valid(blocked, np.array([a, b]))
+
+
+def _cluttered_grid(seed: int) -> CostGrid:
+    """A 12 x 12 m room (0.05 m cells) with thin wall pieces at random."""
+    rng = np.random.default_rng(seed)
+    occupancy = np.zeros((240, 240), dtype=np.uint8)
+    occupancy[[0, -1], :] = occupancy[:, [0, -1]] = 100
+    for _ in range(14):
+        r, c = rng.integers(20, 220, size=2)
+        length = int(rng.integers(20, 80))
+        if rng.random() < 0.5:
+            occupancy[r, c : c + length] = 100
+        else:
+            occupancy[r : r + length, c] = 100
+    return CostGrid.from_occupancy(occupancy, (0.0, 0.0), 0.05, CostParams())
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_every_path_plan_returns_is_valid_on_the_fine_grid(seed):
+    # a path plan() returns never crosses a blocked fine cell, between its cells either: not
+    # after a coarse search (it validates and falls back to a finer grid), nor after its
+    # shortcuts. Starts and goals at the edge of the free space, where a compressed grid's
+    # start and goal blocks are opened although they hold blocked cells. With shortcuts
+    # judged by sampling the clearance alone, 3 of these 360 paths clipped a blocked cell
+    grid, rng = _cluttered_grid(seed), np.random.default_rng(100 + seed)
+    free = np.argwhere(~grid.blocked)
+    depth = grid.distance[free[:, 0], free[:, 1]]
+    edge = free[depth < np.percentile(depth, 15)]
+    returned = 0
+    for _ in range(30):
+        (r0, c0), (r1, c1) = edge[rng.integers(len(edge), size=2)]
+        start, goal = ((c0 + 0.5) * 0.05, (r0 + 0.5) * 0.05), ((c1 + 0.5) * 0.05, (r1 + 0.5) * 0.05)
+        result = plan(grid, start, goal, PlannerParams())
+        if len(result.points):
+            returned += 1
+            assert path_valid(grid.blocked, result.cells), result.attempts
+    assert returned > 0
