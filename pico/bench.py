@@ -203,24 +203,24 @@ def bare_chain_factor(world: World) -> float:
     return bench_zenoh_lockstep(world, BARE_CHAIN_TICKS) / RATE_HZ
 
 
-def pockets_of(world: str) -> int:
-    """How many dead-end pockets a generated room has (a shipped room: none)."""
+def generated_room(world: str) -> dict[str, Any]:
+    """The ``_room`` record of a generated room's file (corners, exit, pockets); a shipped
+    room has none: ``{}``."""
     path = Path(world)
-    if not path.is_file():
-        return 0
-    return len(json.loads(path.read_text()).get("_room", {}).get("pockets", []))
+    room: dict[str, Any] = json.loads(path.read_text()).get("_room", {}) if path.is_file() else {}
+    return room
 
 
-def pocket_entry(world: str, trace: Path) -> float:
+def pocket_entry(room: dict[str, Any], trace: Path) -> float:
     """How far (m) past a pocket's mouth the robot got in a run of a generated room (its trace's
-    true positions); 0.0 for a shipped room, a run without a trace, or one that stayed out."""
-    path = Path(world)
-    if not path.is_file() or not trace.is_file():
+    true positions); 0.0 for a room without pockets, a run without a trace, or one that
+    stayed out."""
+    openings = pocket_openings(room) if room.get("pockets") else []
+    if not openings or not trace.is_file():
         return 0.0
-    openings = pocket_openings(json.loads(path.read_text()).get("_room", {"corners": []}))
     with trace.open(newline="") as f:
         rows = [(float(r["truth_x"]), float(r["truth_y"])) for r in csv.DictReader(f)]
-    return pocket_depth_reached(openings, np.array(rows).reshape(-1, 2)) if openings else 0.0
+    return pocket_depth_reached(openings, np.array(rows).reshape(-1, 2))
 
 
 def speed_line(factors: list[float], bare: list[float]) -> str:
@@ -269,8 +269,9 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         ratio = result["sim_time_s"] / bound if result["success"] and bound else float("inf")
         result["ratio"] = ratio
         result["trace_digest"] = trace_digest(trace)
-        result["pockets"] = pockets_of(world)
-        result["pocket_entry_m"] = pocket_entry(world, trace)
+        room = generated_room(world)
+        result["pockets"] = len(room.get("pockets", []))
+        result["pocket_entry_m"] = pocket_entry(room, trace)
         results.append(result)
         print(
             f"{result['world']:<28} {result['pockets']:>7} "

@@ -197,6 +197,23 @@ def _inside_depths(
     return np.asarray(depth[inside])
 
 
+def look_into(
+    ranges: FloatArray,
+    angles: FloatArray,
+    valid: NDArray[np.bool_],
+    mouth: Mouth,
+    params: ExitParams = ExitParams(),
+) -> tuple[Verdict, float]:
+    """What a look through ``mouth`` shows (``look_through``) and the deepest point (m beyond
+    the mouth line) that the laser hits inside it, from the same beams (robot frame). A
+    pocket's walls end at its back wall, a corridor's run on: seen at a grazing angle, a
+    corridor shows its side walls deeper than a pocket of the same width can be. Beams without
+    a return do not count (one through a gap in a pocket's back wall would)."""
+    walls = _inside_depths(np.where(valid, ranges, 0.0), angles, mouth, params.jamb_slack)
+    verdict = _verdict(ranges, angles, valid, mouth, params, walls)
+    return verdict, float(walls.max()) if len(walls) else 0.0
+
+
 def seen_depth(
     ranges: FloatArray,
     angles: FloatArray,
@@ -204,12 +221,8 @@ def seen_depth(
     mouth: Mouth,
     params: ExitParams = ExitParams(),
 ) -> float:
-    """The deepest point (m beyond the mouth line) that the laser hits inside ``mouth`` (robot
-    frame). A pocket's walls end at its back wall, a corridor's run on: seen at a grazing
-    angle, a corridor shows its side walls deeper than a pocket of the same width can be.
-    Beams without a return do not count (one through a gap in a pocket's back wall would)."""
-    depths = _inside_depths(np.where(valid, ranges, 0.0), angles, mouth, params.jamb_slack)
-    return float(depths.max()) if len(depths) else 0.0
+    """The deepest point inside ``mouth`` that the laser hits (``look_into``)."""
+    return look_into(ranges, angles, valid, mouth, params)[1]
 
 
 def look_through(
@@ -218,6 +231,18 @@ def look_through(
     valid: NDArray[np.bool_],
     mouth: Mouth,
     params: ExitParams = ExitParams(),
+) -> Verdict:
+    """What the laser sees through ``mouth`` (``look_into``'s verdict)."""
+    return look_into(ranges, angles, valid, mouth, params)[0]
+
+
+def _verdict(
+    ranges: FloatArray,
+    angles: FloatArray,
+    valid: NDArray[np.bool_],
+    mouth: Mouth,
+    params: ExitParams,
+    walls: FloatArray,
 ) -> Verdict:
     """What the laser sees through ``mouth`` (robot frame), beam by beam: ``ranges`` (m) at
     ``angles`` (rad); ``valid`` says which returned (give a beam that did not the laser's
@@ -228,6 +253,8 @@ def look_through(
     runs on: ``"exit"``. One that hits something inside the band before that depth sees a wall
     across it: ``"dead_end"`` (a corridor's own walls lie on the jambs' lines, outside the band).
     Too few beams either way (a mouth seen at a grazing angle, or out of view): ``"unknown"``.
+    A side wall hit inside the mouth (``walls``: those hits' depths) beyond the exit depth runs
+    on too: no pocket is that deep.
     """
     half = mouth.width / 2 - params.band_margin
     if half <= 0:
@@ -247,8 +274,6 @@ def look_through(
     deep = crosses & (ranges >= s_deep) & (np.abs(lateral(np.where(out, s_deep, 0.0))) < half)
     hit_lateral = lateral(ranges)
     across = crosses & valid & (ranges < s_deep) & (np.abs(hit_lateral) < half)
-    # a side wall seen beyond the exit depth runs on: no pocket is that deep
-    walls = _inside_depths(np.where(valid, ranges, 0.0), angles, mouth, params.jamb_slack)
     if (
         int(deep.sum()) >= params.settle_beams
         or int((walls >= params.exit_depth).sum()) >= params.settle_beams
@@ -331,6 +356,7 @@ def escape_target(
     mouth: Mouth,
     entering: bool,
     params: EscapeParams = EscapeParams(),
+    approach: float | None = None,
 ) -> tuple[FloatArray, float, bool]:
     """Where to drive now, the heading to hold there, and whether the robot is entering.
 
@@ -338,8 +364,10 @@ def escape_target(
     jambs) it drives to an entry point in front of it and turns to face the corridor; then it
     follows a carrot on the corridor's centre line ``lookahead`` ahead of it, which pulls it
     back to the middle, out to ``deep`` metres in. It falls back to the entry point if it has
-    drifted well off the line before reaching the mouth.
+    drifted well off the line before reaching the mouth. ``approach`` (m) overrides how far in
+    front of the mouth the entry point lies.
     """
+    before = params.approach if approach is None else approach
     position = np.array(pose[:2])
     offset = position - mouth.mid
     lateral = float(offset @ mouth.tangent)
@@ -351,12 +379,10 @@ def escape_target(
     slack = max(0.01, min(params.line_up, fit)) * (3.0 if entering else 1.0)
     aligned = abs(wrap_angle(pose[2] - facing)) <= max_tilt(mouth.width, params) or entering
     if depth > params.in_mouth or (abs(lateral) <= allow + slack and aligned):
-        ahead = min(params.deep, max(depth, -params.approach) + params.lookahead)
+        ahead = min(params.deep, max(depth, -before) + params.lookahead)
         return np.asarray(mouth.mid + mouth.normal * ahead), facing, True
     entry = (
-        mouth.mid
-        + mouth.tangent * float(np.clip(lateral, -allow, allow))
-        - mouth.normal * params.approach
+        mouth.mid + mouth.tangent * float(np.clip(lateral, -allow, allow)) - mouth.normal * before
     )
     return np.asarray(entry), facing, False
 
@@ -579,16 +605,17 @@ class EscapeFSM:
             if depth >= self.params.deep - 0.3:
                 self._go(stamp, "REACHED")
             else:
-                # a mouth not seen to run on is approached from in front, where a look settles it
+                # a mouth not seen to run on is approached from in front, where a look settles
+                # it, and looked round from on the way
                 unsettled = self.mouth.verdict != "exit"
-                view = {"approach": self.params.view_from}
-                params = self.params.model_copy(update=view) if unsettled else self.params
+                before = self.params.view_from if unsettled else None
                 goal, heading, self.entering = escape_target(
-                    pose, self.mouth, self.entering, params
+                    pose, self.mouth, self.entering, self.params, before
                 )
                 far = float(np.linalg.norm(goal - position)) > self.params.look_until
-                unsure = self.mouth.verdict != "exit" and not self.entering and far
-                look = self._look(position, goal) if unsure else None
+                look = (
+                    self._look(position, goal) if unsettled and not self.entering and far else None
+                )
                 return Target(float(goal[0]), float(goal[1]), heading, look)
         if self.state == "REACHED":
             return Target(pose[0], pose[1], pose[2])
@@ -608,8 +635,7 @@ class EscapeFSM:
         up the view of the room, and keep to that place until there (or for ``explore_s``): a
         new centroid after every look would circle in the middle of a large room."""
         position = np.array(pose[:2])
-        going = self.explore is not None and stamp - self.explore[0] < self.params.explore_s
-        if going and self.explore is not None:
+        if self.explore is not None and stamp - self.explore[0] < self.params.explore_s:
             place = self.explore[1]
             if float(np.linalg.norm(place - position)) > self.params.explore_reached:
                 travel = math.atan2(*(place - position)[::-1])
@@ -676,12 +702,9 @@ def perceive(
     found = find_exits(segments, exits, points)
     if scan is not None:
         found = [
-            replace(
-                m,
-                verdict=look_through(scan.reach, scan.angles, scan.valid, m, exits),
-                depth=seen_depth(scan.reach, scan.angles, scan.valid, m, exits),
-            )
+            replace(m, verdict=verdict, depth=depth)
             for m in found
+            for verdict, depth in [look_into(scan.reach, scan.angles, scan.valid, m, exits)]
         ]
     mouths = [m.from_frame(pose) for m in found]
     if len(points) == 0:

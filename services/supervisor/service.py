@@ -150,12 +150,10 @@ class EscapeSupervisor(SupervisorService):
             return True
         moved = math.hypot(target.x - self.goal.x, target.y - self.goal.y)
         was, look = self.goal.look, target.look
-        turned = was is None or look is None or _apart(look, was) > GOAL_CHANGE_RAD
-        return (
-            moved > GOAL_CHANGE_M
-            or _apart(target.a, self.goal.a) > GOAL_CHANGE_RAD
-            or (turned and (was, look) != (None, None))
+        looks = (was is None) != (look is None) or (
+            was is not None and look is not None and _apart(look, was) > GOAL_CHANGE_RAD
         )
+        return moved > GOAL_CHANGE_M or _apart(target.a, self.goal.a) > GOAL_CHANGE_RAD or looks
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
         if odom is None:
