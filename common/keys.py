@@ -5,6 +5,14 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+# The data keys of the contract (section 2), relative to the namespace: what a recording takes
+# unless told otherwise. Debug data is not among them, because a service computes it only while
+# someone listens.
+DATA_KEYS = (
+    "scan", "odom", "truth", "pose", "grid", "goal", "path", "cmd_vel", "open_door", "speak",
+    "event/*",
+)  # fmt: skip
+
 _NAMESPACE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
 
 

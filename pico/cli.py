@@ -156,7 +156,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--http", metavar="HOST:PORT", help="serve the viewer's live page here during the run"
     )
-    run.add_argument("--record", type=Path, help="record every message to this MCAP file")
+    run.add_argument(
+        "--record", type=Path, help="record the run's messages to this MCAP file (for Foxglove)"
+    )
+    run.add_argument(
+        "--foxglove", metavar="[HOST:]PORT", help="serve the run to Foxglove (ws://HOST:PORT)"
+    )
     run.add_argument(
         "--config", type=Path, help="the stack's config file (a section per service), for all"
     )
@@ -265,12 +270,42 @@ def build_parser() -> argparse.ArgumentParser:
     operator.add_connection_arguments(tasks)
     tasks.set_defaults(func=operator.tasks)
 
-    record = sub.add_parser("record", help="every message under the namespace to an MCAP file")
+    record = sub.add_parser(
+        "record", help="PICO's messages to an MCAP file, with Foxglove's channels beside them"
+    )
     record.add_argument("file", type=Path, help="the .mcap file to write")
+    record.add_argument(
+        "keys",
+        nargs="*",
+        help="key expressions under the namespace (default: the contract's data keys, no "
+        "debug data: add 'debug/**' for it)",
+    )
+    record.add_argument(
+        "--exclude", action="append", default=[], metavar="PATTERN",
+        help="leave out the keys this key expression matches (repeatable), e.g. 'truth'",
+    )  # fmt: skip
     record.add_argument("--duration", type=float, default=0.0, help="stop after S s (0: Ctrl-C)")
     record.add_argument("--count", type=int, default=0, help="stop after N messages (0: no limit)")
+    record.add_argument(
+        "--world", help="the map to draw in /world (default: the running simulator's)"
+    )
     operator.add_connection_arguments(record)
     record.set_defaults(func=recording.record)
+
+    info = sub.add_parser("info", help="a recording's channels, message counts and duration")
+    info.add_argument("file", type=Path, help="the .mcap file to read")
+    info.set_defaults(func=recording.info)
+
+    live = sub.add_parser(
+        "foxglove", help="serve the running stack to Foxglove over its WebSocket protocol"
+    )
+    live.add_argument("--host", default="127.0.0.1", help="the address to listen on")
+    live.add_argument("--port", type=int, default=8765, help="the port (0: a free one)")
+    live.add_argument(
+        "--world", help="the map to draw in /world (default: the running simulator's)"
+    )
+    operator.add_connection_arguments(live)
+    live.set_defaults(func=recording.serve)
 
     replay = sub.add_parser("replay", help="publish a recording again, with its timing")
     replay.add_argument("file", type=Path, help="the .mcap file to read")

@@ -1,162 +1,183 @@
-"""``pico record FILE.mcap`` and ``pico replay FILE.mcap``: every message under the namespace, kept
-in an MCAP file that Foxglove opens, and published again with its timing.
+"""``pico record``, ``pico replay``, ``pico info`` and ``pico foxglove``: PICO's messages into an
+MCAP file or a live Foxglove connection, and a recording published again.
 
-Each key is an MCAP channel with message encoding ``json`` and a JSON schema named after the
-message type (``pico.Scan``, ``pico.Pose``, ...; ``pico.Message`` for debug data and the rest).
-A msgpack payload becomes JSON as it is, except that bytes (the ``data`` of the wire arrays,
-``{dtype, shape, data}``) become ``{"base64": ...}``; replay turns the JSON back into the same
-msgpack bytes.
+A recording holds, for each key, a JSON channel with every message as it came (topic: the key,
+schema ``pico.<Type>``; ``pico replay`` turns it back into the same msgpack bytes), and the
+Foxglove channels that ``pico.foxglove_bridge`` makes of them (``/scan``, ``/tf``, ``/map``,
+``/world``, ``/plan``, ``/pose``, ``/goal``, ``/log``). Log times are simulated time.
 """
 
 from __future__ import annotations
 
 import argparse
-import base64
 import json
 import queue
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import foxglove
 import msgpack
+import zenoh
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.writer import Writer
 
-from common import messages
+from common.keys import DATA_KEYS, Keys
+from common.world import World, WorldError, load_world
+from pico.foxglove_bridge import Bridge, from_json
 from pico.operator import connected
 
-TYPES = {
-    "scan": "Scan", "odom": "Odometry", "truth": "Pose", "pose": "PoseEstimate", "grid": "Grid",
-    "goal": "Goal", "path": "Path", "cmd_vel": "Twist", "speak": "Speak",
-}  # fmt: skip
-ARRAY_SCHEMA = {
-    "type": "object",
-    "properties": {
-        "dtype": {"type": "string"},
-        "shape": {"type": "array", "items": {"type": "integer"}},
-        "data": {"type": "object", "properties": {"base64": {"type": "string"}}},
-    },
-}
 
+class Feed:
+    """The samples of ``keys`` (key expressions under the namespace), minus those ``exclude``
+    matches, handed to ``bridge`` in a thread of its own; the subscribers only queue them."""
 
-def to_json(value: Any) -> Any:
-    """A decoded msgpack value as JSON-ready data (bytes as ``{"base64": ...}``)."""
-    if isinstance(value, bytes):
-        return {"base64": base64.b64encode(value).decode()}
-    if isinstance(value, dict):
-        return {str(k): to_json(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [to_json(v) for v in value]
-    return value
+    def __init__(
+        self,
+        session: zenoh.Session,
+        bridge: Bridge,
+        keys: Sequence[str],
+        exclude: Sequence[str] = (),
+        limit: int = 0,
+    ) -> None:
+        self.bridge = bridge
+        self.limit = limit  # stop after this many messages (0: no limit)
+        self.full = threading.Event()
+        self.taken = 0
+        prefix = bridge.prefix
+        self._exclude = [zenoh.KeyExpr(prefix + pattern.strip("/")) for pattern in exclude]
+        self._samples: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        self._stopping = threading.Event()
+        self._subscribers = [
+            session.declare_subscriber(
+                prefix + key.strip("/"),
+                lambda s: self._samples.put((str(s.key_expr), s.payload.to_bytes())),
+            )
+            for key in keys
+        ]
+        self._thread = threading.Thread(target=self._drain, daemon=True)
+        self._thread.start()
 
+    def _drain(self) -> None:
+        while not (self._stopping.is_set() and self._samples.empty()):
+            try:
+                key, payload = self._samples.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if self.full.is_set() or any(e.includes(zenoh.KeyExpr(key)) for e in self._exclude):
+                continue
+            self.bridge.handle(key, payload)
+            self.taken += 1
+            if self.taken == self.limit:
+                self.full.set()
 
-def from_json(value: Any) -> Any:
-    """The inverse of ``to_json``."""
-    if isinstance(value, dict):
-        if set(value) == {"base64"}:
-            return base64.b64decode(value["base64"])
-        return {k: from_json(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [from_json(v) for v in value]
-    return value
-
-
-def schema_of(relative_key: str) -> tuple[str, dict[str, Any]]:
-    """The schema name and JSON schema for a key under the namespace."""
-    name = TYPES.get(relative_key) or ("Event" if relative_key.startswith("event/") else "")
-    model = getattr(messages, name, None) if name else None
-    if model is None:
-        return "pico.Message", {"type": "object", "title": "pico.Message"}
-    fields = {}
-    for field, info in model.model_fields.items():
-        annotation = str(info.annotation)
-        if "ndarray" in annotation:
-            fields[info.alias or field] = ARRAY_SCHEMA
-        elif info.annotation in (float, int, bool, str):
-            kind = {float: "number", int: "integer", bool: "boolean", str: "string"}
-            fields[info.alias or field] = {"type": kind[info.annotation]}  # type: ignore[index]
-        else:
-            fields[info.alias or field] = {}
-    return f"pico.{name}", {"type": "object", "title": f"pico.{name}", "properties": fields}
+    def stop(self) -> None:
+        """Stop listening and hand over what is still queued."""
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+        self._stopping.set()
+        self._thread.join()
 
 
 class Recorder:
-    """Every message under ``namespace`` into the MCAP file ``path``, from now until ``stop()``.
+    """PICO's messages under ``namespace`` into the MCAP file ``path``, until ``stop()``."""
 
-    The subscriber only queues what arrives; a thread of its own converts and writes it.
-    """
-
-    def __init__(self, session: Any, namespace: str, path: Path, limit: int = 0) -> None:
-        self.prefix = f"{namespace}/"
-        self.limit = limit  # stop after this many messages (0: no limit)
-        self.full = threading.Event()
-        self.written = 0
-        self._samples: queue.Queue[tuple[str, bytes, int]] = queue.Queue()
-        self._stream = Path(path).open("wb")  # noqa: SIM115 (closed by stop())
-        self._writer = Writer(self._stream)
-        self._writer.start(profile="", library="pico")
-        self._channels: dict[str, int] = {}
-        self._schemas: dict[str, int] = {}
-        self._stopping = threading.Event()
-        self._subscriber = session.declare_subscriber(
-            f"{namespace}/**",
-            lambda s: self._samples.put((str(s.key_expr), s.payload.to_bytes(), time.time_ns())),
-        )
-        self._thread = threading.Thread(target=self._write_all, daemon=True)
-        self._thread.start()
+    def __init__(
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        path: Path,
+        *,
+        world: World | None = None,
+        keys: Sequence[str] = DATA_KEYS,
+        exclude: Sequence[str] = (),
+        limit: int = 0,
+    ) -> None:
+        context = foxglove.Context()
+        self._writer = foxglove.open_mcap(Path(path), allow_overwrite=True, context=context)
+        self.bridge = Bridge(context, namespace, world)
+        self.feed = Feed(session, self.bridge, keys, exclude, limit)
 
     @property
     def channels(self) -> int:
-        return len(self._channels)
-
-    def _write_all(self) -> None:
-        while not (self._stopping.is_set() and self._samples.empty()):
-            try:
-                self._write(*self._samples.get(timeout=0.1))
-            except queue.Empty:
-                continue
-
-    def _write(self, key: str, payload: bytes, stamp: int) -> None:
-        if self.full.is_set():
-            return
-        try:
-            data = json.dumps(to_json(msgpack.unpackb(payload))).encode()
-        except (ValueError, TypeError, msgpack.UnpackException):
-            return  # not msgpack: not one of ours
-        if key not in self._channels:
-            name, schema = schema_of(key.removeprefix(self.prefix))
-            if name not in self._schemas:
-                self._schemas[name] = self._writer.register_schema(
-                    name=name, encoding="jsonschema", data=json.dumps(schema).encode()
-                )
-            self._channels[key] = self._writer.register_channel(
-                topic=key, message_encoding="json", schema_id=self._schemas[name]
-            )
-        self._writer.add_message(self._channels[key], log_time=stamp, data=data, publish_time=stamp)
-        self.written += 1
-        if self.written == self.limit:
-            self.full.set()
+        return len(self.bridge.raw)
 
     def stop(self) -> int:
-        """Stop listening, write what is still queued, close the file; the message count."""
-        self._subscriber.undeclare()
-        self._stopping.set()
-        self._thread.join()
-        self._writer.finish()
-        self._stream.close()
-        return self.written
+        """Write what is still queued, close the file; the number of messages recorded."""
+        self.feed.stop()
+        self._writer.close()
+        return self.feed.taken
+
+
+class LiveView:
+    """The same channels served over Foxglove's WebSocket protocol at ``host:port``; nothing is
+    converted or sent for a channel that no connected client subscribes to."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        host: str,
+        port: int,
+        *,
+        world: World | None = None,
+        keys: Sequence[str] = DATA_KEYS,
+    ) -> None:
+        context = foxglove.Context()
+        self.server = foxglove.start_server(name="PICO", host=host, port=port, context=context)
+        self.bridge = Bridge(context, namespace, world)
+        self.feed = Feed(session, self.bridge, keys)
+
+    @property
+    def port(self) -> int:
+        return int(self.server.port)
+
+    def stop(self) -> None:
+        self.feed.stop()
+        self.server.stop()
+
+
+def host_port(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
+    """``[HOST:]PORT`` as ``(host, port)``; ValueError naming the text when it is not one."""
+    host, _, port = text.rpartition(":")
+    if not port.isdigit() or not 0 <= int(port) < 65536:
+        raise ValueError(f"{text!r} is not [HOST:]PORT")
+    return host or default_host, int(port)
+
+
+def world_of(session: zenoh.Session, namespace: str, name: str | None) -> World | None:
+    """The world to draw: ``name`` (a file or shipped name), else the running simulator's, if it
+    is a shipped one; None (no walls drawn, said on stderr) when neither loads."""
+    if name is None:
+        replies = list(session.get(Keys(namespace).state("sim"), timeout=2.0))
+        for reply in replies:
+            if reply.ok is not None:
+                name = msgpack.unpackb(reply.ok.payload.to_bytes()).get("world")
+        if name is None:
+            return None
+    try:
+        return load_world(name)
+    except (WorldError, OSError) as exc:
+        print(f"pico: the world's walls are not drawn ({exc})", file=sys.stderr)
+        return None
 
 
 def record(args: argparse.Namespace) -> int:
-    """Write every message under the namespace to ``args.file`` until Ctrl-C, ``--duration``
-    seconds or ``--count`` messages."""
+    """Write PICO's messages to ``args.file`` until Ctrl-C, ``--duration`` seconds or
+    ``--count`` messages."""
     with connected(args) as session:
-        recorder = Recorder(session, args.namespace, Path(args.file), limit=args.count)
+        world = world_of(session, args.namespace, args.world)
+        keys = args.keys or DATA_KEYS
+        recorder = Recorder(
+            session, args.namespace, Path(args.file), world=world, keys=keys,
+            exclude=args.exclude, limit=args.count,
+        )  # fmt: skip
         end = time.monotonic() + args.duration if args.duration else float("inf")
         try:
-            while time.monotonic() < end and not recorder.full.wait(0.05):
+            while time.monotonic() < end and not recorder.feed.full.wait(0.05):
                 pass
         except KeyboardInterrupt:
             pass
@@ -166,8 +187,37 @@ def record(args: argparse.Namespace) -> int:
     return 0 if written else 1
 
 
+def serve(args: argparse.Namespace) -> int:
+    """``pico foxglove``: the live channels of a running stack at ``--port`` until Ctrl-C."""
+    with connected(args) as session:
+        world = world_of(session, args.namespace, args.world)
+        try:
+            live = LiveView(session, args.namespace, args.host, args.port, world=world)
+        except RuntimeError as exc:
+            print(f"pico: --port {args.port}: {exc}", file=sys.stderr)
+            return 1
+        print(
+            f"pico foxglove: ws://{args.host}:{live.port} (in Foxglove: Open connection, Foxglove"
+            " WebSocket); Ctrl-C stops",
+            flush=True,
+        )
+        try:
+            while True:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            live.stop()
+    return 0
+
+
+def replayable(channel: Any) -> bool:
+    """Whether a recorded channel holds PICO's own messages (not a Foxglove channel)."""
+    return bool(channel.message_encoding == "json" and not channel.topic.startswith("/"))
+
+
 def replay(args: argparse.Namespace) -> int:
-    """Publish the messages of ``args.file`` again, in order, with their timing over
+    """Publish the PICO messages of ``args.file`` again, in order, with their timing over
     ``--speed``."""
     path = Path(args.file)
     if not path.is_file():
@@ -178,6 +228,8 @@ def replay(args: argparse.Namespace) -> int:
         first_log: int | None = None
         started = time.monotonic()
         for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+            if not replayable(channel):
+                continue
             first_log = message.log_time if first_log is None else first_log
             due = started + (message.log_time - first_log) / 1e9 / args.speed
             delay = due - time.monotonic()
@@ -187,4 +239,42 @@ def replay(args: argparse.Namespace) -> int:
             session.put(channel.topic, payload)
             sent += 1
     print(f"pico replay: {sent} messages from {path}")
+    return 0
+
+
+def summary_rows(path: Path) -> tuple[float, list[tuple[str, str, int]]]:
+    """A recording's duration (s, by log time) and ``(topic, schema, count)`` per channel."""
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    if summary is None or summary.statistics is None:
+        raise McapError("no summary section (was the recording closed?)")
+    stats = summary.statistics
+    span = stats.message_end_time - stats.message_start_time
+    duration = span / 1e9 if stats.message_count else 0.0
+    rows = []
+    for channel_id, channel in sorted(summary.channels.items(), key=lambda c: c[1].topic):
+        schema = summary.schemas.get(channel.schema_id)
+        name = schema.name if schema is not None else "(none)"
+        rows.append((channel.topic, name, stats.channel_message_counts.get(channel_id, 0)))
+    return duration, rows
+
+
+def info(args: argparse.Namespace) -> int:
+    """``pico info F.mcap``: channels, message counts and the duration of a recording."""
+    path = Path(args.file)
+    try:
+        duration, rows = summary_rows(path)
+    except FileNotFoundError:
+        print(f"pico: {path}: no such recording", file=sys.stderr)
+        return 2
+    except (McapError, ValueError) as exc:
+        print(f"pico: {path}: not a readable MCAP file ({exc})", file=sys.stderr)
+        return 2
+    total = sum(count for _, _, count in rows)
+    print(f"{path}: {total} messages on {len(rows)} channels, {duration:.2f} s")
+    width = max((len(topic) for topic, _, _ in rows), default=5)
+    print(f"{'topic':<{width}}  {'schema':<22} {'count':>7} {'rate Hz':>8}")
+    for topic, schema, count in rows:
+        rate = f"{count / duration:.1f}" if duration > 0 else "-"
+        print(f"{topic:<{width}}  {schema:<22} {count:>7} {rate:>8}")
     return 0

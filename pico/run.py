@@ -28,7 +28,7 @@ from pydantic import BaseModel
 
 from common.config import did_you_mean
 from common.geometry import wrap_angle
-from common.keys import Keys
+from common.keys import DATA_KEYS, Keys
 from common.messages import (
     Event,
     MessageError,
@@ -44,7 +44,7 @@ from common.messages import (
 )
 from common.world import World, load_world
 from pico.evaluation import cabinet_legs, escape_lower_bound, hospital_lower_bound, past_finish
-from pico.recording import Recorder
+from pico.recording import LiveView, Recorder, host_port
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
 from services.sim.core import RATE_HZ
 
@@ -154,6 +154,18 @@ def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool, lockstep: 
 
 def _tick(stamp: float) -> int:
     return round(stamp * RATE_HZ)
+
+
+def _live_view(
+    session: Any, keys: Keys, world: World, at: tuple[str, int], say: Callable[[str], None]
+) -> LiveView:
+    """The run served to Foxglove at ``at``; StackError if the port cannot be had."""
+    try:
+        live = LiveView(session, keys.namespace, *at, world=world)
+    except RuntimeError as exc:
+        raise StackError(f"--foxglove: {at[0]}:{at[1]}: {exc}") from None
+    say(f"pico run: Foxglove can connect to ws://{at[0]}:{live.port}")
+    return live
 
 
 def _write_trace(path: Path, rec: Recording) -> None:
@@ -271,6 +283,7 @@ def run_mission(
     video: Path | None = None,
     http: str | None = None,
     record: Path | None = None,
+    foxglove: str | None = None,
     config: Path | None = None,
     prefixes: dict[str, list[str]] | None = None,
     secure: Path | None = None,
@@ -281,6 +294,10 @@ def run_mission(
     ``prefixes`` run processes by name under a command (``Stack``'s); ``start_order`` names
     the simulator and the mission's services in the order to start them."""
     world: World = load_world(world_name)
+    try:
+        live_at = None if foxglove is None else host_port(foxglove)
+    except ValueError as exc:
+        raise ValueError(f"--foxglove: {exc}") from None
     mission = mission or ("escape" if world.sim.finish is not None else "hospital")
     if mission == "escape":
         if cabinets:
@@ -348,7 +365,15 @@ def run_mission(
                 say(f"pico run: the live view is at http://{address}/")
         with contextlib.closing(stack.session()) as session:
             _listen(session, keys, rec, trace=trace is not None, lockstep=lockstep)
-            recorder = None if record is None else Recorder(session, keys.namespace, record)
+            live = None if live_at is None else _live_view(session, keys, world, live_at, say)
+            # with the viewer, the services compute their debug data anyway: keep it, so that
+            # a replay draws the same views
+            wanted = (*DATA_KEYS, "debug/**") if viewer else DATA_KEYS
+            recorder = (
+                None
+                if record is None
+                else Recorder(session, keys.namespace, record, world=world, keys=wanted)
+            )
             try:
                 wall_start = time.monotonic()
                 _query(session, keys.sim_control, pack({"cmd": "resume"}))
@@ -384,6 +409,8 @@ def run_mission(
                     subscriber.undeclare()
                 if recorder is not None:
                     say(f"pico run: {recorder.stop()} messages recorded in {record}")
+                if live is not None:
+                    live.stop()
     if not sim_state:
         success, reason = False, "the simulator did not report its state"
     sim_time = rec.truths[-1].stamp if rec.truths else 0.0
@@ -569,6 +596,7 @@ def main_run(args: Any) -> int:
             video=args.video,
             http=args.http,
             record=args.record,
+            foxglove=args.foxglove,
             config=args.config,
             secure=args.secure,
             start_order=None if args.start_order is None else args.start_order.split(","),

@@ -104,6 +104,22 @@ def record_truth_and_poses(
     return truths, poses
 
 
+@pytest.fixture(scope="session")
+def recorded_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """``pico run hospital --cabinets 0`` (lockstep) with a recording, a video and snapshots:
+    the folder of the snapshots and video, and the MCAP file."""
+    folder = tmp_path_factory.mktemp("recorded")
+    live, recording = folder / "live", folder / "run.mcap"
+    result = subprocess.run(
+        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0",
+         "--timeout", "60", "--record", str(recording),
+         "--snapshots", str(live), "--video", str(live / "run.mp4")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    return live, recording
+
+
 def refused(command: list[str]) -> str:
     """Run a command that must refuse its input: exit code 2 and one line on stderr, returned."""
     result = subprocess.run([sys.executable, *command], capture_output=True, text=True, timeout=60)

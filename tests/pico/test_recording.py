@@ -15,7 +15,7 @@ from common.messages import PoseEstimate, Scan, decode, encode
 from common.session import SessionOptions
 from common.world import load_world
 from pico.cli import main
-from pico.recording import from_json, to_json
+from pico.foxglove_bridge import from_json, to_json
 from pico.stack import alive_services
 from services.sim.service import SimService
 from tests.conftest import wait_until
@@ -50,7 +50,11 @@ def test_record_then_replay_gives_the_same_messages(router, client, tmp_path):
         summary = reader.get_summary()
         topics = {c.topic for c in summary.channels.values()}
         schemas = {s.name: s.encoding for s in summary.schemas.values()}
-        recorded = [(c.topic, m.data) for _, c, m in reader.iter_messages(log_time_order=True)]
+        recorded = [
+            (c.topic, m.data)
+            for _, c, m in reader.iter_messages(log_time_order=True)
+            if c.topic.startswith("pico/")
+        ]
     assert {"pico/scan", "pico/odom", "pico/truth"} <= topics
     assert schemas["pico.Scan"] == "jsonschema" and len(recorded) == 40
     # replay into a listener: every scan comes back and decodes to the recorded one

@@ -6,14 +6,11 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 import threading
 
 import cv2
 import msgpack
 import numpy as np
-import pytest
 from mcap.reader import make_reader
 
 from common import messages
@@ -21,7 +18,7 @@ from common.keys import Keys
 from common.session import SessionOptions
 from common.world import load_world
 from pico.cli import main
-from pico.recording import TYPES, from_json
+from pico.foxglove_bridge import TYPES, from_json
 from pico.stack import alive_services
 from services.viewer.render import ESTIMATE, PATH, SCAN, MapFrame, render_map, render_pov
 from services.viewer.service import ViewerConfig, ViewerService
@@ -42,21 +39,6 @@ def frames(path):
 
 def images(folder):
     return {p.name: cv2.imread(str(p)) for p in sorted(folder.glob("*.png"))}
-
-
-@pytest.fixture(scope="module")
-def recorded_run(tmp_path_factory):
-    """``pico run hospital --cabinets 0`` with a recording, a video and snapshots."""
-    folder = tmp_path_factory.mktemp("recorded")
-    live, recording = folder / "live", folder / "run.mcap"
-    result = subprocess.run(
-        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0",
-         "--timeout", "60", "--record", str(recording),
-         "--snapshots", str(live), "--video", str(live / "run.mp4")],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert result.returncode == 0, result.stdout + result.stderr
-    return live, recording
 
 
 def recorded_messages(recording):
