@@ -4,9 +4,12 @@ messages of the same ticks."""
 
 from __future__ import annotations
 
+import base64
 import functools
 import json
 import math
+import struct
+import threading
 
 import msgpack
 import numpy as np
@@ -17,9 +20,16 @@ from mcap.reader import make_reader
 
 from common import messages
 from common.geometry import compose
+from common.keys import Keys
+from common.session import SessionOptions
+from common.world import load_world
 from pico import foxglove_messages as fm
 from pico.foxglove_bridge import TYPES, WELL_KNOWN, Translator, from_json
-from pico.recording import summary_rows
+from pico.recording import LiveView, summary_rows
+from services.sim.service import SimService
+from tests.conftest import wait_until
+
+KEYS = Keys()
 
 
 @functools.cache
@@ -274,3 +284,56 @@ def test_info_counts_the_channels(recorded_run):
     counts = {topic: count for topic, _, count in rows}
     assert counts["/scan"] == counts["pico/scan"] > 100
     assert duration == pytest.approx(counts["pico/scan"] / 30, abs=0.2)
+
+
+# --- live ----------------------------------------------------------------------------------------
+
+
+def test_a_foxglove_client_subscribes_to_the_scan_and_decodes_it(router, client):
+    """Foxglove's WebSocket protocol against a running simulator: nothing is converted before
+    a client subscribes; then a scan arrives that equals the simulator's scan of its tick."""
+    from websockets.sync.client import connect
+
+    scans: dict[int, messages.Scan] = {}
+
+    def on_scan(sample) -> None:
+        scan = messages.decode(sample.payload.to_bytes(), messages.Scan)
+        scans[scan.seq] = scan
+
+    client.declare_subscriber(KEYS.scan, on_scan)
+    sim = SimService(SessionOptions(connect=(router,)), world=load_world("hospital"),
+                     clock="realtime", speed=1.0)  # fmt: skip
+    thread = threading.Thread(target=sim.serve, daemon=True)
+    thread.start()
+    live = LiveView(client, KEYS.namespace, "127.0.0.1", 0, world=load_world("hospital"))
+    try:
+        wait_until(lambda: len(scans) > 3, what="scans")
+        assert not live.bridge.channels["/scan"].has_sinks()  # nobody asked: nothing converted
+        with connect(f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+            channels: dict[str, dict] = {}
+            while "/scan" not in channels:
+                message = json.loads(ws.recv(timeout=5))
+                if message["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in message["channels"]})
+            scan_channel = channels["/scan"]
+            assert scan_channel["schemaName"] == "foxglove.LaserScan"
+            subscribe = [{"id": 1, "channelId": scan_channel["id"]}]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": subscribe}))
+            while True:
+                frame = ws.recv(timeout=5)
+                if isinstance(frame, bytes) and frame[0] == 1:  # opcode 1: message data
+                    break
+            subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+            schema = base64.b64decode(scan_channel["schema"])
+            laser = proto_class(scan_channel["schemaName"], schema).FromString(frame[13:])
+        assert subscription == 1
+        stamp = seconds(laser.timestamp)
+        scan = scans[round(stamp * 30)]
+        assert scan.stamp == pytest.approx(stamp, abs=1e-9)
+        assert 0 <= log_time - round(scan.stamp * 1e9) < 100
+        assert np.array_equal(np.asarray(laser.ranges, dtype=np.float32), scan.ranges)
+    finally:
+        live.stop()
+        sim.stop()
+        thread.join(5)
+        sim.close()

@@ -73,3 +73,13 @@ def test_record_then_replay_gives_the_same_messages(router, client, tmp_path):
 def test_replay_of_a_missing_file_is_one_line(router, capsys):
     assert main(["replay", "/nonexistent/run.mcap", "--endpoint", router]) == 2
     assert "no such recording" in capsys.readouterr().err
+
+
+def test_info_on_a_file_that_is_not_mcap_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("not a recording")
+    assert main(["info", str(bad)]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert str(bad) in line and "not a readable MCAP file" in line
+    assert main(["info", str(tmp_path / "none.mcap")]) == 2
+    assert "no such recording" in capsys.readouterr().err

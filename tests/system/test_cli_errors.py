@@ -68,3 +68,13 @@ def test_a_start_order_must_name_each_service_of_the_run_once(tmp_path):
     assert "--start-order: 'planer' is not in this run (did you mean 'planner'?)" in line
     line = run_refused(tmp_path, "escape_small_exit", "--start-order", "sim,controller")
     assert "--start-order: name each of sim, controller, supervisor once" in line
+
+
+def test_a_foxglove_address_that_is_not_host_port_is_refused(tmp_path):
+    line = run_refused(tmp_path, "hospital", "--foxglove", "localhost:ws")
+    assert "--foxglove" in line and "localhost:ws" in line
+
+
+def test_a_foxglove_port_in_use_is_refused(tmp_path, busy_port):
+    line = run_refused(tmp_path, "hospital", "--foxglove", str(busy_port))
+    assert "--foxglove" in line and str(busy_port) in line and "in use" in line
