@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import logging
 import os
 import signal
@@ -104,6 +105,17 @@ class RateLimitedLog:
             self._last[kind] = now
             hidden = self._suppressed.pop(kind, 0)
         self.logger.warning("%s%s", text, f" (+{hidden} more like it)" if hidden else "")
+
+
+MSGPACK = "application/msgpack"
+
+
+@functools.cache
+def encoding_for(type_name: str | None) -> zenoh.Encoding:
+    """The Zenoh encoding put with every payload: msgpack, and as its schema the message type
+    (``application/msgpack;pico.Scan``), so that a tool knows the type without a table. A
+    free-form map (debug data, state, replies) is plain ``application/msgpack``."""
+    return zenoh.Encoding(MSGPACK if type_name is None else f"{MSGPACK};pico.{type_name}")
 
 
 class Latest(Generic[M]):
@@ -396,7 +408,7 @@ class Service:
         relative = self.keys.relative(key)
 
         def put(message: BaseModel) -> None:
-            pub.put(encode(message))
+            pub.put(encode(message), encoding=encoding_for(type(message).__name__))
             self._count_sent(relative)
 
         return put
@@ -409,7 +421,10 @@ class Service:
         """An ``Event`` on ``<ns>/event/<kind>``, tagged with the tick being handled."""
         event = Event(stamp=stamp, kind=kind, text=text, data=data, seq=self.tick)
         self.session.put(
-            self.keys.event(kind), encode(event), congestion_control=zenoh.CongestionControl.BLOCK
+            self.keys.event(kind),
+            encode(event),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            encoding=encoding_for("Event"),
         )
         self._count_sent(f"event/{kind}")
 
@@ -534,7 +549,7 @@ class Service:
     def publish_debug(self, topic: str, data: dict[str, Any]) -> None:
         """Free-form data for the viewer on ``<ns>/debug/<service>/<topic>``, if anyone listens."""
         if self.debug_wanted(topic):
-            self._debug_publisher(topic).put(pack(data))
+            self._debug_publisher(topic).put(pack(data), encoding=encoding_for(None))
 
     def debug_wanted(self, topic: str) -> bool:
         """Whether anyone listens to ``<ns>/debug/<service>/<topic>``: debug data that nobody
@@ -570,9 +585,9 @@ class Service:
             request = read_request(query.payload.to_bytes() if query.payload else b"\x80", model)
             if isinstance(request, str):
                 self.reject(key, request)
-                query.reply(key, pack({"ok": False, "error": request}))
+                query.reply(key, pack({"ok": False, "error": request}), encoding=encoding_for(None))
                 continue
-            query.reply(key, pack(handle(request)))
+            query.reply(key, pack(handle(request)), encoding=encoding_for(None))
 
     # --- state ----------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
@@ -600,7 +615,7 @@ class Service:
         except Exception as exc:  # a state bug must not take the service down
             payload = pack({"service": self.name, "error": f"state failed: {exc}"})
         # on its own key, not the query's: replies to `<ns>/*/state` are consolidated by key
-        query.reply(self.keys.state(self.name), payload)
+        query.reply(self.keys.state(self.name), payload, encoding=encoding_for(None))
 
     # --- life cycle -----------------------------------------------------------------------
     def serve(self) -> None:

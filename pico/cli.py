@@ -260,9 +260,29 @@ def build_parser() -> argparse.ArgumentParser:
     echo = sub.add_parser("echo", help="print the decoded messages on a key, arrays summarised")
     echo.add_argument("key", help="under the namespace: pose, scan, debug/controller/fields, ...")
     echo.add_argument("--count", type=int, default=0, help="stop after N messages (0: Ctrl-C)")
+    echo.add_argument("--once", action="store_true", help="print one message and stop")
+    echo.add_argument(
+        "--field", help="print only this field, a dotted path: x, clock.tocks, points.0"
+    )
     echo.add_argument("--timeout", type=float, default=10.0, help="give up after S s of silence")
     operator.add_connection_arguments(echo)
     echo.set_defaults(func=operator.echo)
+
+    listing = sub.add_parser("list", help="the keys heard under the namespace: type and rate")
+    listing.add_argument("--duration", type=float, default=2.0, help="listen for S s")
+    operator.add_connection_arguments(listing)
+    listing.set_defaults(func=operator.list_keys)
+
+    rate = sub.add_parser("hz", help="the rate of a key: mean, min, max and std of the period")
+    rate.add_argument("key", help="under the namespace: scan, pose, grid, ...")
+    rate.add_argument(
+        "--window", type=int, default=0, help="the running figure over the last N (0: all)"
+    )
+    rate.add_argument("--duration", type=float, default=0.0, help="stop after S s (0: Ctrl-C)")
+    rate.add_argument("--count", type=int, default=0, help="stop after N messages (0: no limit)")
+    rate.add_argument("--timeout", type=float, default=10.0, help="give up after S s of silence")
+    operator.add_connection_arguments(rate)
+    rate.set_defaults(func=operator.hz)
 
     tasks = sub.add_parser("tasks", help="replace the running mission's cabinet queue")
     tasks.add_argument("cabinets", type=int, nargs="+", help="cabinet ids in order")

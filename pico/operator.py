@@ -24,6 +24,7 @@ import zenoh
 from common.keys import Keys
 from common.messages import MessageError, unpack_map
 from common.session import SessionOptions, open_session
+from pico import introspect
 from pico.stack import Stack, StackError, alive_services
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -100,9 +101,22 @@ def state(args: argparse.Namespace) -> int:
     return 0
 
 
+def _shown(payload: bytes) -> Any:
+    """A payload decoded for printing (a map, else any msgpack value, else its size)."""
+    try:
+        return unpack_map(payload)
+    except MessageError:
+        try:
+            return msgpack.unpackb(payload)
+        except (ValueError, msgpack.UnpackException):
+            return f"<{len(payload)} bytes, not msgpack>"
+
+
 def echo(args: argparse.Namespace) -> int:
-    """Print the messages on ``<ns>/KEY`` as they come, ``--count`` of them (0: until Ctrl-C)."""
+    """Print the messages on ``<ns>/KEY`` as they come, ``--count`` of them (0: until Ctrl-C),
+    or only ``--field`` of each."""
     key = f"{args.namespace}/{args.key.strip('/')}"
+    count = 1 if args.once else args.count
     samples: queue.Queue[tuple[str, bytes]] = queue.Queue()
     with connected(args) as session:
         subscriber = session.declare_subscriber(
@@ -110,23 +124,100 @@ def echo(args: argparse.Namespace) -> int:
         )
         seen = 0
         try:
-            while args.count == 0 or seen < args.count:
+            while count == 0 or seen < count:
                 try:
                     where, payload = samples.get(timeout=args.timeout)
                 except queue.Empty:
                     print(f"pico: nothing on {key} for {args.timeout} s", file=sys.stderr)
                     return 1
-                try:
-                    shown: Any = summarise(unpack_map(payload))
-                except MessageError:
+                shown = _shown(payload)
+                if args.field:
                     try:
-                        shown = summarise(msgpack.unpackb(payload))
-                    except (ValueError, msgpack.UnpackException):
-                        shown = f"<{len(payload)} bytes, not msgpack>"
-                print(f"{where}: {json.dumps(shown, default=str)}", flush=True)
+                        shown = introspect.field(shown, args.field)
+                    except introspect.FieldError as exc:
+                        print(f"pico: {where}: {exc}", file=sys.stderr)
+                        return 1
+                text = json.dumps(summarise(shown), default=str)
+                print(text if args.field else f"{where}: {text}", flush=True)
                 seen += 1
         finally:
             subscriber.undeclare()
+    return 0
+
+
+def list_keys(args: argparse.Namespace) -> int:
+    """``pico list``: every key heard under the namespace in ``--duration`` s, with its message
+    type (from the Zenoh encoding) and rate."""
+    heard: dict[str, list[float]] = {}
+    types: dict[str, str] = {}
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        heard.setdefault(key, []).append(time.monotonic())
+        types[key] = introspect.type_of(str(sample.encoding))
+
+    with connected(args) as session:
+        subscriber = session.declare_subscriber(f"{args.namespace}/**", on_sample)
+        time.sleep(args.duration)
+        subscriber.undeclare()
+    if not heard:
+        print(f"pico: nothing heard under '{args.namespace}' in {args.duration} s", file=sys.stderr)
+        return 1
+    width = max(len(key) for key in heard)
+    print(f"{'key':<{width}}  {'type':<20} {'count':>6} {'rate Hz':>8}")
+    for key in sorted(heard):
+        stats = introspect.periods(heard[key])
+        rate = f"{stats.rate_hz:.1f}" if stats is not None else "-"
+        print(f"{key:<{width}}  {types[key]:<20} {len(heard[key]):>6} {rate:>8}")
+    return 0
+
+
+def _periods_line(label: str, stats: introspect.Periods | None) -> str:
+    if stats is None:
+        return f"{label}: fewer than two messages"
+    return (
+        f"{label}: {stats.rate_hz:.2f} Hz, period mean {stats.mean * 1e3:.1f} ms, min"
+        f" {stats.min * 1e3:.1f}, max {stats.max * 1e3:.1f}, std {stats.std * 1e3:.1f}"
+        f" ({stats.count} periods)"
+    )
+
+
+def hz(args: argparse.Namespace) -> int:
+    """``pico hz KEY``: the period of ``<ns>/KEY`` in wall time, and in simulated time from the
+    messages' stamps, a line per second over the last ``--window`` messages, a summary at the
+    end (after ``--duration`` s, ``--count`` messages or Ctrl-C)."""
+    key = f"{args.namespace}/{args.key.strip('/')}"
+    arrivals: queue.Queue[tuple[float, bytes]] = queue.Queue()
+    wall: list[float] = []
+    stamps: list[float] = []
+    with connected(args) as session:
+        subscriber = session.declare_subscriber(
+            key, lambda s: arrivals.put((time.monotonic(), s.payload.to_bytes()))
+        )
+        end = time.monotonic() + args.duration if args.duration else float("inf")
+        shown_at = time.monotonic()
+        try:
+            while time.monotonic() < end and (args.count == 0 or len(wall) < args.count):
+                try:
+                    at, payload = arrivals.get(timeout=args.timeout)
+                except queue.Empty:
+                    print(f"pico: nothing on {key} for {args.timeout} s", file=sys.stderr)
+                    return 1
+                wall.append(at)
+                decoded = _shown(payload)
+                if isinstance(decoded, dict) and isinstance(decoded.get("stamp"), int | float):
+                    stamps.append(float(decoded["stamp"]))
+                if at - shown_at >= 1.0:
+                    shown_at = at
+                    window = args.window or len(wall)
+                    print(_periods_line(key, introspect.periods(wall[-window:])), flush=True)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            subscriber.undeclare()
+    print(_periods_line(f"{key} (wall time, all)", introspect.periods(wall)))
+    if len(stamps) == len(wall):
+        print(_periods_line(f"{key} (simulated time)", introspect.periods(stamps)))
     return 0
 
 

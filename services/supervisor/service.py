@@ -20,7 +20,7 @@ import zenoh
 from common.config import StrictModel, write_json_atomic
 from common.features import FeatureParams, scan_points
 from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, pack
-from common.service import ScanService, Service
+from common.service import ScanService, Service, encoding_for
 from common.session import SessionOptions
 from common.world import World, load_world
 from services.supervisor.escape import (
@@ -309,7 +309,11 @@ class HospitalSupervisor(SupervisorService):
             self.logger.info("new task queue: %s", self.new_tasks)
             self.new_tasks = None
         while (query := self.tasks.try_recv()) is not None:
-            query.reply(self.keys.supervisor_tasks, pack({"queue": self._queue()}))
+            query.reply(
+                self.keys.supervisor_tasks,
+                pack({"queue": self._queue()}),
+                encoding=encoding_for(None),
+            )
 
     def _queue(self) -> list[int]:
         current = [] if self.fsm.current is None else [self.fsm.current]

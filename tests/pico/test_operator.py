@@ -51,6 +51,36 @@ def test_echo_prints_decoded_messages_with_arrays_summarised(router, running, ca
     assert '"ranges": "<float32[1000] ' in lines[0]
 
 
+def test_echo_once_prints_one_field(router, running, capsys):
+    assert main(["echo", "odom", "--once", "--field", "seq", "--endpoint", router]) == 0
+    (line,) = capsys.readouterr().out.splitlines()
+    assert int(line) >= 0
+    assert main(["echo", "odom", "--once", "--field", "z", "--endpoint", router]) == 1
+    (line,) = capsys.readouterr().err.splitlines()
+    assert "pico/odom: no field 'z' in the message (it has: seq, stamp, x, y, a)" in line
+
+
+def test_list_names_each_key_with_its_type_and_rate(router, running, capsys):
+    assert main(["list", "--duration", "1.5", "--endpoint", router]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["key", "type", "count", "rate", "Hz"]
+    rows = {line.split()[0]: line.split()[1:] for line in lines[1:]}
+    assert rows["pico/scan"][0] == "pico.Scan" and rows["pico/odom"][0] == "pico.Odometry"
+    assert rows["pico/truth"][0] == "pico.Pose"
+    # the simulator ticks at 30 Hz of wall time here (realtime, speed 1); a loaded machine
+    # may hold a tick back, never run ahead
+    assert 15 < float(rows["pico/scan"][2]) < 33
+
+
+def test_hz_gives_the_period_in_wall_and_simulated_time(router, running, capsys):
+    assert main(["hz", "odom", "--count", "20", "--endpoint", router]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    simulated = next(line for line in lines if "(simulated time)" in line)
+    # the stamps are exactly one tick (1/30 s) apart, whatever the wall clock did
+    assert "30.00 Hz, period mean 33.3 ms, min 33.3, max 33.3, std 0.0 (19 periods)" in simulated
+    assert any("(wall time, all)" in line for line in lines)
+
+
 def test_echo_gives_up_on_a_silent_key(router, running, capsys):
     assert main(["echo", "nothing/here", "--timeout", "0.3", "--endpoint", router]) == 1
     assert "nothing on pico/nothing/here for 0.3 s" in capsys.readouterr().err
