@@ -314,6 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     info = sub.add_parser("info", help="a recording's channels, message counts and duration")
     info.add_argument("file", type=Path, help="the .mcap file to read")
+    info.add_argument(
+        "--picture", type=Path, help="draw the scene from the Foxglove channels into this PNG"
+    )
+    info.add_argument("--at", type=float, help="the simulated time to draw (default: the end)")
     info.set_defaults(func=recording.info)
 
     live = sub.add_parser(

@@ -27,6 +27,7 @@ from mcap.reader import make_reader
 
 from common.keys import DATA_KEYS, Keys
 from common.world import World, WorldError, load_world
+from pico import mcap_picture
 from pico.foxglove_bridge import Bridge, from_json
 from pico.operator import connected
 
@@ -270,6 +271,13 @@ def info(args: argparse.Namespace) -> int:
     except (McapError, ValueError) as exc:
         print(f"pico: {path}: not a readable MCAP file ({exc})", file=sys.stderr)
         return 2
+    if args.picture is not None:
+        try:
+            drawn = mcap_picture.picture(path, args.picture, args.at)
+        except OSError as exc:
+            print(f"pico: --picture: {exc}", file=sys.stderr)
+            return 2
+        print(f"pico info: the scene at {drawn:.2f} s drawn in {args.picture}")
     total = sum(count for _, _, count in rows)
     print(f"{path}: {total} messages on {len(rows)} channels, {duration:.2f} s")
     width = max((len(topic) for topic, _, _ in rows), default=5)

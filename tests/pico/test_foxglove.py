@@ -11,19 +11,21 @@ import math
 import struct
 import threading
 
+import cv2
 import msgpack
 import numpy as np
 import pytest
 from foxglove import messages as fox
-from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
 from common import messages
-from common.geometry import compose
+from common.geometry import compose, point_segment_distance
 from common.keys import Keys
 from common.session import SessionOptions
 from common.world import load_world
 from pico import foxglove_messages as fm
+from pico import mcap_picture
+from pico.cli import main
 from pico.foxglove_bridge import TYPES, WELL_KNOWN, Translator, from_json
 from pico.recording import LiveView, summary_rows
 from services.sim.service import SimService
@@ -32,13 +34,8 @@ from tests.conftest import wait_until
 KEYS = Keys()
 
 
-@functools.cache
-def proto_class(name: str, descriptors: bytes) -> type:
-    """The protobuf message class of schema ``name`` from its serialised FileDescriptorSet."""
-    pool = descriptor_pool.DescriptorPool()
-    for file in descriptor_pb2.FileDescriptorSet.FromString(descriptors).file:
-        pool.Add(file)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+# the protobuf message class of a schema, from its FileDescriptorSet bytes
+proto_class = functools.cache(mcap_picture.proto_decoder)
 
 
 def decoded(message):
@@ -337,3 +334,34 @@ def test_a_foxglove_client_subscribes_to_the_scan_and_decodes_it(router, client)
         sim.stop()
         thread.join(5)
         sim.close()
+
+
+def test_the_scan_placed_through_the_recorded_transforms_lies_on_the_walls(recorded_run, tmp_path):
+    """Foxglove's way of placing a scan (map -> odom -> base_link at its time) puts its returns
+    on the map's walls and cabinets: the channels agree with one another."""
+    _, path = recorded_run
+    for at in (2.0, 6.0, 9.0):
+        scene = mcap_picture.scene_at(path, at)
+        scan = scene.latest["/scan"]
+        robot = scene.pose("base_link", seconds(scan.timestamp))  # at the scan's own time
+        assert robot is not None
+        points = mcap_picture.scan_points(scan, robot)
+        (entity,) = scene.latest["/world"].entities
+        segments = np.vstack(
+            [
+                np.array([(p.x, p.y) for p in line.points]).reshape(-1, 4)
+                if line.type == 2  # a line list: the walls, the doors
+                else np.hstack([pts := np.array([(p.x, p.y) for p in line.points]),
+                                np.roll(pts, -1, axis=0)])  # a loop: a cabinet
+                for line in entity.lines
+            ]
+        )  # fmt: skip
+        distances = point_segment_distance(points, segments).min(axis=1)
+        # the laser's noise is 1 cm and the estimate within a few cm; a frame of another tick
+        # or a wrong transform puts most returns decimetres off. (The few far returns are the
+        # objects that are not on the map.)
+        assert np.mean(distances < 0.03) > 0.9, at
+    out = tmp_path / "scene.png"
+    assert main(["info", str(path), "--picture", str(out), "--at", "6"]) == 0
+    image = cv2.imread(str(out))
+    assert image is not None and image.shape[0] > 200
