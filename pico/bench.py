@@ -178,7 +178,7 @@ def run_sim_bench(world_name: str, repeats: int, report: Path | None) -> int:
         f"summary: cast {ray['cast_ms']:.3f} ms/scan ({ray['speedup']:.1f}x the all-pairs cast), "
         f"{ticks:.0f} ticks/s: {verdict}"
     )
-    return 0
+    return 0 if ok else 1
 
 
 SEED_ROOMS = ["escape_large_parallel_exit", "escape_small_exit", "escape_block_walls"]

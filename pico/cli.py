@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
+import os
 import signal
 import sys
 import threading
@@ -110,8 +112,16 @@ def _world_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    try:
+        return importlib.metadata.version("pico-stack")
+    except importlib.metadata.PackageNotFoundError:  # run from a tree that is not installed
+        return "(not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pico", description="PICO navigation stack over Zenoh.")
+    parser.add_argument("--version", action="version", version=f"pico {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     demo = sub.add_parser(
@@ -123,7 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--side", type=float, default=0.7, help="side of the square in metres")
     demo.add_argument("--laps", type=int, default=2, help="number of squares (default 2)")
-    demo.add_argument("--endpoint", help="where the router listens (default: a free loopback port)")
+    demo.add_argument(
+        "--endpoint",
+        default=os.environ.get("PICO_ENDPOINT"),
+        help="where the router listens (default: $PICO_ENDPOINT, else a free loopback port)",
+    )
     demo.add_argument("--timeout", type=float, default=120.0, help="give up after S sim seconds")
     demo.set_defaults(func=_demo)
 
@@ -148,7 +162,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--report", type=Path, help="write the run report (JSON) here")
     run.add_argument("--trace", type=Path, help="write one CSV row per tick here")
     run.add_argument("--seed", type=int, help="simulator noise seed")
-    run.add_argument("--endpoint", help="where the run's router listens (default: a free port)")
+    run.add_argument(
+        "--endpoint",
+        default=os.environ.get("PICO_ENDPOINT"),
+        help="where the run's router listens (default: $PICO_ENDPOINT, else a free port)",
+    )
     run.add_argument(
         "--snapshots", type=Path, help="both views at each cabinet as PNGs, in this folder"
     )

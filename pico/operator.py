@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import queue
 import sys
 import tempfile
@@ -30,8 +31,17 @@ from pico.stack import Stack, StackError, alive_services
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
+def default_endpoint() -> str:
+    """``$PICO_ENDPOINT``, else the router of ``pico up`` and the procfile."""
+    return os.environ.get("PICO_ENDPOINT") or DEFAULT_ENDPOINT
+
+
 def add_connection_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--endpoint", default=DEFAULT_ENDPOINT, help="the router to join")
+    parser.add_argument(
+        "--endpoint",
+        default=default_endpoint(),
+        help="the router to join (default: $PICO_ENDPOINT, else %(default)s)",
+    )
     parser.add_argument("--namespace", default="pico", help="the robot's key prefix")
 
 

@@ -98,3 +98,18 @@ def test_tasks_replaces_the_queue_and_unknown_ids_are_refused(router, running, c
 def test_no_router_is_one_line_and_exit_1(capsys):
     assert main(["state", "--endpoint", f"tcp/127.0.0.1:{free_port()}"]) == 1
     assert "no Zenoh router answers" in capsys.readouterr().err
+
+
+def test_pico_endpoint_is_every_command_s_default(router, running, capsys, monkeypatch):
+    monkeypatch.setenv("PICO_ENDPOINT", router)
+    assert main(["echo", "odom", "--once", "--field", "seq"]) == 0
+    assert int(capsys.readouterr().out) >= 0
+    monkeypatch.setenv("PICO_ENDPOINT", f"tcp/127.0.0.1:{free_port()}")  # nobody there
+    assert main(["state"]) == 1
+    assert "no Zenoh router answers" in capsys.readouterr().err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main(["--version"])
+    assert stopped.value.code == 0 and capsys.readouterr().out.startswith("pico 0.")
