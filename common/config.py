@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
 
@@ -60,6 +61,25 @@ def parse_json_object(text: str, source: str, what: str, error: type[ValueError]
         ) from None
     if not isinstance(data, dict):
         raise error(f"{source}: a {what} must be a JSON object")
+    return data
+
+
+def parse_config_object(
+    text: str, source: str, what: str, error: type[ValueError]
+) -> dict[str, Any]:
+    """A mapping from a JSON file, or from YAML when ``source`` ends in ``.yaml`` or ``.yml``;
+    ``error`` names the file and where it stops making sense."""
+    if not source.endswith((".yaml", ".yml")):
+        return parse_json_object(text, source, what, error)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1} column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise error(f"{source}: not valid YAML{where}: {problem}") from None
+    if not isinstance(data, dict):
+        raise error(f"{source}: a {what} must be a mapping")
     return data
 
 

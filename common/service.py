@@ -28,7 +28,13 @@ import numpy as np
 import zenoh
 from pydantic import BaseModel, ValidationError
 
-from common.config import StrictModel, did_you_mean, first_error, parse_json_object, read_text
+from common.config import (
+    StrictModel,
+    did_you_mean,
+    first_error,
+    parse_config_object,
+    read_text,
+)
 from common.keys import Keys
 from common.lockstep import (
     LOCKSTEP_SERVICES,
@@ -659,7 +665,9 @@ class Service:
         )
         add_session_arguments(parser)
         parser.add_argument(
-            "--config", type=Path, help="JSON file with a 'zenoh' and per-service sections"
+            "--config",
+            type=Path,
+            help="JSON or YAML file with a 'zenoh', a 'lockstep' and per-service sections",
         )
         parser.add_argument(
             "--log-level", default="INFO", help="DEBUG, INFO, WARNING (default INFO)"
@@ -716,7 +724,7 @@ def load_config(
     """The ``zenoh`` section and the validated section of ``service`` from a stack config file."""
     if path is None:
         return {}, model()
-    data = parse_json_object(
+    data = parse_config_object(
         read_text(path, "config", ConfigError), str(path), "config file", ConfigError
     )
     known = ["zenoh", "lockstep", *SERVICE_NAMES]

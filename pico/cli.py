@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from common.world import WorldError, load_world, world_from_dict
-from pico import operator, recording
+from pico import config_file, operator, recording
 from pico.operator import NoRouter
 from worlds import DEFAULT_WORLD, shipped
 from worlds.escape import random_escape_room
@@ -354,6 +354,19 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--speed", type=float, default=1.0, help="faster (2) or slower (0.5)")
     operator.add_connection_arguments(replay)
     replay.set_defaults(func=recording.replay)
+
+    config = sub.add_parser("config", help="the stack's config file: every default, its schema")
+    config_sub = config.add_subparsers(dest="config_command", required=True, metavar="ACTION")
+    dump = config_sub.add_parser(
+        "dump", help="every default from the models, as a config file the stack accepts"
+    )
+    dump.add_argument("service", nargs="?", help="one section only: lockstep, sim, planner, ...")
+    dump.add_argument("--yaml", action="store_true", help="YAML instead of JSON")
+    dump.set_defaults(func=config_file.dump)
+    config_schema = config_sub.add_parser(
+        "schema", help="a JSON Schema of the config file, for editors"
+    )
+    config_schema.set_defaults(func=config_file.print_schema)
 
     up = sub.add_parser("up", help="the router and every service in the foreground; Ctrl-C stops")
     up.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")
