@@ -78,3 +78,54 @@ def field(message: Any, path: str) -> Any:
         else:
             raise FieldError(f"{where} is a {type(value).__name__}, it has no field '{part}'")
     return value
+
+
+STATE_COLUMNS = ("service", "alive", "state", "tick", "handled", "p50 ms", "rejected", "errors")
+MORE_WIDTH = 70  # characters of the last column, the remaining plain values
+
+
+def _plain(value: Any) -> bool:
+    return isinstance(value, str | int | float | bool) or value is None
+
+
+def state_row(name: str, alive: bool, data: dict[str, Any]) -> list[str]:
+    """One service's row of ``pico state``: the columns every service has, then its other
+    plain values as ``key=value``, so that the table stays one line per service."""
+    found = data.get("lockstep")
+    lockstep: dict[str, Any] = found if isinstance(found, dict) else {}
+    status = data.get("state", data.get("status"))
+    if status is None and "paused" in data:
+        status = "paused" if data["paused"] else str(data.get("clock", "running"))
+    timing = data.get("handle_ms")
+    p50 = f"{timing['p50']:.2f}" if isinstance(timing, dict) else "-"
+    waiting = data.get("waiting_for") or lockstep.get("waiting_for") or []
+    shown = {
+        "service", "state", "status", "handled", "handle_ms", "rejected", "rejected_total",
+        "errors", "lockstep", "waiting_for", "paused",
+    }  # fmt: skip
+    more = [f"{k}={v}" for k, v in data.items() if k not in shown and _plain(v)]
+    if waiting:
+        more.insert(0, "waiting_for=" + ",".join(map(str, waiting)))
+    text = " ".join(more)
+    cells = [
+        name,
+        "yes" if alive else "no",
+        "-" if status is None else str(status),
+        str(lockstep.get("tick", "-")),
+        str(data.get("handled", "-")),
+        p50,
+        str(data.get("rejected_total", "-")),
+        str(data.get("errors", "-")),
+        text if len(text) <= MORE_WIDTH else text[: MORE_WIDTH - 3] + "...",
+    ]
+    return cells
+
+
+def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    """Rows as aligned columns (the last one left ragged), a header line first."""
+    widths = [max(len(row[k]) for row in [header, *rows]) for k in range(len(header) - 1)]
+    lines = []
+    for row in [header, *rows]:
+        padded = [cell.ljust(width) for cell, width in zip(row, widths, strict=False)]
+        lines.append("  ".join([*padded, row[-1]]).rstrip())
+    return lines

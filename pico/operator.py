@@ -103,11 +103,12 @@ def state(args: argparse.Namespace) -> int:
     if args.service is not None:
         print(json.dumps(summarise(states[args.service]), indent=2, default=str))
         return 0
-    print(f"{'service':<11} {'alive':<5} state")
-    for name in sorted(set(states) | alive):
-        data = {k: v for k, v in states.get(name, {}).items() if k != "service"}
-        shown = json.dumps(summarise(data), default=str)
-        print(f"{name:<11} {'yes' if name in alive else 'no':<5} {shown[:160]}")
+    rows = [
+        introspect.state_row(name, name in alive, states.get(name, {}))
+        for name in sorted(set(states) | alive)
+    ]
+    for line in introspect.table([*introspect.STATE_COLUMNS, "more"], rows):
+        print(line)
     return 0
 
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from pico.introspect import FieldError, field, periods, type_of
+from pico.introspect import FieldError, field, periods, state_row, table, type_of
 
 
 def test_periods_by_hand():
@@ -43,3 +43,20 @@ def test_a_missing_field_is_named_with_what_is_there(path, said):
     with pytest.raises(FieldError) as caught:
         field(message, path)
     assert str(caught.value) == said
+
+
+def test_a_state_row_has_the_common_columns_then_the_rest():
+    data = {
+        "service": "localizer", "status": "tracking", "rejected": {}, "rejected_total": 2,
+        "errors": 0, "lockstep": {"tick": 41, "waiting_for": ["mapper"]}, "handled": 40,
+        "handle_ms": {"p50": 1.234, "p99": 3.0}, "published": 40, "landmarks": {"lines": 9},
+    }  # fmt: skip
+    row = state_row("localizer", True, data)
+    assert row[:8] == ["localizer", "yes", "tracking", "41", "40", "1.23", "2", "0"]
+    assert row[8] == "waiting_for=mapper published=40"  # maps are left to `pico state NAME`
+    assert state_row("sim", False, {"paused": True})[1:3] == ["no", "paused"]
+
+
+def test_a_table_lines_up_its_columns():
+    lines = table(["a", "bb", "rest"], [["long", "1", "x y"], ["s", "22222", ""]])
+    assert lines == ["a     bb     rest", "long  1      x y", "s     22222"]

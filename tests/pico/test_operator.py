@@ -37,9 +37,13 @@ def running(router, client):
 def test_state_prints_a_table_and_one_service_in_full(router, running, capsys):
     assert main(["state", "--endpoint", router]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].split() == ["service", "alive", "state"]
-    rows = {line.split()[0]: line.split()[1] for line in lines[1:]}
-    assert rows == {"sim": "yes", "supervisor": "yes"}
+    header = ["service", "alive", "state", "tick", "handled", "p50 ms", "rejected", "errors"]
+    assert lines[0].split("  ")[0] == "service" and all(name in lines[0] for name in header)
+    rows = {line.split()[0]: line.split() for line in lines[1:]}
+    assert {name: row[1] for name, row in rows.items()} == {"sim": "yes", "supervisor": "yes"}
+    assert rows["supervisor"][2] == "INITIALIZING"  # the FSM's state, in its own column
+    start = lines[0].index("rejected")  # the columns line up
+    assert all(line[start : start + 8].strip() == "0" for line in lines[1:])
     assert main(["state", "supervisor", "--endpoint", router]) == 0
     assert '"mission": "hospital"' in capsys.readouterr().out
 
