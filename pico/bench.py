@@ -24,6 +24,7 @@ from common.router import open_router
 from common.session import SessionOptions, open_session
 from common.world import World, load_world
 from pico.evaluation import pocket_depth_reached
+from pico.progress import Progress
 from pico.stack import StackError, free_port
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, RATE_HZ, SimCore
 from services.sim.service import SimService
@@ -246,7 +247,8 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
     header = " ".join(
         f"{name:{'<' if w < 0 else '>'}{abs(w)}}" for name, w in zip(columns, widths, strict=True)
     )
-    print(header + " trace")
+    progress = Progress(len(worlds))
+    print(progress.blank + header + " trace")
     results = []
     bare = [bare_chain_factor(load_world(SEED_ROOMS[0]))]
     for world in worlds:
@@ -274,7 +276,7 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         result["pocket_entry_m"] = pocket_entry(room, trace)
         results.append(result)
         print(
-            f"{result['world']:<28} {result['pockets']:>7} "
+            f"{progress.prefix(len(results))}{result['world']:<28} {result['pockets']:>7} "
             f"{'yes' if result['success'] else 'NO':>3} "
             f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions'] or 0:>4} "
             f"{result['min_clearance_m'] or 0.0:7.3f} {result['pocket_entry_m']:5.2f} "

@@ -11,6 +11,7 @@ import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from common.world import WorldError, load_world, world_from_dict
 from pico import config_file, operator, recording
@@ -51,43 +52,136 @@ def positive(text: str) -> int:
     return value
 
 
-def _bench(args: argparse.Namespace) -> int:
-    from pico.bench import run_escape_bench, run_sim_bench
+def _bench_sim(args: argparse.Namespace) -> int:
+    from pico.bench import run_sim_bench
 
-    if args.suite == "escape":
-        return run_escape_bench(args.rooms, args.seed, args.report or Path("bench-escape.json"))
-    if args.suite == "hospital":
-        from pico.hospital_bench import run_hospital_bench
-
-        return run_hospital_bench(
-            args.scenarios, args.seed, args.report or Path("bench-hospital.json")
-        )
-    if args.suite in ("planner", "mapper"):
-        from pico.nav_bench import run_mapper_bench, run_planner_bench
-
-        if args.suite == "planner":
-            return run_planner_bench(args.world, args.repeats, args.report)
-        return run_mapper_bench(args.world, args.report)
-    if args.suite == "latency":
-        from pico.latency_bench import run_latency_bench
-
-        if args.runs < 1:
-            print("pico bench latency: --runs must be 1 or more", file=sys.stderr)
-            return 2
-
-        return run_latency_bench(args.world, args.cabinets, args.runs, args.report)
-    if args.suite == "localizer":
-        from pico.localizer_bench import run_localizer_bench
-        from pico.relocalization_bench import run_relocalization_bench
-
-        code = 0
-        if args.runs and args.starts:
-            code = run_localizer_bench(args.world, args.runs, args.starts, args.report)
-        if args.hospitals:
-            report = args.report and args.report.with_name(f"{args.report.stem}-hospitals.json")
-            code |= run_relocalization_bench(args.hospitals, args.kidnaps, args.seed, report)
-        return code
     return run_sim_bench(args.world, args.repeats, args.report)
+
+
+def _bench_escape(args: argparse.Namespace) -> int:
+    from pico.bench import run_escape_bench
+
+    return run_escape_bench(args.rooms, args.seed, args.report or Path("bench-escape.json"))
+
+
+def _bench_hospital(args: argparse.Namespace) -> int:
+    from pico.hospital_bench import run_hospital_bench
+
+    return run_hospital_bench(args.scenarios, args.seed, args.report or Path("bench-hospital.json"))
+
+
+def _bench_planner(args: argparse.Namespace) -> int:
+    from pico.nav_bench import run_planner_bench
+
+    return run_planner_bench(args.world, args.repeats, args.report)
+
+
+def _bench_mapper(args: argparse.Namespace) -> int:
+    from pico.nav_bench import run_mapper_bench
+
+    return run_mapper_bench(args.world, args.report)
+
+
+def _bench_latency(args: argparse.Namespace) -> int:
+    from pico.latency_bench import run_latency_bench
+
+    return run_latency_bench(args.world, args.cabinets, args.runs, args.report)
+
+
+def _bench_localizer(args: argparse.Namespace) -> int:
+    from pico.localizer_bench import run_localizer_bench
+    from pico.relocalization_bench import run_relocalization_bench
+
+    code = 0
+    if args.runs and args.starts:
+        code = run_localizer_bench(args.world, args.runs, args.starts, args.report)
+    if args.hospitals:
+        report = args.report and args.report.with_name(f"{args.report.stem}-hospitals.json")
+        code |= run_relocalization_bench(args.hospitals, args.kidnaps, args.seed, report)
+    return code
+
+
+def _add_bench(sub: Any) -> None:
+    """``pico bench <suite>``: one subcommand per suite, each with only its own flags."""
+    bench = sub.add_parser(
+        "bench",
+        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape, hospital "
+        "(the missions), latency (per-service time per scan at real time)",
+    )
+    suites = bench.add_subparsers(dest="suite", required=True, metavar="SUITE")
+
+    def suite(name: str, text: str, func: Any, report: str = "") -> argparse.ArgumentParser:
+        parser: argparse.ArgumentParser = suites.add_parser(name, help=text, description=text)
+        parser.add_argument("--report", type=Path, help=f"write the figures as JSON{report}")
+        parser.set_defaults(func=func)
+        return parser
+
+    def world(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--world", default=DEFAULT_WORLD, help="the world (default: hospital)")
+
+    def repeats(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--repeats", type=positive, default=7, help="runs per figure; medians are quoted"
+        )
+
+    def seed(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--seed", type=int, default=0, help="seed of the first generated world (default 0)"
+        )
+
+    sim = suite("sim", "ray casting and tick rate, and the bare chain over Zenoh", _bench_sim)
+    world(sim)
+    repeats(sim)
+    escape = suite(
+        "escape", "the seed's rooms and generated ones, real processes in lockstep",
+        _bench_escape, " (default: bench-escape.json)",
+    )  # fmt: skip
+    escape.add_argument("--rooms", type=positive, default=50, help="generated rooms (default 50)")
+    seed(escape)
+    hospital = suite(
+        "hospital", "the shipped hospital and generated variants, real processes in lockstep",
+        _bench_hospital, " (default: bench-hospital.json)",
+    )  # fmt: skip
+    hospital.add_argument(
+        "--scenarios", type=positive, default=20, help="generated variants (default 20)"
+    )
+    seed(hospital)
+    localizer = suite(
+        "localizer", "scripted drives, random starts, hospitals that differ from their map",
+        _bench_localizer,
+    )  # fmt: skip
+    world(localizer)
+    localizer.add_argument(
+        "--runs", type=count, default=3, help="scripted drives (default 3; 0 leaves them out)"
+    )
+    localizer.add_argument(
+        "--starts", type=count, default=20, help="random start poses (default 20)"
+    )
+    localizer.add_argument(
+        "--hospitals",
+        type=count,
+        default=20,
+        help="generated hospitals that differ from their map (closed doors, clutter, people),"
+        " each with a start and kidnappings (default 20; 0 to leave out)",
+    )
+    localizer.add_argument(
+        "--kidnaps", type=count, default=1, help="kidnappings per hospital (default 1)"
+    )
+    seed(localizer)
+    mapper = suite("mapper", "the mapper's update time and what it folds in", _bench_mapper)
+    world(mapper)
+    planner = suite("planner", "the planner's plan times, engine by engine", _bench_planner)
+    world(planner)
+    repeats(planner)
+    latency = suite(
+        "latency", "per-service time per scan at real time (the lockstep defaults)",
+        _bench_latency,
+    )  # fmt: skip
+    world(latency)
+    latency.add_argument(
+        "--cabinets", type=int, nargs="+", default=[0, 3], help="cabinets (default 0 3)"
+    )
+    latency.add_argument("--runs", type=positive, default=3, help="missions (default 3)")
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -198,57 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.set_defaults(func=_run)
 
-    bench = sub.add_parser(
-        "bench",
-        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape, hospital "
-        "(the missions), latency (per-service time per scan at real time)",
-    )
-    bench.add_argument(
-        "suite",
-        choices=["sim", "escape", "hospital", "localizer", "mapper", "planner", "latency"],
-        help="which benchmark",
-    )
-    bench.add_argument(
-        "--rooms", type=positive, default=50, help="escape: generated rooms (default 50)"
-    )
-    bench.add_argument(
-        "--seed", type=int, default=0, help="escape, hospital: seed of the first generated world"
-    )
-    bench.add_argument(
-        "--world", default=DEFAULT_WORLD, help="world of the micro-benchmarks (default: hospital)"
-    )
-    bench.add_argument(
-        "--scenarios", type=positive, default=20, help="hospital: generated variants (default 20)"
-    )
-    bench.add_argument(
-        "--runs",
-        type=count,
-        default=3,
-        help="localizer: scripted drives (0 leaves them out); latency: missions (3)",
-    )
-    bench.add_argument(
-        "--cabinets", type=int, nargs="+", default=[0, 3], help="latency: cabinets (default 0 3)"
-    )
-    bench.add_argument(
-        "--starts", type=count, default=20, help="localizer: random start poses (default 20)"
-    )
-    bench.add_argument(
-        "--hospitals",
-        type=count,
-        default=20,
-        help="localizer: generated hospitals that differ from their map (closed doors, clutter,"
-        " people), each with a start and kidnappings (default 20; 0 to leave out)",
-    )
-    bench.add_argument(
-        "--kidnaps", type=count, default=1, help="localizer: kidnappings per hospital (default 1)"
-    )
-    bench.add_argument(
-        "--repeats", type=positive, default=7, help="runs per figure; medians are quoted"
-    )
-    bench.add_argument(
-        "--report", type=Path, help="write the figures as JSON (escape default: bench-escape.json)"
-    )
-    bench.set_defaults(func=_bench)
+    _add_bench(sub)
 
     world = sub.add_parser("world", help="check or generate world files")
     world_sub = world.add_subparsers(dest="world_command", required=True, metavar="ACTION")

@@ -14,6 +14,7 @@ from typing import Any
 from common.world import load_world
 from pico.bench import bare_chain_factor, finish_suite, speed_line, suite_digest, trace_digest
 from pico.evaluation import cabinet_legs
+from pico.progress import Progress
 from pico.run import DEFAULT_CABINETS, run_mission
 from pico.stack import StackError
 from worlds.hospital_variants import hospital_variant
@@ -28,8 +29,10 @@ def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float =
         path.write_text(json.dumps(raw))
         runs.append((str(path), cabinets))
     print(f"pico bench hospital: {len(runs)} scenarios in lockstep, {os.cpu_count()} cores")
+    progress = Progress(len(runs))
     print(
-        f"{'scenario':<22} {'ok':>3} {'cabinets':<16} {'time_s':>7} {'bound_s':>7} {'ratio':>6}"
+        f"{progress.blank}{'scenario':<22} {'ok':>3} {'cabinets':<16} {'time_s':>7}"
+        f" {'bound_s':>7} {'ratio':>6}"
         f" {'coll':>4} {'clear_m':>7} {'pos_cm':>6} {'x_rt':>5} {'p50ms':>5} {'p99ms':>5} trace"
     )
     results: list[dict[str, Any]] = []
@@ -67,7 +70,7 @@ def run_hospital_bench(scenarios: int, seed: int, report: Path, timeout: float =
         latency = result.get("latency_ms") or {}
         ok = result["success"] and result["all_reachable_visited"]
         print(
-            f"{result['world']:<22} {'yes' if ok else 'NO':>3}"
+            f"{progress.prefix(len(results))}{result['world']:<22} {'yes' if ok else 'NO':>3}"
             f" {marks:<16} {result['sim_time_s']:7.1f} {bound:7.1f} {ratio:6.2f}"
             f" {result['collisions'] or 0:>4} {result['min_clearance_m'] or 0.0:7.3f}"
             f" {100 * max(errors, default=0.0):6.1f} {result['realtime_factor'] or 0:5.1f}"

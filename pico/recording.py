@@ -26,6 +26,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from common.keys import DATA_KEYS, Keys
+from common.service import encoding_for
 from common.world import World, WorldError, load_world
 from pico import mcap_picture
 from pico.foxglove_bridge import Bridge, from_json
@@ -228,16 +229,24 @@ def replay(args: argparse.Namespace) -> int:
     with connected(args) as session, path.open("rb") as stream:
         first_log: int | None = None
         started = time.monotonic()
-        for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+        for schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):
             if not replayable(channel):
                 continue
+            typed = schema is not None and schema.name not in ("", "pico.Message")
+            encoding = encoding_for(schema.name.removeprefix("pico.") if schema and typed else None)
             first_log = message.log_time if first_log is None else first_log
             due = started + (message.log_time - first_log) / 1e9 / args.speed
             delay = due - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             payload = msgpack.packb(from_json(json.loads(message.data)))
-            session.put(channel.topic, payload)
+            # the messages of a tick go out together: wait for room rather than drop one
+            session.put(
+                channel.topic,
+                payload,
+                encoding=encoding,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
             sent += 1
     print(f"pico replay: {sent} messages from {path}")
     return 0

@@ -40,6 +40,7 @@ from common.geometry import (
 )
 from common.world import World, world_from_dict
 from pico.localizer_bench import localize_tick
+from pico.progress import Progress
 from services.controller.rope import RopeParams, turn_on_spot
 from services.localizer.localizer import Localizer
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore, Tick
@@ -261,7 +262,11 @@ def run_relocalization_bench(
         f"pico bench localizer: {hospitals} hospitals that differ from their map, a start and"
         f" {kidnaps} kidnapping(s) each, {every_s:.0f} s apart"
     )
-    print("hospital | closed doors | trolley | start s | kidnaps: s to a correct track | wrong s")
+    progress = Progress(hospitals)
+    print(
+        progress.blank
+        + "hospital | closed doors | trolley | start s | kidnaps: s to a correct track | wrong s"
+    )
     runs = []
     for k in range(hospitals):
         run = run_hospital(seed + k, kidnaps, every_s)
@@ -269,7 +274,8 @@ def run_relocalization_bench(
         start, *rest = run.episodes
         wrong = max(e.wrong_s for e in run.episodes)
         print(
-            f"{run.name:28s} | {run.closed_doors!s:12s} | {'yes' if run.trolley else 'no':7s} |"
+            f"{progress.prefix(len(runs))}{run.name:28s} | {run.closed_doors!s:12s} |"
+            f" {'yes' if run.trolley else 'no':7s} |"
             f" {_seconds(start.found_s)} | {' '.join(_seconds(e.found_s) for e in rest):29s} |"
             f" {wrong:4.1f}",
             flush=True,

@@ -26,6 +26,6 @@ def test_a_negative_bench_count_is_refused_naming_the_flag_before_anything_runs(
     )  # fmt: skip
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1] == (
-        "pico bench: error: argument --hospitals: must be 0 or more, got -1"
+        "pico bench localizer: error: argument --hospitals: must be 0 or more, got -1"
     )
     assert result.stdout == ""
