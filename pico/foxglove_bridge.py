@@ -22,6 +22,7 @@ from typing import Any
 import msgpack
 from foxglove import Channel, Context, Schema
 from foxglove.channels import (
+    CompressedImageChannel,
     FrameTransformsChannel,
     GridChannel,
     LaserScanChannel,
@@ -51,7 +52,11 @@ WELL_KNOWN: dict[str, Any] = {
     "/pose": PoseInFrameChannel,
     "/goal": PoseInFrameChannel,
     "/log": LogChannel,
+    "/views/map": CompressedImageChannel,
+    "/views/pov": CompressedImageChannel,
 }
+# the viewer's live views (JPEG): on Foxglove's image channels only, not kept as they came
+VIEWS = {"debug/viewer/map": "/views/map", "debug/viewer/pov": "/views/pov"}
 WORLD_EVERY_S = 2.0  # the map's scene again, for a viewer that joins or seeks later
 WARNINGS = ("collision", "fault", "recovery")
 STAMPS_KEPT = 256  # stamps whose message counts are kept (late messages come within ticks)
@@ -138,9 +143,18 @@ class Translator:
         elif isinstance(message, messages.Event):
             out.append(("/log", fm.log_line(message.stamp, message.kind, message.text,
                                             message.kind in WARNINGS)))  # fmt: skip
+        elif key in VIEWS and isinstance(message, dict) and self.wanted(VIEWS[key]):
+            out += self._view(VIEWS[key], message)
         elif isinstance(message, messages.Speak):
             out.append(("/log", fm.log_line(message.stamp or self.clock_s, "speak", message.text)))
         return out
+
+    @staticmethod
+    def _view(topic: str, view: dict[str, Any]) -> list[tuple[str, Any]]:
+        data, stamp = view.get("data"), view.get("stamp")
+        if not isinstance(data, bytes) or not isinstance(stamp, int | float):
+            return []
+        return [(topic, fm.compressed_image(float(stamp), data, str(view.get("format", "jpeg"))))]
 
     def _odom(self, odom: messages.Odometry) -> list[tuple[str, Any]]:
         here = (odom.x, odom.y, odom.a)
@@ -271,10 +285,12 @@ class Bridge:
         except (ValueError, TypeError, msgpack.UnpackException, MessageError):
             self.dropped += 1
             return
-        out = self.translator.feed(relative, message) if message is not None else []
-        stamp = self.log_time(getattr(message, "stamp", None))
-        raw = self._raw_channel(key)
-        if raw.has_sinks():
+        view = relative in VIEWS and isinstance(data, dict)
+        out = self.translator.feed(relative, data if view else message) if view or message else []
+        own = data.get("stamp") if view else getattr(message, "stamp", None)
+        stamp = self.log_time(float(own) if isinstance(own, int | float) else None)
+        raw = None if view else self._raw_channel(key)
+        if raw is not None and raw.has_sinks():
             raw.log(json.dumps(to_json(data)).encode(), log_time=stamp)
         for topic, converted in out:
             channel = self.channels[topic]

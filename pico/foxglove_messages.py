@@ -15,6 +15,7 @@ import numpy as np
 from foxglove.messages import (
     ArrowPrimitive,
     Color,
+    CompressedImage,
     FrameTransform,
     Grid,
     LaserScan,
@@ -186,6 +187,11 @@ def plan_scene(path: pico.Path | None, goal: pico.Goal | None) -> SceneUpdate:
         timestamp=timestamp(stamp), frame_id=MAP, id="plan", lines=lines, arrows=arrows
     )
     return SceneUpdate(entities=[entity])
+
+
+def compressed_image(stamp: float, data: bytes, format: str = "jpeg") -> CompressedImage:
+    """An encoded image (the viewer's views) as Foxglove's ``CompressedImage``."""
+    return CompressedImage(timestamp=timestamp(stamp), frame_id="", data=data, format=format)
 
 
 def log_line(stamp: float, name: str, text: str, warning: bool = False) -> Log:

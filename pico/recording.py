@@ -22,6 +22,7 @@ from typing import Any
 import foxglove
 import msgpack
 import zenoh
+from foxglove.websocket import ChannelView, Client, ServerListener
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
@@ -29,8 +30,10 @@ from common.keys import DATA_KEYS, Keys
 from common.service import encoding_for
 from common.world import World, WorldError, load_world
 from pico import mcap_picture
-from pico.foxglove_bridge import Bridge, from_json
+from pico.foxglove_bridge import VIEWS, Bridge, from_json
 from pico.operator import connected
+
+VIEW_KEYS = "debug/viewer/*"  # the viewer's live views, JPEG
 
 
 class Feed:
@@ -53,13 +56,10 @@ class Feed:
         self._exclude = [zenoh.KeyExpr(prefix + pattern.strip("/")) for pattern in exclude]
         self._samples: queue.Queue[tuple[str, bytes]] = queue.Queue()
         self._stopping = threading.Event()
-        self._subscribers = [
-            session.declare_subscriber(
-                prefix + key.strip("/"),
-                lambda s: self._samples.put((str(s.key_expr), s.payload.to_bytes())),
-            )
-            for key in keys
-        ]
+        self._session = session
+        self._subscribers: dict[str, Any] = {}
+        for key in keys:
+            self.add(key)
         self._thread = threading.Thread(target=self._drain, daemon=True)
         self._thread.start()
 
@@ -76,10 +76,23 @@ class Feed:
             if self.taken == self.limit:
                 self.full.set()
 
+    def add(self, key: str) -> None:
+        """Listen to one more key expression (under the namespace)."""
+        if key not in self._subscribers:
+            self._subscribers[key] = self._session.declare_subscriber(
+                self.bridge.prefix + key.strip("/"),
+                lambda s: self._samples.put((str(s.key_expr), s.payload.to_bytes())),
+            )
+
+    def remove(self, key: str) -> None:
+        subscriber = self._subscribers.pop(key, None)
+        if subscriber is not None:
+            subscriber.undeclare()
+
     def stop(self) -> None:
         """Stop listening and hand over what is still queued."""
-        for subscriber in self._subscribers:
-            subscriber.undeclare()
+        for key in list(self._subscribers):
+            self.remove(key)
         self._stopping.set()
         self._thread.join()
 
@@ -114,6 +127,30 @@ class Recorder:
         return self.feed.taken
 
 
+class ViewDemand(ServerListener):
+    """A Foxglove server listener: the feed takes the viewer's views (which the viewer draws
+    only while someone takes them) only while a client subscribes to one of them."""
+
+    def __init__(self) -> None:
+        self.feed: Feed | None = None
+        self.subscribed = 0
+        self._lock = threading.Lock()
+
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        if channel.topic in VIEWS.values():
+            with self._lock:
+                self.subscribed += 1
+                if self.subscribed == 1 and self.feed is not None:
+                    self.feed.add(VIEW_KEYS)
+
+    def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
+        if channel.topic in VIEWS.values():
+            with self._lock:
+                self.subscribed -= 1
+                if self.subscribed == 0 and self.feed is not None:
+                    self.feed.remove(VIEW_KEYS)
+
+
 class LiveView:
     """The same channels served over Foxglove's WebSocket protocol at ``host:port``; nothing is
     converted or sent for a channel that no connected client subscribes to."""
@@ -129,9 +166,13 @@ class LiveView:
         keys: Sequence[str] = DATA_KEYS,
     ) -> None:
         context = foxglove.Context()
-        self.server = foxglove.start_server(name="PICO", host=host, port=port, context=context)
-        self.bridge = Bridge(context, namespace, world)
+        self.bridge = Bridge(context, namespace, world)  # its channels, before any client
+        demand = ViewDemand()
+        self.server = foxglove.start_server(
+            name="PICO", host=host, port=port, context=context, server_listener=demand
+        )
         self.feed = Feed(session, self.bridge, keys)
+        demand.feed = self.feed
 
     @property
     def port(self) -> int:

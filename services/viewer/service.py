@@ -49,8 +49,10 @@ from common.session import SessionOptions
 from common.world import World, load_world
 from services.viewer.render import MapFrame, render_map, render_pov, side_by_side
 from services.viewer.timeline import SceneState, Timeline
+from services.viewer.video import VideoFile
 from worlds import DEFAULT_WORLD
 
+VIEW_TOPICS = ("map", "pov")  # <ns>/debug/viewer/<topic>: the live views as JPEG, when wanted
 PAGE = (Path(__file__).with_name("page.html")).read_bytes()  # no external scripts or fonts
 
 
@@ -62,6 +64,7 @@ class ViewerConfig(StrictModel):
     quiet_s: float = Field(0.5, gt=0)  # ... or wall time without messages before they catch up
     width_px: int = Field(720, ge=200, le=2000)  # the world map's width
     state_every_s: float = Field(1.0, gt=0)  # how often the states are asked for
+    watch_s: float = Field(2.0, gt=0)  # the live views are drawn this long after a page asks
 
 
 class ViewerService(Service):
@@ -91,15 +94,13 @@ class ViewerService(Service):
         self.snapshots = snapshots
         if snapshots is not None:
             snapshots.mkdir(parents=True, exist_ok=True)
-        self.video: cv2.VideoWriter | None = None
+        self.video: VideoFile | None = None
         if video is not None:
             video.parent.mkdir(parents=True, exist_ok=True)
-            fourcc = cv2.VideoWriter.fourcc(*"mp4v")
-            self.video = cv2.VideoWriter(
-                str(video), fourcc, self.settings.video_fps, self.frame.size
-            )
-            if not self.video.isOpened():
-                raise ValueError(f"--video: cannot write {video}")
+            try:
+                self.video = VideoFile(video, self.settings.video_fps, self.frame.size)
+            except ValueError as exc:
+                raise ValueError(f"--video: {exc}") from None
         self.live = SceneState(world)  # the newest of everything: the live page
         self.timeline = Timeline()  # in simulated time: the video and the snapshots
         self._newest_seen: deque[tuple[float, float]] = deque()  # (wall time, newest stamp)
@@ -132,10 +133,12 @@ class ViewerService(Service):
                     k.debug(service, topic), self._debug_callback(service)
                 )
             )
-        self.views: tuple[bytes, bytes] | None = None  # (map PNG, combined JPEG)
+        self.views: bytes | None = None  # both live views side by side, JPEG
         self.map_image: np.ndarray | None = None
         self.pov_image: np.ndarray | None = None
         self.frames = 0
+        self.skipped_draws = 0  # live frames not drawn: nobody watched
+        self._watch_until = 0.0  # monotonic time until which a page wants the live views
         self.snapshots_taken = 0
         self.states: dict[str, Any] = {"services": {}, "alive": []}
         self._views_lock = threading.Condition()
@@ -255,24 +258,52 @@ class ViewerService(Service):
             self.states = {"services": states, "alive": sorted(alive), "known": list(SERVICE_NAMES)}
 
     # --- loop -------------------------------------------------------------------------------
+    def watch(self) -> None:
+        """A page wants the live views: draw them for ``watch_s`` from now."""
+        self._watch_until = time.monotonic() + self.settings.watch_s
+
+    def watched(self) -> bool:
+        """Whether anyone looks at the live views: a page lately, or a subscriber of the views
+        (``<ns>/debug/viewer/map`` and ``pov``, JPEG, e.g. a Foxglove bridge)."""
+        return time.monotonic() < self._watch_until or any(map(self.debug_wanted, VIEW_TOPICS))
+
     def draw(self) -> None:
-        """Take the new inputs, render both live views for the web page, then whatever the
-        timeline has made due (video frames, snapshots)."""
+        """Take the new inputs; if anyone watches, render both live views for the page and the
+        views' subscribers; then whatever the timeline has made due (video, snapshots)."""
         self._take_inputs()
-        scene = self.live.scene()
-        world_map, pov = render_map(scene, self.frame), render_pov(scene)
-        ok_png, png = cv2.imencode(".png", world_map)
-        ok_jpg, jpg = cv2.imencode(
-            ".jpg", side_by_side(world_map, pov), [cv2.IMWRITE_JPEG_QUALITY, 80]
-        )
-        with self._views_lock:
-            self.map_image, self.pov_image = world_map, pov
-            if ok_png and ok_jpg:
-                self.views = (png.tobytes(), jpg.tobytes())
-            self.frames += 1
-            self._views_lock.notify_all()
+        if self.watched():
+            self._draw_live()
+        else:
+            self.skipped_draws += 1
         quiet = time.monotonic() - self.last_input >= self.settings.quiet_s
         self._follow_timeline(flush=quiet)
+
+    def _draw_live(self) -> None:
+        scene = self.live.scene()
+        world_map, pov = render_map(scene, self.frame), render_pov(scene)
+        quality = [cv2.IMWRITE_JPEG_QUALITY, 80]
+        ok, jpg = cv2.imencode(".jpg", side_by_side(world_map, pov), quality)
+        with self._views_lock:
+            self.map_image, self.pov_image = world_map, pov
+            if ok:
+                self.views = jpg.tobytes()
+            self.frames += 1
+            self._views_lock.notify_all()
+        stamp = self.live.latest["odom"].stamp if "odom" in self.live.latest else 0.0
+        for topic, image in zip(VIEW_TOPICS, (world_map, pov), strict=True):
+            if self.debug_wanted(topic):
+                ok, view = cv2.imencode(".jpg", image, quality)
+                if ok:
+                    self.publish_debug(
+                        topic, {"stamp": stamp, "format": "jpeg", "data": view.tobytes()}
+                    )
+
+    def wait_for_frame(self, timeout: float = 2.0) -> bool:
+        """Ask for the live views and wait until a frame drawn after now is there."""
+        self.watch()
+        with self._views_lock:
+            seen = self.frames
+            return self._views_lock.wait_for(lambda: self.frames > seen, timeout=timeout)
 
     def _snapshot(self, event: Event) -> None:
         """Both views at the tick of a ``reached`` event."""
@@ -303,7 +334,7 @@ class ViewerService(Service):
         self._take_inputs()
         self._follow_timeline(flush=True)
         if self.video is not None:
-            self.video.release()
+            self.video.close()
         if self.http is not None:
             self.http.shutdown()
             self.http.server_close()
@@ -318,6 +349,7 @@ class ViewerService(Service):
             **super().state(),
             "http": address,
             "frames": self.frames,
+            "skipped_draws": self.skipped_draws,
             "video_frames": self.video_frames,
             "snapshots": self.snapshots_taken,
             "world": self.world.name,
@@ -344,6 +376,7 @@ class ViewerService(Service):
                 if route == "/":
                     self._send(PAGE, "text/html; charset=utf-8")
                 elif route in ("/frame.png", "/pov.png"):
+                    viewer.wait_for_frame()
                     with viewer._views_lock:
                         image = viewer.map_image if route == "/frame.png" else viewer.pov_image
                     if image is None:
@@ -371,12 +404,13 @@ class ViewerService(Service):
 
                 try:
                     while not viewer.stopping.is_set():
+                        viewer.watch()  # an open stream keeps the views drawn
                         with viewer._views_lock:
                             viewer._views_lock.wait_for(fresh, timeout=1.0)
                             seen[0], views = viewer.frames, viewer.views
                         if views is None:
                             continue
-                        jpg = views[1]
+                        jpg = views
                         self.wfile.write(
                             b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: "
                             + str(len(jpg)).encode() + b"\r\n\r\n" + jpg + b"\r\n"

@@ -29,7 +29,8 @@ from pico.cli import main
 from pico.foxglove_bridge import TYPES, WELL_KNOWN, Translator, from_json
 from pico.recording import LiveView, summary_rows
 from services.sim.service import SimService
-from tests.conftest import wait_until
+from services.viewer.service import ViewerService
+from tests.conftest import stop_services, wait_until
 
 KEYS = Keys()
 
@@ -257,8 +258,12 @@ def test_log_times_are_the_simulated_stamps(recording):
         assert 0 <= log_time - round(scan.stamp * 1e9) < 100
     times = [t for t, _ in pico["*"]]
     assert len(set(times)) == len(times)  # no two alike: a replay keeps the order of arrival
-    # what the Foxglove channels show of a message is logged at that message's time
-    assert {t for channel in foxglove.values() for t, _ in channel} <= set(times)
+    # what the Foxglove channels show of a message is logged at that message's time (the
+    # viewer's views are on the image channels only)
+    shown = {t for topic, channel in foxglove.items() if "/views/" not in topic for t, _ in channel}
+    assert shown <= set(times)
+    for _, image in foxglove["/views/map"]:  # the viewer ran: its views, drawn as it went
+        assert image.format == "jpeg" and image.data[:2] == b"\xff\xd8"
     last_scan = pico["scan"][-1][1].stamp
     assert max(times) / 1e9 == pytest.approx(last_scan, abs=0.05)
 
@@ -365,3 +370,45 @@ def test_the_scan_placed_through_the_recorded_transforms_lies_on_the_walls(recor
     assert main(["info", str(path), "--picture", str(out), "--at", "6"]) == 0
     image = cv2.imread(str(out))
     assert image is not None and image.shape[0] > 200
+
+
+def test_the_viewer_s_views_reach_foxglove_only_while_a_client_takes_them(router, client):
+    """``/views/map`` is a CompressedImage of the viewer's world map; until a client subscribes,
+    the viewer draws nothing (nobody takes its views)."""
+    from websockets.sync.client import connect
+
+    world = load_world("hospital")
+    options = SessionOptions(connect=(router,))
+    sim = SimService(options, world=world, clock="realtime")
+    viewer = ViewerService(options, world=world)
+    threads = [threading.Thread(target=s.serve, daemon=True) for s in (sim, viewer)]
+    for thread in threads:
+        thread.start()
+    live = LiveView(client, KEYS.namespace, "127.0.0.1", 0, world=world)
+    try:
+        wait_until(lambda: viewer.skipped_draws >= 3, what="the viewer's loop")
+        assert viewer.frames == 0
+        with connect(f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+            channels: dict[str, dict] = {}
+            while "/views/map" not in channels:
+                message = json.loads(ws.recv(timeout=5))
+                if message["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in message["channels"]})
+            view = channels["/views/map"]
+            assert view["schemaName"] == "foxglove.CompressedImage"
+            subscribe = [{"id": 3, "channelId": view["id"]}]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": subscribe}))
+            while True:
+                frame = ws.recv(timeout=10)
+                if isinstance(frame, bytes) and frame[0] == 1:
+                    break
+            schema = base64.b64decode(view["schema"])
+            image = proto_class(view["schemaName"], schema).FromString(frame[13:])
+        assert image.format == "jpeg"
+        decoded = cv2.imdecode(np.frombuffer(image.data, np.uint8), cv2.IMREAD_COLOR)
+        width, height = viewer.frame.size
+        assert decoded.shape == (height, width, 3)
+        assert viewer.frames >= 1
+    finally:
+        live.stop()
+        stop_services([sim, viewer], threads)

@@ -8,6 +8,7 @@ import json
 import math
 import threading
 
+import av
 import cv2
 import msgpack
 import numpy as np
@@ -105,6 +106,9 @@ def test_a_replayed_recording_gives_the_live_runs_frames(recorded_run, router, c
     assert len(shots) == 2 and shots.keys() == replayed_shots.keys()  # one pair, cabinet 0
     for name, image in shots.items():
         assert np.array_equal(image, replayed_shots[name]), name
+    with av.open(str(live / "run.mp4")) as container:  # what browsers play inline
+        (stream,) = container.streams.video
+        assert stream.codec_context.name == "h264" and stream.codec_context.pix_fmt == "yuv420p"
     video, replayed = frames(live / "run.mp4"), frames(again / "run.mp4")
     assert len(video) >= 50  # 10 frames per simulated second
     assert video[0].tobytes() != video[-1].tobytes()  # the robot moved between them

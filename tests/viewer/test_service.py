@@ -44,9 +44,12 @@ def test_the_viewer_serves_both_views_the_states_and_snapshots_at_a_cabinet(
     try:
         wait_until(lambda: {"sim", "viewer"} <= alive_services(client, KEYS), what="the tokens")
         wait_until(
-            lambda: viewer.frames >= 3 and viewer.live.scene().truth is not None, what="frames"
+            lambda: viewer.skipped_draws >= 3 and viewer.live.scene().truth is not None,
+            what="the viewer's loop",
         )
-        kind, png = fetch(port, "/frame.png")
+        assert viewer.frames == 0  # nobody watched: nothing drawn, nothing encoded
+        kind, png = fetch(port, "/frame.png")  # a page asks: the views are drawn for it
+        assert viewer.frames >= 1
         image = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
         assert kind == "image/png" and image.shape == (
             viewer.frame.size[1],
