@@ -208,12 +208,29 @@ def world_of(session: zenoh.Session, namespace: str, name: str | None) -> World 
         return None
 
 
+def checked_keys(namespace: str, patterns: Sequence[str], what: str) -> list[str]:
+    """``patterns`` if each is a key expression under the namespace; ValueError naming the
+    first that is not (``tru*``: Zenoh wants ``tru$*``)."""
+    for pattern in patterns:
+        try:
+            zenoh.KeyExpr(f"{namespace}/{pattern.strip('/')}")
+        except zenoh.ZError as exc:
+            reason = str(exc).split(" at /")[0]
+            raise ValueError(f"{what}: {pattern!r} is not a key expression ({reason})") from None
+    return list(patterns)
+
+
 def record(args: argparse.Namespace) -> int:
     """Write PICO's messages to ``args.file`` until Ctrl-C, ``--duration`` seconds or
     ``--count`` messages."""
+    try:
+        keys = checked_keys(args.namespace, args.keys or DATA_KEYS, "KEYS")
+        checked_keys(args.namespace, args.exclude, "--exclude")
+    except ValueError as exc:
+        print(f"pico: {exc}", file=sys.stderr)
+        return 2
     with connected(args) as session:
         world = world_of(session, args.namespace, args.world)
-        keys = args.keys or DATA_KEYS
         recorder = Recorder(
             session, args.namespace, Path(args.file), world=world, keys=keys,
             exclude=args.exclude, limit=args.count,

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import queue
+import signal
+import subprocess
+import sys
 import threading
 
 import msgpack
@@ -83,3 +86,61 @@ def test_info_on_a_file_that_is_not_mcap_is_one_line(tmp_path, capsys):
     assert str(bad) in line and "not a readable MCAP file" in line
     assert main(["info", str(tmp_path / "none.mcap")]) == 2
     assert "no such recording" in capsys.readouterr().err
+
+
+def test_record_takes_the_keys_asked_for_minus_the_excluded(router, client, tmp_path):
+    sim = SimService(SessionOptions(connect=(router,)), world=load_world("hospital"),
+                     clock="realtime", speed=2.0)  # fmt: skip
+    thread = threading.Thread(target=sim.serve, daemon=True)
+    thread.start()
+    path = tmp_path / "some.mcap"
+    try:
+        wait_until(lambda: "sim" in alive_services(client, KEYS), what="the sim")
+        command = ["record", str(path), "odom", "tru$*", "scan", "--exclude", "scan"]
+        assert main([*command, "--count", "20", "--endpoint", router]) == 0
+    finally:
+        sim.stop()
+        thread.join(5)
+        sim.close()
+    with path.open("rb") as stream:
+        topics = {c.topic for c in make_reader(stream).get_summary().channels.values()}
+    assert {t for t in topics if t.startswith("pico/")} == {"pico/odom", "pico/truth"}
+    # what the Foxglove channels show comes from those keys alone: frames and the map's scene
+    assert {t for t in topics if t.startswith("/")} == {"/tf", "/world"}
+
+
+def test_a_key_that_is_not_a_key_expression_is_one_line(router, capsys, tmp_path):
+    assert main(["record", str(tmp_path / "x.mcap"), "tru*", "--endpoint", router]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("pico: KEYS: 'tru*' is not a key expression (")
+    assert not (tmp_path / "x.mcap").exists()
+    command = ["record", str(tmp_path / "x.mcap"), "--exclude", "a**b", "--endpoint", router]
+    assert main(command) == 2
+    assert "--exclude: 'a**b'" in capsys.readouterr().err
+
+
+def test_pico_foxglove_serves_until_it_is_stopped(router, client):
+    """The command as a user runs it: its first line names the address; it advertises the
+    channels to a client; SIGTERM stops it with everything closed."""
+    from websockets.sync.client import connect
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pico.cli", "foxglove", "--port", "0", "--world", "hospital",
+         "--endpoint", router],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        line = process.stdout.readline()
+        assert line.startswith("pico foxglove: ws://127.0.0.1:"), line + process.stderr.read()
+        address = line.split()[2]
+        with connect(address, subprotocols=["foxglove.sdk.v1"]) as ws:
+            topics: set[str] = set()
+            while "/scan" not in topics:
+                message = json.loads(ws.recv(timeout=5))
+                if message["op"] == "advertise":
+                    topics |= {c["topic"] for c in message["channels"]}
+        assert {"/tf", "/map", "/world", "/views/map"} <= topics
+    finally:
+        process.terminate()
+        code = process.wait(timeout=10)
+    assert code == 128 + signal.SIGTERM
