@@ -70,6 +70,14 @@ def _bench_hospital(args: argparse.Namespace) -> int:
     return run_hospital_bench(args.scenarios, args.seed, args.report or Path("bench-hospital.json"))
 
 
+def _bench_chaos(args: argparse.Namespace) -> int:
+    from pico.chaos_bench import run_chaos_bench
+
+    return run_chaos_bench(
+        args.runs, args.kills, args.seed, args.report or Path("bench-chaos.json")
+    )
+
+
 def _bench_planner(args: argparse.Namespace) -> int:
     from pico.nav_bench import run_planner_bench
 
@@ -146,6 +154,15 @@ def _add_bench(sub: Any) -> None:
         "--scenarios", type=positive, default=20, help="generated variants (default 20)"
     )
     seed(hospital)
+    chaos = suite(
+        "chaos", "hospitals run calm and with kill -9 of each service at random moments",
+        _bench_chaos, " (default: bench-chaos.json)",
+    )  # fmt: skip
+    chaos.add_argument("--runs", type=positive, default=20, help="generated hospitals (default 20)")
+    chaos.add_argument(
+        "--kills", type=positive, default=5, help="kill -9s per run (default 5: each service once)"
+    )
+    seed(chaos)
     localizer = suite(
         "localizer", "scripted drives, random starts, hospitals that differ from their map",
         _bench_localizer,
@@ -289,6 +306,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="start the simulator and the mission's services in this order, comma-separated "
         "(default sim,localizer,mapper,planner,controller,supervisor); a lockstep run is the same "
         "in any order",
+    )
+    run.add_argument(
+        "--kill",
+        action="append",
+        metavar="SERVICE@SECONDS",
+        help="kill -9 a service of the run when the simulated clock reaches SECONDS (repeatable;"
+        " it is started again, and the report lists it under 'faults')",
     )
     run.set_defaults(func=_run)
 

@@ -142,3 +142,29 @@ def pocket_depth_reached(
         if inside.any():
             deepest = max(deepest, float(depth[inside].max()))
     return deepest
+
+
+UNDER_WAY = ("EXECUTING", "POSITIONING")  # the supervisor drives the robot
+MOVED_M = 0.02  # how far the robot must have gone (truth) to count as under way again
+
+
+def recovery_s(
+    fault_tick: int,
+    states: dict[int, str],
+    positions: dict[int, tuple[float, float]],
+    rate_hz: float,
+) -> float | None:
+    """Simulated seconds from a fault at ``fault_tick`` to the first tick after it at which
+    the supervisor drives (``UNDER_WAY``) and the robot has moved ``MOVED_M`` from where the
+    fault found it (or the mission has finished); None if that never happens. In lockstep the
+    simulator waits while a service is gone, so this is the time the stack takes to find its
+    feet again, not the time a process takes to start."""
+    start = positions.get(fault_tick)
+    for tick in sorted(t for t in states if t > fault_tick):
+        state, here = states[tick], positions.get(tick)
+        moved = start is None or (
+            here is not None and math.hypot(here[0] - start[0], here[1] - start[1]) >= MOVED_M
+        )
+        if state == "FINISHED" or (state in UNDER_WAY and moved):
+            return round((tick - fault_tick) / rate_hz, 3)
+    return None

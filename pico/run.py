@@ -43,7 +43,13 @@ from common.messages import (
     unpack_map,
 )
 from common.world import World, load_world
-from pico.evaluation import cabinet_legs, escape_lower_bound, hospital_lower_bound, past_finish
+from pico.evaluation import (
+    cabinet_legs,
+    escape_lower_bound,
+    hospital_lower_bound,
+    past_finish,
+    recovery_s,
+)
 from pico.recording import LiveView, Recorder, host_port
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
 from services.sim.core import RATE_HZ
@@ -87,6 +93,41 @@ class Recording:
         if new:
             self.quiet_since = time.monotonic()
         return new
+
+
+@dataclass(frozen=True)
+class Kill:
+    """A ``kill -9`` of ``service`` once the simulated clock reaches ``at_s`` (seconds)."""
+
+    service: str
+    at_s: float
+
+
+def parse_kill(text: str, run: Sequence[str]) -> Kill:
+    """``SERVICE@SECONDS`` as a Kill of one of ``run``; ValueError naming the text otherwise."""
+    name, _, at = text.partition("@")
+    if name not in run:
+        raise ValueError(
+            f"--kill: '{name}' is not a service of this run{did_you_mean(name, list(run))}"
+        )
+    try:
+        seconds = float(at)
+    except ValueError:
+        raise ValueError(f"--kill: {text!r} is not SERVICE@SECONDS") from None
+    if not math.isfinite(seconds) or seconds < 0:
+        raise ValueError(f"--kill: {text!r}: the time must be 0 s or later")
+    return Kill(name, seconds)
+
+
+@dataclass
+class Fault:
+    """A service that went down during the run (killed by the schedule, or exited), at the
+    simulated time ``at_s``; ``tick`` is the tick it was noticed at."""
+
+    service: str
+    at_s: float
+    tick: int
+    scheduled: bool
 
 
 def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, Any]:
@@ -216,15 +257,32 @@ def _follow(
     timeout: float,
     say: Callable[[str], None],
     session: Any,
+    kills: Sequence[Kill] = (),
+    faults: list[Fault] | None = None,
 ) -> tuple[bool, str, float | None]:
     """Watch the truth until ``done``, the timeout, a stall or a service dying for good (a
     service that exits is started again, up to ``MAX_RESTARTS`` times; the router and the
-    simulator, which is the world, are not)."""
+    simulator, which is the world, are not). ``kills`` are carried out as their time comes;
+    every service that goes down is a fault in ``faults``."""
     next_progress = PROGRESS_EVERY_S
     rec.quiet_since = time.monotonic()
+    pending = sorted(kills, key=lambda k: k.at_s)
+    faults = [] if faults is None else faults
+    killed: set[str] = set()  # killed by the schedule, not yet started again
     while True:
-        restarted, failure = stack.revive(fixed=("router", "sim"))
         stamp = rec.truths[-1].stamp if rec.truths else 0.0
+        while pending and stamp >= pending[0].at_s:
+            kill = pending.pop(0)
+            stack.kill(kill.service)
+            killed.add(kill.service)
+            faults.append(Fault(kill.service, stamp, _tick(stamp), scheduled=True))
+            say(f"  t={stamp:6.1f} s  kill -9 {kill.service}")
+        restarted, failure = stack.revive(fixed=("router", "sim"))
+        for name in restarted:
+            if name in killed:
+                killed.discard(name)
+            else:  # it went down on its own, or was killed from outside
+                faults.append(Fault(name, stamp, _tick(stamp), scheduled=False))
         for name in restarted:
             text = f"{name} exited and was started again ({stack.restarts[name]} of {MAX_RESTARTS})"
             say(f"  t={stamp:6.1f} s  {text}")
@@ -288,6 +346,7 @@ def run_mission(
     prefixes: dict[str, list[str]] | None = None,
     secure: Path | None = None,
     start_order: Sequence[str] | None = None,
+    kills: Sequence[Kill | str] = (),
     quiet: bool = False,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given).
@@ -319,11 +378,15 @@ def run_mission(
         if not cabinets:
             raise ValueError(f"{world.source}: cabinets: the hospital mission needs cabinets")
     ours = mission_services(mission)
+    schedule = [
+        parse_kill(k if isinstance(k, str) else f"{k.service}@{k.at_s}", ours) for k in kills
+    ]
     order = None if start_order is None else checked_start_order(start_order, ["sim", *ours])
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     keys = Keys()
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
     rec = Recording()
+    faults: list[Fault] = []
     clock = ["--clock", "lockstep"] if lockstep else ["--clock", "realtime", "--speed", str(speed)]
     if config is not None and not config.is_file():  # (each service checks its section)
         raise ValueError(f"--config: {config}: no such file")
@@ -383,7 +446,9 @@ def run_mission(
                         return past_finish(world, (truth.x, truth.y, truth.a))
                     return rec.last_state == "FINISHED"
 
-                success, reason, finish_t = _follow(done, stack, rec, timeout, say, session)
+                success, reason, finish_t = _follow(
+                    done, stack, rec, timeout, say, session, schedule, faults
+                )
                 _query(session, keys.sim_control, pack({"cmd": "pause"}))
                 if success and mission == "hospital":
                     finish_t = _first_tick_of(rec.state, "FINISHED") / RATE_HZ
@@ -414,6 +479,7 @@ def run_mission(
     if not sim_state:
         success, reason = False, "the simulator did not report its state"
     sim_time = rec.truths[-1].stamp if rec.truths else 0.0
+    positions = {_tick(t.stamp): (t.x, t.y) for t in rec.truths}
     result = {
         "world": world.name,
         "mission": mission,
@@ -438,6 +504,16 @@ def run_mission(
         "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
         "restarts": restarts,
+        # extension: each service that went down, when, and how long until under way again
+        "faults": [
+            {
+                "service": f.service,
+                "at_s": round(f.at_s, 3),
+                "scheduled": f.scheduled,
+                "recovery_s": recovery_s(f.tick, rec.state, positions, RATE_HZ),
+            }
+            for f in faults
+        ],
         "handle_ms": handle_ms,  # extension: wall time per scan, per service (p50, p99, max)
         "link": {
             "dropped_scans": sim_state.get("dropped_scans", 0),
@@ -466,6 +542,10 @@ def run_mission(
             )
         else:
             say(f"  cabinet {c['id']}: not reached ({c.get('skipped', 'never announced')})")
+    for f in result["faults"]:
+        how = "killed" if f["scheduled"] else "went down"
+        back = "never" if f["recovery_s"] is None else f"after {f['recovery_s']:.2f} s"
+        say(f"  fault: {f['service']} {how} at t={f['at_s']:.1f} s, under way again {back}")
     verdict = "SUCCESS" if success else "FAILED"
     ratio = sim_time / result["lower_bound_s"] if success and result["lower_bound_s"] else math.nan
     say(
@@ -600,6 +680,7 @@ def main_run(args: Any) -> int:
             config=args.config,
             secure=args.secure,
             start_order=None if args.start_order is None else args.start_order.split(","),
+            kills=args.kill or (),
         )
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)

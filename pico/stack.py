@@ -220,6 +220,14 @@ class Stack:
                     raise StackError(f"{', '.join(names)} not alive after {READY_TIMEOUT_S} s")
                 time.sleep(0.05)
 
+    def kill(self, name: str) -> None:
+        """``kill -9`` the process ``name`` (a fault, for the chaos bench); ``revive`` starts it
+        again."""
+        process = self.processes[name]
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+
     def stop(self, grace_s: float = 5.0) -> None:
         """SIGTERM every process (services first, router last), SIGKILL what does not exit."""
         for name in reversed(list(self.processes)):

@@ -232,6 +232,9 @@ class HospitalSupervisor(SupervisorService):
         self._save_progress()
         self.alive: set[str] = set()
         self.seen_alive: set[str] = set()
+        # services that came back since the last tick: in lockstep the simulator holds the
+        # ticks while one is gone, so no tick may ever see it missing
+        self.returned: set[str] = set()
         self.fault_since: float | None = None
         self.faults = 0
         self._declared.append(
@@ -259,6 +262,8 @@ class HospitalSupervisor(SupervisorService):
     def _on_token(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         if sample.kind == zenoh.SampleKind.PUT:
+            if name in self.seen_alive and name not in self.alive:
+                self.returned.add(name)  # (read and cleared in the loop)
             self.alive.add(name)
             self.seen_alive.add(name)
         else:
@@ -281,6 +286,12 @@ class HospitalSupervisor(SupervisorService):
         controller stops the robot without a fresh pose or path). When it is back, the wait is
         taken off the state's clocks, the goal goes out again and a new plan is asked for."""
         missing = self._waiting_for()
+        returned = sorted(self.returned & NEEDED)
+        self.returned -= set(returned)
+        if returned and not missing and self.fault_since is None:
+            # gone and back between two ticks: what a restarted service needs goes out again
+            self.logger.info("t=%.2f s: %s came back", stamp, ", ".join(returned))
+            self._resend_goal()
         if missing and self.fault_since is None:
             self.fault_since = stamp
             self.faults += 1
@@ -291,10 +302,14 @@ class HospitalSupervisor(SupervisorService):
             self.fsm.shift(stamp - self.fault_since)
             self.logger.info("t=%.2f s: every service is back", stamp)
             self.fault_since = None
-            if self.goal is not None:
-                self.publish_goal(self.goal.model_copy(update={"seq": self.tick}))
-                self.request("planner", {"cmd": "replan"})
+            self._resend_goal()
         return bool(missing)
+
+    def _resend_goal(self) -> None:
+        """The goal again (a restarted planner or controller has not seen it), and a new plan."""
+        if self.goal is not None:
+            self.publish_goal(self.goal.model_copy(update={"seq": self.tick}))
+            self.request("planner", {"cmd": "replan"})
 
     def _on_tasks(self, sample: zenoh.Sample) -> None:
         """A put of a list of cabinet ids replaces the queue (checked here, applied in the loop)."""

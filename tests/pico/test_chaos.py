@@ -1,0 +1,46 @@
+"""The chaos bench's plan, the ``--kill`` schedule and the recovery time, by hand."""
+
+from __future__ import annotations
+
+import pytest
+
+from pico.chaos_bench import FIRST_KILL_S, LAST_KILL_SHARE, chaos_plan
+from pico.evaluation import recovery_s
+from pico.run import Kill, mission_services, parse_kill
+
+
+def test_a_plan_kills_each_service_once_at_seeded_moments_in_order():
+    plan = chaos_plan(7, 40.0, 5)
+    assert sorted(k.service for k in plan) == sorted(mission_services("hospital"))
+    times = [k.at_s for k in plan]
+    assert times == sorted(times)
+    assert FIRST_KILL_S <= times[0] and times[-1] <= LAST_KILL_SHARE * 40.0
+    assert chaos_plan(7, 40.0, 5) == plan and chaos_plan(8, 40.0, 5) != plan
+    twice = chaos_plan(7, 40.0, 10)
+    assert all(sum(k.service == s for k in twice) == 2 for s in mission_services("hospital"))
+
+
+def test_a_kill_is_parsed_and_checked():
+    run = mission_services("hospital")
+    assert parse_kill("planner@12.5", run) == Kill("planner", 12.5)
+    with pytest.raises(ValueError, match="'planer' is not a service of this run .*'planner'"):
+        parse_kill("planer@3", run)
+    with pytest.raises(ValueError, match="not SERVICE@SECONDS"):
+        parse_kill("planner@soon", run)
+    with pytest.raises(ValueError, match="0 s or later"):
+        parse_kill("planner@-1", run)
+    with pytest.raises(ValueError, match="'sim' is not a service"):  # the world is not killed
+        parse_kill("sim@3", run)
+
+
+def test_recovery_is_to_the_first_tick_under_way_and_moving():
+    # a fault at tick 30: the supervisor recovers at 33, drives from 36, and the robot has
+    # moved 2 cm by tick 39 (1 cm a tick from 37 on)
+    states = {t: "EXECUTING" for t in range(0, 31)}
+    states.update({31: "RECOVERING", 32: "RECOVERING", 33: "PLANNING"})
+    states.update({t: "EXECUTING" for t in range(34, 50)})
+    positions = {t: (1.0, 2.0) for t in range(0, 37)}
+    positions.update({t: (1.0 + 0.01 * (t - 36), 2.0) for t in range(37, 50)})
+    assert recovery_s(30, states, positions, 30.0) == pytest.approx((38 - 30) / 30, abs=1e-3)
+    assert recovery_s(30, {31: "RECOVERING"}, positions, 30.0) is None
+    assert recovery_s(30, {31: "RECOVERING", 32: "FINISHED"}, positions, 30.0) == 0.067
