@@ -97,23 +97,33 @@ class Recording:
 
 @dataclass(frozen=True)
 class Kill:
-    """A ``kill -9`` of ``service`` once the simulated clock reaches ``at_s`` (seconds)."""
+    """A ``kill -9`` of ``service`` once the simulated clock reaches ``at_s`` (seconds), or
+    once the supervisor first is in the state ``when`` (``POSITIONING``), or right after the
+    first announcement (``when="reached"``)."""
 
     service: str
-    at_s: float
+    at_s: float = math.inf
+    when: str | None = None
+
+    def due(self, stamp: float, state: str, reached: int) -> bool:
+        if self.when == "reached":
+            return reached > 0
+        return state == self.when if self.when is not None else stamp >= self.at_s
 
 
 def parse_kill(text: str, run: Sequence[str]) -> Kill:
-    """``SERVICE@SECONDS`` as a Kill of one of ``run``; ValueError naming the text otherwise."""
+    """``SERVICE@SECONDS``, ``SERVICE@STATE`` or ``SERVICE@reached`` as a Kill of one of
+    ``run``; ValueError naming the text otherwise."""
     name, _, at = text.partition("@")
     if name not in run:
-        raise ValueError(
-            f"--kill: '{name}' is not a service of this run{did_you_mean(name, list(run))}"
-        )
+        hint = did_you_mean(name, list(run))
+        raise ValueError(f"--kill: '{name}' is not a service of this run{hint}")
+    if at == "reached" or (at.isupper() and at.replace("_", "").isalpha()):
+        return Kill(name, when=at)
     try:
         seconds = float(at)
     except ValueError:
-        raise ValueError(f"--kill: {text!r} is not SERVICE@SECONDS") from None
+        raise ValueError(f"--kill: {text!r} is not SERVICE@SECONDS, @STATE or @reached") from None
     if not math.isfinite(seconds) or seconds < 0:
         raise ValueError(f"--kill: {text!r}: the time must be 0 s or later")
     return Kill(name, seconds)
@@ -266,13 +276,13 @@ def _follow(
     every service that goes down is a fault in ``faults``."""
     next_progress = PROGRESS_EVERY_S
     rec.quiet_since = time.monotonic()
-    pending = sorted(kills, key=lambda k: k.at_s)
+    pending = list(kills)
     faults = [] if faults is None else faults
     killed: set[str] = set()  # killed by the schedule, not yet started again
     while True:
         stamp = rec.truths[-1].stamp if rec.truths else 0.0
-        while pending and stamp >= pending[0].at_s:
-            kill = pending.pop(0)
+        for kill in [k for k in pending if k.due(stamp, rec.last_state, len(rec.reached))]:
+            pending.remove(kill)
             stack.kill(kill.service)
             killed.add(kill.service)
             faults.append(Fault(kill.service, stamp, _tick(stamp), scheduled=True))
@@ -378,9 +388,9 @@ def run_mission(
         if not cabinets:
             raise ValueError(f"{world.source}: cabinets: the hospital mission needs cabinets")
     ours = mission_services(mission)
-    schedule = [
-        parse_kill(k if isinstance(k, str) else f"{k.service}@{k.at_s}", ours) for k in kills
-    ]
+    schedule = [parse_kill(k, ours) if isinstance(k, str) else k for k in kills]
+    for kill in schedule:
+        parse_kill(f"{kill.service}@0", ours)  # (a Kill given as such names a service too)
     order = None if start_order is None else checked_start_order(start_order, ["sim", *ours])
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     keys = Keys()

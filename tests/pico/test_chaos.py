@@ -14,7 +14,7 @@ def test_a_plan_kills_each_service_once_at_seeded_moments_in_order():
     assert sorted(k.service for k in plan) == sorted(mission_services("hospital"))
     times = [k.at_s for k in plan]
     assert times == sorted(times)
-    assert FIRST_KILL_S <= times[0] and times[-1] <= LAST_KILL_SHARE * 40.0
+    assert times[0] >= FIRST_KILL_S and times[-1] <= LAST_KILL_SHARE * 40.0
     assert chaos_plan(7, 40.0, 5) == plan and chaos_plan(8, 40.0, 5) != plan
     twice = chaos_plan(7, 40.0, 10)
     assert all(sum(k.service == s for k in twice) == 2 for s in mission_services("hospital"))
@@ -23,8 +23,10 @@ def test_a_plan_kills_each_service_once_at_seeded_moments_in_order():
 def test_a_kill_is_parsed_and_checked():
     run = mission_services("hospital")
     assert parse_kill("planner@12.5", run) == Kill("planner", 12.5)
-    with pytest.raises(ValueError, match="'planer' is not a service of this run .*'planner'"):
+    with pytest.raises(ValueError, match=r"'planer' is not a service of this run .*'planner'"):
         parse_kill("planer@3", run)
+    assert parse_kill("supervisor@POSITIONING", run) == Kill("supervisor", when="POSITIONING")
+    assert parse_kill("supervisor@reached", run).due(0.0, "IDLE", 1)
     with pytest.raises(ValueError, match="not SERVICE@SECONDS"):
         parse_kill("planner@soon", run)
     with pytest.raises(ValueError, match="0 s or later"):

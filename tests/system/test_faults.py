@@ -179,3 +179,37 @@ def test_a_lossy_link_drops_a_tenth_of_the_scans_and_delays_odometry_and_the_mis
     assert 0.07 < data["link"]["dropped_scans"] / (data["sim_time_s"] * 30) < 0.13
     assert data["link"]["odom_delay_s"] == 0.05
     assert data["localization"]["rms_xy_m"] < 0.01  # 0.6 mm: as on a clean link
+
+
+def killed_run(tmp_path, kill: str) -> dict:
+    """``pico run hospital --cabinets 0 3`` with one ``--kill``: its report."""
+    report = tmp_path / f"{kill.replace('@', '-')}.json"
+    result = subprocess.run(
+        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0", "3",
+         "--timeout", "120", "--kill", kill, "--report", str(report)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    return json.loads(report.read_text())
+
+
+def test_the_supervisor_killed_right_before_and_right_after_an_announcement(tmp_path):
+    """Killed while it positions at cabinet 0 (before it announces it) and right after the
+    announcement: each cabinet is reached and announced once (the run's verdict fails a
+    doubled or a lost announcement), and the fault is in the report with its recovery."""
+    for kill in ("supervisor@POSITIONING", "supervisor@reached"):
+        data = killed_run(tmp_path, kill)
+        assert data["success"] and data["collisions"] == 0, (kill, data["reason"])
+        assert [c["id"] for c in data["cabinets"] if c["reached"]] == [0, 3], kill
+        (fault,) = data["faults"]
+        assert fault["service"] == "supervisor" and fault["scheduled"]
+        assert fault["recovery_s"] is not None and fault["recovery_s"] <= 1.0, (kill, fault)
+
+
+def test_the_controller_killed_while_positioning_gets_the_goal_again(tmp_path):
+    """Lockstep holds the ticks while the controller is gone, so no tick of the supervisor
+    sees it missing; the supervisor still sends the goal again when it is back (the restarted
+    controller never had it, and the cabinet was skipped)."""
+    data = killed_run(tmp_path, "controller@POSITIONING")
+    assert data["success"], data["reason"]
+    assert [c["id"] for c in data["cabinets"] if c["reached"]] == [0, 3]
