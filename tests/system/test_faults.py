@@ -20,6 +20,7 @@ from zenoh import CongestionControl
 from common.keys import Keys
 from common.messages import Event, Pose, PoseEstimate, decode, unpack_map
 from common.session import SessionOptions, open_session
+from services.sim.core import BaseParams
 from pico.stack import alive_services, free_port, port_open
 from tests.conftest import processes_on, wait_until
 
@@ -213,3 +214,30 @@ def test_the_controller_killed_while_positioning_gets_the_goal_again(tmp_path):
     data = killed_run(tmp_path, "controller@POSITIONING")
     assert data["success"], data["reason"]
     assert [c["id"] for c in data["cabinets"] if c["reached"]] == [0, 3]
+
+
+def test_the_base_watchdog_stops_the_robot_when_the_controller_is_killed_at_real_time(tmp_path):
+    """At ``--speed 1`` the simulator does not wait: with the controller killed on the way to
+    cabinet 0, the base's watchdog brakes it to a stop within 0.3 s of the kill (the truth of
+    the trace), long before the controller is back, and within the distance its parameters
+    allow: full speed for ``cmd_timeout_s``, then braking, plus a tick for when the run saw
+    the kill."""
+    report, trace = tmp_path / "report.json", tmp_path / "trace.csv"
+    result = subprocess.run(
+        [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0", "--speed", "1",
+         "--timeout", "60", "--kill", "controller@4", "--report", str(report),
+         "--trace", str(trace)],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout + result.stderr
+    (fault,) = json.loads(report.read_text())["faults"]
+    rows = np.genfromtxt(trace, delimiter=",", skip_header=1, usecols=(0, 1, 2))
+    after = rows[rows[:, 0] >= fault["at_s"]]
+    moving = np.hypot(*np.diff(after[:, 1:], axis=0).T) > 1e-6  # truth moved this tick
+    stopped = int(np.argmin(moving))  # the first tick the base stood still
+    assert not moving[stopped], "the base never stood still after the kill"
+    assert after[stopped, 0] - after[0, 0] <= 0.3
+    travel = np.hypot(*(after[stopped, 1:] - after[0, 1:]))
+    base, top = BaseParams(), 0.5 * math.sqrt(2)  # vx and vy each capped at 0.5 m/s
+    bound = top * base.cmd_timeout_s + top**2 / (2 * base.brake_linear) + top / 30
+    assert travel < bound, (travel, bound)
