@@ -20,8 +20,8 @@ from zenoh import CongestionControl
 from common.keys import Keys
 from common.messages import Event, Pose, PoseEstimate, decode, unpack_map
 from common.session import SessionOptions, open_session
-from services.sim.core import BaseParams
 from pico.stack import alive_services, free_port, port_open
+from services.sim.core import BaseParams
 from tests.conftest import processes_on, wait_until
 
 KEYS = Keys()
