@@ -729,8 +729,8 @@ def load_config(
     )
     known = ["zenoh", "lockstep", *SERVICE_NAMES]
     for key in data:
-        if key not in known:
-            raise ConfigError(f"{path}: unknown section '{key}'{did_you_mean(key, known)}")
+        if key not in known:  # (YAML may give a key that is not a string: `on:`, `1:`)
+            raise ConfigError(f"{path}: unknown section '{key}'{did_you_mean(str(key), known)}")
     zenoh_section = data.get("zenoh", {})
     if not isinstance(zenoh_section, dict):
         raise ConfigError(f"{path}: zenoh: must be an object of Zenoh config keys")

@@ -44,6 +44,14 @@ def count(text: str) -> int:
     return value
 
 
+def tcp_port(text: str) -> int:
+    """An argparse type: a TCP port, 0 (a free one) to 65535."""
+    value = count(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"a port is 0 to 65535, got {value}")
+    return value
+
+
 def positive(text: str) -> int:
     """An argparse type: a whole number, 1 or more."""
     value = count(text)
@@ -410,7 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
         "foxglove", help="serve the running stack to Foxglove over its WebSocket protocol"
     )
     live.add_argument("--host", default="127.0.0.1", help="the address to listen on")
-    live.add_argument("--port", type=int, default=8765, help="the port (0: a free one)")
+    live.add_argument("--port", type=tcp_port, default=8765, help="the port (0: a free one)")
     live.add_argument(
         "--world", help="the map to draw in /world (default: the running simulator's)"
     )

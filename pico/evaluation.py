@@ -17,6 +17,7 @@ from common.geometry import (
     box_polygon,
     point_segment_distance,
     segment_distances,
+    wrap_angle,
 )
 from common.world import World
 
@@ -145,25 +146,29 @@ def pocket_depth_reached(
 
 
 UNDER_WAY = ("EXECUTING", "POSITIONING")  # the supervisor drives the robot
-MOVED_M = 0.02  # how far the robot must have gone (truth) to count as under way again
+MOVED_M, TURNED_RAD = 0.02, 0.05  # how far the robot must have gone or turned (truth)
 
 
 def recovery_s(
     fault_tick: int,
     states: dict[int, str],
-    positions: dict[int, tuple[float, float]],
+    poses: dict[int, tuple[float, float, float]],
     rate_hz: float,
 ) -> float | None:
     """Simulated seconds from a fault at ``fault_tick`` to the first tick after it at which
-    the supervisor drives (``UNDER_WAY``) and the robot has moved ``MOVED_M`` from where the
-    fault found it (or the mission has finished); None if that never happens. In lockstep the
-    simulator waits while a service is gone, so this is the time the stack takes to find its
-    feet again, not the time a process takes to start."""
-    start = positions.get(fault_tick)
+    the supervisor drives (``UNDER_WAY``) and the robot has moved ``MOVED_M`` or turned
+    ``TURNED_RAD`` from where the fault found it (or the mission has finished); None if that
+    never happens. In lockstep the simulator waits while a service is gone, so this is the
+    time the stack takes to find its feet again, not the time a process takes to start."""
+    start = poses.get(fault_tick)
     for tick in sorted(t for t in states if t > fault_tick):
-        state, here = states[tick], positions.get(tick)
+        state, here = states[tick], poses.get(tick)
         moved = start is None or (
-            here is not None and math.hypot(here[0] - start[0], here[1] - start[1]) >= MOVED_M
+            here is not None
+            and (
+                math.hypot(here[0] - start[0], here[1] - start[1]) >= MOVED_M
+                or abs(wrap_angle(here[2] - start[2])) >= TURNED_RAD
+            )
         )
         if state == "FINISHED" or (state in UNDER_WAY and moved):
             return round((tick - fault_tick) / rate_hz, 3)

@@ -164,9 +164,10 @@ class Translator:
         transforms = [fm.transform(fm.ODOM, fm.BASE, odom.stamp, here)]
         if not self._estimated and self._anchor is not None:
             transforms.append(fm.transform(fm.MAP, fm.ODOM, odom.stamp, self._anchor))
-        pending = self._pending.pop(odom.seq, None)
-        if pending is not None:
-            transforms.append(self._placed(pending, here))
+        for seq in sorted(s for s in self._pending if s <= odom.seq):
+            # its own tick's odometry, or, when that one never came (a lossy link), this one
+            pending = self._pending.pop(seq)
+            transforms.append(self._placed(pending, self._odometry.get(seq, here)))
         return [("/tf", FrameTransforms(transforms=transforms))]
 
     def _placed(self, pose: messages.PoseEstimate, odometry: fm.XYA) -> FrameTransform:
@@ -268,7 +269,8 @@ class Bridge:
         """A message's log time in nanoseconds: its own stamp (the simulated clock for one
         without), one nanosecond on for each earlier message of that stamp, so that no two
         are alike and a replay in log-time order keeps their order of arrival."""
-        base = round((self.translator.clock_s if stamp_s is None else stamp_s) * 1e9)
+        own = stamp_s if stamp_s is not None and stamp_s >= 0 else None  # (MCAP times are >= 0)
+        base = round((self.translator.clock_s if own is None else own) * 1e9)
         count = self._at.pop(base, 0)
         self._at[base] = count + 1
         while len(self._at) > STAMPS_KEPT:

@@ -210,10 +210,15 @@ def hz(args: argparse.Namespace) -> int:
         try:
             while time.monotonic() < end and (args.count == 0 or len(wall) < args.count):
                 try:
-                    at, payload = arrivals.get(timeout=args.timeout)
+                    wait = min(args.timeout, max(0.0, end - time.monotonic()))
+                    at, payload = arrivals.get(timeout=wait)
                 except queue.Empty:
+                    if time.monotonic() >= end:
+                        break
                     print(f"pico: nothing on {key} for {args.timeout} s", file=sys.stderr)
-                    return 1
+                    if not wall:
+                        return 1
+                    break  # it went quiet: the summary of what came
                 wall.append(at)
                 decoded = _shown(payload)
                 if isinstance(decoded, dict) and isinstance(decoded.get("stamp"), int | float):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import queue
+import struct
 import sys
 import threading
 import time
@@ -19,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
 import foxglove
 import msgpack
 import zenoh
@@ -71,7 +73,11 @@ class Feed:
                 continue
             if self.full.is_set() or any(e.includes(zenoh.KeyExpr(key)) for e in self._exclude):
                 continue
-            self.bridge.handle(key, payload)
+            try:
+                self.bridge.handle(key, payload)
+            except (ValueError, TypeError, OverflowError):  # a message no channel can hold
+                self.bridge.dropped += 1
+                continue
             self.taken += 1
             if self.taken == self.limit:
                 self.full.set()
@@ -208,6 +214,15 @@ def world_of(session: zenoh.Session, namespace: str, name: str | None) -> World 
         return None
 
 
+def writable(path: Path, what: str) -> Path:
+    """``path`` if a file can be made there; ValueError naming it otherwise."""
+    if not path.parent.is_dir():
+        raise ValueError(f"{what}: {path}: no such folder {path.parent}")
+    if path.is_dir():
+        raise ValueError(f"{what}: {path} is a folder")
+    return path
+
+
 def checked_keys(namespace: str, patterns: Sequence[str], what: str) -> list[str]:
     """``patterns`` if each is a key expression under the namespace; ValueError naming the
     first that is not (``tru*``: Zenoh wants ``tru$*``)."""
@@ -226,6 +241,7 @@ def record(args: argparse.Namespace) -> int:
     try:
         keys = checked_keys(args.namespace, args.keys or DATA_KEYS, "KEYS")
         checked_keys(args.namespace, args.exclude, "--exclude")
+        writable(Path(args.file), "FILE")
     except ValueError as exc:
         print(f"pico: {exc}", file=sys.stderr)
         return 2
@@ -271,6 +287,17 @@ def serve(args: argparse.Namespace) -> int:
     return 0
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def mcap_file(path: Path) -> Path:
+    """``path`` if it starts as an MCAP file does; McapError otherwise."""
+    with path.open("rb") as stream:
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise McapError("it does not start with MCAP's magic bytes")
+    return path
+
+
 def replayable(channel: Any) -> bool:
     """Whether a recorded channel holds PICO's own messages (not a Foxglove channel)."""
     return bool(channel.message_encoding == "json" and not channel.topic.startswith("/"))
@@ -283,6 +310,15 @@ def replay(args: argparse.Namespace) -> int:
     if not path.is_file():
         print(f"pico: {path}: no such recording", file=sys.stderr)
         return 2
+    try:
+        mcap_file(path)
+        return _replay(args, path)
+    except (McapError, struct.error) as exc:
+        print(f"pico: {path}: not a readable MCAP file ({exc})", file=sys.stderr)
+        return 2
+
+
+def _replay(args: argparse.Namespace, path: Path) -> int:
     sent = 0
     with connected(args) as session, path.open("rb") as stream:
         first_log: int | None = None
@@ -332,7 +368,7 @@ def info(args: argparse.Namespace) -> int:
     path = Path(args.file)
     try:
         duration, rows = summary_rows(path)
-    except FileNotFoundError:
+    except (FileNotFoundError, IsADirectoryError):
         print(f"pico: {path}: no such recording", file=sys.stderr)
         return 2
     except (McapError, ValueError) as exc:
@@ -341,7 +377,7 @@ def info(args: argparse.Namespace) -> int:
     if args.picture is not None:
         try:
             drawn = mcap_picture.picture(path, args.picture, args.at)
-        except OSError as exc:
+        except (OSError, cv2.error) as exc:
             print(f"pico: --picture: {exc}", file=sys.stderr)
             return 2
         print(f"pico info: the scene at {drawn:.2f} s drawn in {args.picture}")

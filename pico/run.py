@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, get_args
 
 import zenoh
 from pydantic import BaseModel
@@ -50,9 +50,11 @@ from pico.evaluation import (
     past_finish,
     recovery_s,
 )
-from pico.recording import LiveView, Recorder, host_port
+from pico.recording import LiveView, Recorder, host_port, writable
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
 from services.sim.core import RATE_HZ
+from services.supervisor.escape import State as EscapeState
+from services.supervisor.hospital import State as HospitalState
 
 M = TypeVar("M", bound=BaseModel)
 TRACE_HEADER = [
@@ -95,6 +97,10 @@ class Recording:
         return new
 
 
+# the states a --kill may wait for: the hospital's and the escape room's
+FSM_STATES = frozenset(get_args(HospitalState)) | frozenset(get_args(EscapeState))
+
+
 @dataclass(frozen=True)
 class Kill:
     """A ``kill -9`` of ``service`` once the simulated clock reaches ``at_s`` (seconds), or
@@ -118,8 +124,11 @@ def parse_kill(text: str, run: Sequence[str]) -> Kill:
     if name not in run:
         hint = did_you_mean(name, list(run))
         raise ValueError(f"--kill: '{name}' is not a service of this run{hint}")
-    if at == "reached" or (at.isupper() and at.replace("_", "").isalpha()):
+    if at == "reached" or at in FSM_STATES:
         return Kill(name, when=at)
+    if at.isupper():
+        hint = did_you_mean(at, sorted(FSM_STATES))
+        raise ValueError(f"--kill: {text!r}: no supervisor state '{at}'{hint}")
     try:
         seconds = float(at)
     except ValueError:
@@ -391,6 +400,12 @@ def run_mission(
     schedule = [parse_kill(k, ours) if isinstance(k, str) else k for k in kills]
     for kill in schedule:
         parse_kill(f"{kill.service}@0", ours)  # (a Kill given as such names a service too)
+        if sum(k.service == kill.service for k in schedule) > MAX_RESTARTS:
+            raise ValueError(
+                f"--kill: {kill.service} is started again at most {MAX_RESTARTS} times a run"
+            )
+    if record is not None:
+        writable(record, "--record")
     order = None if start_order is None else checked_start_order(start_order, ["sim", *ours])
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     keys = Keys()
@@ -489,7 +504,7 @@ def run_mission(
     if not sim_state:
         success, reason = False, "the simulator did not report its state"
     sim_time = rec.truths[-1].stamp if rec.truths else 0.0
-    positions = {_tick(t.stamp): (t.x, t.y) for t in rec.truths}
+    positions = {_tick(t.stamp): (t.x, t.y, t.a) for t in rec.truths}
     result = {
         "world": world.name,
         "mission": mission,

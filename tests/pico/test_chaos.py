@@ -31,6 +31,8 @@ def test_a_kill_is_parsed_and_checked():
         parse_kill("planner@soon", run)
     with pytest.raises(ValueError, match="0 s or later"):
         parse_kill("planner@-1", run)
+    with pytest.raises(ValueError, match=r"no supervisor state 'POSITONING' .*'POSITIONING'"):
+        parse_kill("controller@POSITONING", run)  # a typo would never kill
     with pytest.raises(ValueError, match="'sim' is not a service"):  # the world is not killed
         parse_kill("sim@3", run)
 
@@ -41,8 +43,11 @@ def test_recovery_is_to_the_first_tick_under_way_and_moving():
     states = {t: "EXECUTING" for t in range(0, 31)}
     states.update({31: "RECOVERING", 32: "RECOVERING", 33: "PLANNING"})
     states.update({t: "EXECUTING" for t in range(34, 50)})
-    positions = {t: (1.0, 2.0) for t in range(0, 37)}
-    positions.update({t: (1.0 + 0.01 * (t - 36), 2.0) for t in range(37, 50)})
+    positions = {t: (1.0, 2.0, 0.5) for t in range(0, 37)}
+    positions.update({t: (1.0 + 0.01 * (t - 36), 2.0, 0.5) for t in range(37, 50)})
     assert recovery_s(30, states, positions, 30.0) == pytest.approx((38 - 30) / 30, abs=1e-3)
     assert recovery_s(30, {31: "RECOVERING"}, positions, 30.0) is None
     assert recovery_s(30, {31: "RECOVERING", 32: "FINISHED"}, positions, 30.0) == 0.067
+    # a turn on the spot (positioning at a cabinet) counts too: 0.05 rad by tick 35
+    turning = {t: (1.0, 2.0, 0.5 + 0.01 * max(0, t - 30)) for t in range(0, 50)}
+    assert recovery_s(30, states, turning, 30.0) == pytest.approx((35 - 30) / 30, abs=1e-3)

@@ -63,6 +63,9 @@ def test_yaml_is_read_like_json_and_a_broken_one_is_named(tmp_path):
     with pytest.raises(ConfigError) as caught:
         load_config(path, "planner", model)
     assert str(caught.value).startswith(f"{path}: not valid YAML at line 3")
+    path.write_text("on:\n  snap_radius: 0.5\n")  # YAML reads `on` as True, not a string
+    with pytest.raises(ConfigError, match="unknown section 'True'"):
+        load_config(path, "planner", model)
     path.write_text("planner:\n  snap_raduis: 0.5\n")
     with pytest.raises(ConfigError) as caught:
         load_config(path, "planner", model)

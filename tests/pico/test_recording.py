@@ -11,6 +11,7 @@ import threading
 
 import msgpack
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 
 from common.keys import Keys
@@ -144,3 +145,14 @@ def test_pico_foxglove_serves_until_it_is_stopped(router, client):
         process.terminate()
         code = process.wait(timeout=10)
     assert code == 128 + signal.SIGTERM
+
+
+def test_bad_files_and_ports_are_one_line(router, capsys, tmp_path):
+    assert main(["record", str(tmp_path / "no" / "x.mcap"), "--endpoint", router]) == 2
+    assert "no such folder" in capsys.readouterr().err
+    (tmp_path / "notes.txt").write_text("hello")
+    assert main(["replay", str(tmp_path / "notes.txt"), "--endpoint", router]) == 2
+    assert "not a readable MCAP file" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stopped:
+        main(["foxglove", "--port", "70000"])
+    assert stopped.value.code == 2 and "a port is 0 to 65535" in capsys.readouterr().err

@@ -78,3 +78,14 @@ def test_a_foxglove_address_that_is_not_host_port_is_refused(tmp_path):
 def test_a_foxglove_port_in_use_is_refused(tmp_path, busy_port):
     line = run_refused(tmp_path, "hospital", "--foxglove", str(busy_port))
     assert "--foxglove" in line and str(busy_port) in line and "in use" in line
+
+
+def test_more_kills_of_a_service_than_it_is_restarted_are_refused(tmp_path):
+    kills = [arg for t in (1, 2, 3, 4) for arg in ("--kill", f"planner@{t}")]
+    line = run_refused(tmp_path, "hospital", *kills)
+    assert "--kill: planner is started again at most 3 times" in line
+
+
+def test_a_recording_into_a_missing_folder_is_refused_before_anything_starts(tmp_path):
+    line = run_refused(tmp_path, "hospital", "--record", str(tmp_path / "no" / "run.mcap"))
+    assert "--record" in line and "no such folder" in line
