@@ -62,7 +62,10 @@ TRACE_HEADER = [
     "odom_x", "odom_y", "odom_a", "vx", "vy", "va", "state",
 ]  # fmt: skip
 DEFAULT_CABINETS = [0, 3, 1]
-STALL_S = 15.0
+# wall seconds without a tick before a run is called stalled: longer than a consumer's wait for
+# counted messages (lockstep wait_timeout_s, 10 s) and the simulator's own wait for an answer
+# (lockstep_timeout_s, 20 s) in a row, which a restart can cost; those recover, a stall does not
+STALL_S = 45.0
 READ_EVERY_S = 0.01  # wall time between two reads of what the run's client heard
 FEED_FIFO = 8192  # messages of one key held between two reads
 PROGRESS_EVERY_S = 5.0

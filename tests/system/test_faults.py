@@ -15,6 +15,7 @@ import threading
 
 import msgpack
 import numpy as np
+import pytest
 from zenoh import CongestionControl
 
 from common.keys import Keys
@@ -59,8 +60,11 @@ def test_the_mission_survives_kill_9_of_localizer_planner_and_supervisor(tmp_pat
             lambda s: restarted.append(decode(s.payload.to_bytes(), Event).data["service"]),
         )
         for victim, at in (("planner", 15.0), ("localizer", 22.0), ("supervisor", 30.0)):
-            while stamps.get(timeout=60) < at:
-                pass
+            try:
+                while stamps.get(timeout=60) < at:
+                    pass
+            except queue.Empty:
+                pytest.fail(f"no tick for 60 s before killing the {victim}:\n" + "".join(output))
             (pid,) = processes_on(endpoint, victim)
             if victim == "localizer":
                 before_kill = len(poses)
