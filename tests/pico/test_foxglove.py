@@ -291,11 +291,33 @@ def test_info_counts_the_channels(recorded_run):
 # --- live ----------------------------------------------------------------------------------------
 
 
+def first_message(port: int, topic: str, timeout: float = 10.0) -> tuple[dict, int, object]:
+    """A Foxglove WebSocket client (Foxglove's subprotocol): the channel advertised for
+    ``topic``, and the log time and decoded form of the first message on it after subscribing."""
+    from websockets.sync.client import connect
+
+    with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+        channels: dict[str, dict] = {}
+        while topic not in channels:
+            message = json.loads(ws.recv(timeout=5))
+            if message["op"] == "advertise":
+                channels.update({c["topic"]: c for c in message["channels"]})
+        channel = channels[topic]
+        subscribe = [{"id": 1, "channelId": channel["id"]}]
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": subscribe}))
+        while True:
+            frame = ws.recv(timeout=timeout)
+            if isinstance(frame, bytes) and frame[0] == 1:  # opcode 1: message data
+                break
+    subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+    assert subscription == 1
+    schema = base64.b64decode(channel["schema"])
+    return channel, log_time, proto_class(channel["schemaName"], schema).FromString(frame[13:])
+
+
 def test_a_foxglove_client_subscribes_to_the_scan_and_decodes_it(router, client):
     """Foxglove's WebSocket protocol against a running simulator: nothing is converted before
     a client subscribes; then a scan arrives that equals the simulator's scan of its tick."""
-    from websockets.sync.client import connect
-
     scans: dict[int, messages.Scan] = {}
 
     def on_scan(sample) -> None:
@@ -311,24 +333,8 @@ def test_a_foxglove_client_subscribes_to_the_scan_and_decodes_it(router, client)
     try:
         wait_until(lambda: len(scans) > 3, what="scans")
         assert not live.bridge.channels["/scan"].has_sinks()  # nobody asked: nothing converted
-        with connect(f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1"]) as ws:
-            channels: dict[str, dict] = {}
-            while "/scan" not in channels:
-                message = json.loads(ws.recv(timeout=5))
-                if message["op"] == "advertise":
-                    channels.update({c["topic"]: c for c in message["channels"]})
-            scan_channel = channels["/scan"]
-            assert scan_channel["schemaName"] == "foxglove.LaserScan"
-            subscribe = [{"id": 1, "channelId": scan_channel["id"]}]
-            ws.send(json.dumps({"op": "subscribe", "subscriptions": subscribe}))
-            while True:
-                frame = ws.recv(timeout=5)
-                if isinstance(frame, bytes) and frame[0] == 1:  # opcode 1: message data
-                    break
-            subscription, log_time = struct.unpack_from("<IQ", frame, 1)
-            schema = base64.b64decode(scan_channel["schema"])
-            laser = proto_class(scan_channel["schemaName"], schema).FromString(frame[13:])
-        assert subscription == 1
+        scan_channel, log_time, laser = first_message(live.port, "/scan")
+        assert scan_channel["schemaName"] == "foxglove.LaserScan"
         stamp = seconds(laser.timestamp)
         scan = scans[round(stamp * 30)]
         assert scan.stamp == pytest.approx(stamp, abs=1e-9)
@@ -375,8 +381,6 @@ def test_the_scan_placed_through_the_recorded_transforms_lies_on_the_walls(recor
 def test_the_viewer_s_views_reach_foxglove_only_while_a_client_takes_them(router, client):
     """``/views/map`` is a CompressedImage of the viewer's world map; until a client subscribes,
     the viewer draws nothing (nobody takes its views)."""
-    from websockets.sync.client import connect
-
     world = load_world("hospital")
     options = SessionOptions(connect=(router,))
     sim = SimService(options, world=world, clock="realtime")
@@ -388,22 +392,8 @@ def test_the_viewer_s_views_reach_foxglove_only_while_a_client_takes_them(router
     try:
         wait_until(lambda: viewer.skipped_draws >= 3, what="the viewer's loop")
         assert viewer.frames == 0
-        with connect(f"ws://127.0.0.1:{live.port}", subprotocols=["foxglove.sdk.v1"]) as ws:
-            channels: dict[str, dict] = {}
-            while "/views/map" not in channels:
-                message = json.loads(ws.recv(timeout=5))
-                if message["op"] == "advertise":
-                    channels.update({c["topic"]: c for c in message["channels"]})
-            view = channels["/views/map"]
-            assert view["schemaName"] == "foxglove.CompressedImage"
-            subscribe = [{"id": 3, "channelId": view["id"]}]
-            ws.send(json.dumps({"op": "subscribe", "subscriptions": subscribe}))
-            while True:
-                frame = ws.recv(timeout=10)
-                if isinstance(frame, bytes) and frame[0] == 1:
-                    break
-            schema = base64.b64decode(view["schema"])
-            image = proto_class(view["schemaName"], schema).FromString(frame[13:])
+        view, _, image = first_message(live.port, "/views/map")
+        assert view["schemaName"] == "foxglove.CompressedImage"
         assert image.format == "jpeg"
         decoded = cv2.imdecode(np.frombuffer(image.data, np.uint8), cv2.IMREAD_COLOR)
         width, height = viewer.frame.size
