@@ -186,38 +186,42 @@ def test_a_lossy_link_drops_a_tenth_of_the_scans_and_delays_odometry_and_the_mis
     assert data["localization"]["rms_xy_m"] < 0.01  # 0.6 mm: as on a clean link
 
 
-def killed_run(tmp_path, kill: str) -> dict:
-    """``pico run hospital --cabinets 0 3`` with one ``--kill``: its report."""
-    report = tmp_path / f"{kill.replace('@', '-')}.json"
+def killed_run(tmp_path, *kills: str) -> dict:
+    """``pico run hospital --cabinets 0 3`` with these ``--kill``s: its report."""
+    report = tmp_path / f"{'+'.join(kills).replace('@', '-')}.json"
+    flags = [arg for kill in kills for arg in ("--kill", kill)]
     result = subprocess.run(
         [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0", "3",
-         "--timeout", "120", "--kill", kill, "--report", str(report)],
+         "--timeout", "120", *flags, "--report", str(report)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert result.returncode == 0, result.stdout + result.stderr
     return json.loads(report.read_text())
 
 
-def test_the_supervisor_killed_right_before_and_right_after_an_announcement(tmp_path):
-    """Killed while it positions at cabinet 0 (before it announces it) and right after the
-    announcement: each cabinet is reached and announced once (the run's verdict fails a
-    doubled or a lost announcement), and the fault is in the report with its recovery."""
-    for kill in ("supervisor@POSITIONING", "supervisor@reached"):
-        data = killed_run(tmp_path, kill)
-        assert data["success"] and data["collisions"] == 0, (kill, data["reason"])
-        assert [c["id"] for c in data["cabinets"] if c["reached"]] == [0, 3], kill
-        (fault,) = data["faults"]
-        assert fault["service"] == "supervisor" and fault["scheduled"]
-        assert fault["recovery_s"] is not None and fault["recovery_s"] <= 1.0, (kill, fault)
-
-
-def test_the_controller_killed_while_positioning_gets_the_goal_again(tmp_path):
-    """Lockstep holds the ticks while the controller is gone, so no tick of the supervisor
-    sees it missing; the supervisor still sends the goal again when it is back (the restarted
-    controller never had it, and the cabinet was skipped)."""
-    data = killed_run(tmp_path, "controller@POSITIONING")
-    assert data["success"], data["reason"]
+@pytest.mark.parametrize(
+    "kills",
+    [
+        ("supervisor@POSITIONING",),  # before cabinet 0 is announced
+        ("supervisor@reached",),  # right after the announcement
+        # the controller comes back without the goal: lockstep holds the ticks while it is
+        # gone, so no tick of the supervisor sees it missing, and the supervisor must send the
+        # goal again when its token is back (without, the cabinet is skipped)
+        ("controller@POSITIONING",),
+    ],
+)
+def test_kills_around_an_announcement_lose_and_double_nothing(tmp_path, kills):
+    """The supervisor killed right before and right after it announces cabinet 0, and the
+    controller while it positions there: each cabinet is reached and announced once (the run's
+    verdict fails a doubled or a lost announcement), each fault in the report with its
+    recovery."""
+    data = killed_run(tmp_path, *kills)
+    assert data["success"] and data["collisions"] == 0, (kills, data["reason"])
     assert [c["id"] for c in data["cabinets"] if c["reached"]] == [0, 3]
+    assert sorted(f["service"] for f in data["faults"]) == sorted(k.split("@")[0] for k in kills)
+    for fault in data["faults"]:
+        assert fault["scheduled"] and fault["recovery_s"] is not None, fault
+        assert fault["recovery_s"] <= 1.0, fault
 
 
 def test_the_base_watchdog_stops_the_robot_when_the_controller_is_killed_at_real_time(tmp_path):
