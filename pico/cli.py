@@ -44,6 +44,17 @@ def count(text: str) -> int:
     return value
 
 
+def hours(text: str) -> float:
+    """An argparse type: a positive number of hours."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0 or value > 1000:
+        raise argparse.ArgumentTypeError(f"must be more than 0 and at most 1000, got {text}")
+    return value
+
+
 def tcp_port(text: str) -> int:
     """An argparse type: a TCP port, 0 (a free one) to 65535."""
     value = count(text)
@@ -84,6 +95,12 @@ def _bench_chaos(args: argparse.Namespace) -> int:
     return run_chaos_bench(
         args.runs, args.kills, args.seed, args.report or Path("bench-chaos.json")
     )
+
+
+def _bench_soak(args: argparse.Namespace) -> int:
+    from pico.soak_bench import run_soak_bench
+
+    return run_soak_bench(args.hours, args.report or Path("bench-soak.json"))
 
 
 def _bench_planner(args: argparse.Namespace) -> int:
@@ -171,6 +188,11 @@ def _add_bench(sub: Any) -> None:
         "--kills", type=positive, default=5, help="kill -9s per run (default 5: each service once)"
     )
     seed(chaos)
+    soak = suite(
+        "soak", "one mission given its cabinets again and again: memory, timeouts, restarts",
+        _bench_soak, " (default: bench-soak.json)",
+    )  # fmt: skip
+    soak.add_argument("--hours", type=hours, default=2.0, help="simulated hours (default 2)")
     localizer = suite(
         "localizer", "scripted drives, random starts, hospitals that differ from their map",
         _bench_localizer,

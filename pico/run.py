@@ -141,6 +141,59 @@ def parse_kill(text: str, run: Sequence[str]) -> Kill:
     return Kill(name, seconds)
 
 
+SOAK_WARM_S = 600.0  # memory is compared from here on (simulated seconds): after warming up
+
+
+def rss_mb(pid: int) -> float | None:
+    """The resident memory of process ``pid`` in MB (Linux ``/proc``), None if it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        return None
+    return None
+
+
+@dataclass
+class Soak:
+    """A soak's bookkeeping: the cabinets given again each time the mission finishes, the
+    memory of every process at ``warm_s`` and at the end, and their counters at the end."""
+
+    cabinets: list[int]
+    warm_s: float
+    laps: int = 0
+    requeued: bool = False
+    rss: dict[str, list[float | None]] = field(default_factory=dict)
+    counters: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def step(self, stamp: float, state: str, session: Any, keys: Keys, stack: Stack) -> None:
+        if state == "FINISHED" and not self.requeued:
+            session.put(keys.supervisor_tasks, pack(list(self.cabinets)))
+            self.laps += 1
+        self.requeued = state == "FINISHED"
+        if stamp >= self.warm_s and not self.rss:
+            self.rss = {name: [rss_mb(p.pid)] for name, p in stack.processes.items()}
+
+    def finish(self, stack: Stack, states: dict[str, dict[str, Any]]) -> None:
+        for name, process in stack.processes.items():
+            self.rss.setdefault(name, [None]).append(rss_mb(process.pid))
+        for name, state in states.items():
+            lockstep = state.get("lockstep") if isinstance(state.get("lockstep"), dict) else {}
+            self.counters[name] = {
+                "rejected": state.get("rejected_total", 0),
+                "lockstep_timeouts": state.get("lockstep_timeouts", lockstep.get("timeouts", 0)),
+            }
+
+    def summary(self) -> dict[str, Any]:
+        """Per process: RSS (MB) at ``warm_s`` and at the end, rejected messages, lockstep
+        timeouts (the router has only its memory)."""
+        processes = {
+            name: {"rss_mb": rss, **self.counters.get(name, {})} for name, rss in self.rss.items()
+        }
+        return {"rounds": self.laps, "warm_s": self.warm_s, "processes": processes}
+
+
 @dataclass
 class Fault:
     """A service that went down during the run (killed by the schedule, or exited), at the
@@ -369,6 +422,7 @@ def run_mission(
     secure: Path | None = None,
     start_order: Sequence[str] | None = None,
     kills: Sequence[Kill | str] = (),
+    soak: bool = False,
     quiet: bool = False,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given).
@@ -415,6 +469,9 @@ def run_mission(
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
     rec = Recording()
     faults: list[Fault] = []
+    if soak and mission != "hospital":
+        raise ValueError("a soak gives the hospital mission its cabinets again and again")
+    soaking = Soak(cabinets or [], warm_s=min(SOAK_WARM_S, timeout / 3))
     clock = ["--clock", "lockstep"] if lockstep else ["--clock", "realtime", "--speed", str(speed)]
     if config is not None and not config.is_file():  # (each service checks its section)
         raise ValueError(f"--config: {config}: no such file")
@@ -472,6 +529,9 @@ def run_mission(
                 def done(truth: Pose) -> bool:
                     if mission == "escape":
                         return past_finish(world, (truth.x, truth.y, truth.a))
+                    if soak:
+                        soaking.step(truth.stamp, rec.last_state, session, keys, stack)
+                        return False
                     return rec.last_state == "FINISHED"
 
                 success, reason, finish_t = _follow(
@@ -495,6 +555,9 @@ def run_mission(
                 if metrics.get("ok"):  # as they were at the run's last tick, not at the pause
                     sim_state.update({k: metrics[k] for k in _METRICS})
                 supervisor_state = _query(session, keys.state("supervisor"))
+                if soak:
+                    names = ["sim", *ours]
+                    soaking.finish(stack, {n: _query(session, keys.state(n)) for n in names})
                 if viewer and snapshots is not None:
                     _wait_for_snapshots(session, keys, len(rec.reached))
             finally:
@@ -552,7 +615,12 @@ def run_mission(
         report.write_text(json.dumps(result, indent=2) + "\n")
     if trace is not None:
         _write_trace(trace, rec)
-    failure = verdict_failure(result, world, cabinets or []) if success else None
+    if soak:  # the same cabinets again and again: the soak's own figures, not the verdict
+        result["soak"] = soaking.summary()
+        result["success"] = success = reason == "timeout" and soaking.laps > 0
+        result["reason"] = reason = f"soaked {sim_time:.0f} s, {soaking.laps} rounds"
+        result["cabinets"] = []
+    failure = verdict_failure(result, world, cabinets or []) if success and not soak else None
     if failure is not None:
         result["success"], success = False, False
         result["reason"] = reason = failure
