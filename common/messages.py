@@ -253,6 +253,12 @@ def decode(payload: bytes, model: type[M]) -> M:
         data = msgpack.unpackb(payload, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several unrelated exception types
         raise MessageError(f"{model.__name__}: payload is not msgpack ({exc})") from None
+    return validated(data, model)
+
+
+def validated(data: Any, model: type[M]) -> M:
+    """A decoded msgpack value validated as ``model``; ``MessageError`` with one line (for a
+    reader that has the decoded map already and needs it as it came, too)."""
     if not isinstance(data, dict):
         raise MessageError(f"{model.__name__}: payload must be a map, got {type(data).__name__}")
     try:

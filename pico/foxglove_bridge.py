@@ -57,6 +57,9 @@ WELL_KNOWN: dict[str, Any] = {
 }
 # the viewer's live views (JPEG): on Foxglove's image channels only, not kept as they came
 VIEWS = {"debug/viewer/map": "/views/map", "debug/viewer/pov": "/views/pov"}
+# keys from which only one channel is made: with no sink on it, nor on the key's own JSON
+# channel, their messages are left undecoded
+ONLY_FROM = {"scan": "/scan", "grid": "/map"}
 WORLD_EVERY_S = 2.0  # the map's scene again, for a viewer that joins or seeks later
 WARNINGS = ("collision", "fault", "recovery")
 STAMPS_KEPT = 256  # stamps whose message counts are kept (late messages come within ticks)
@@ -250,6 +253,7 @@ class Bridge:
         self.translator = Translator(world, lambda topic: self.channels[topic].has_sinks())
         self.logged = 0  # messages in, with a known type or decodable as msgpack
         self.dropped = 0  # payloads that were not PICO messages
+        self.skipped = 0  # scans and grids that no sink took, not decoded
         self._at: OrderedDict[int, int] = OrderedDict()  # messages logged per stamp (ns)
 
     def _raw_channel(self, key: str) -> Channel:
@@ -278,21 +282,29 @@ class Bridge:
         return base + count
 
     def handle(self, key: str, payload: bytes) -> None:
-        """One sample: its raw JSON form, then what the translator makes of it."""
+        """One sample: its raw JSON form, then what the translator makes of it. A scan or a
+        grid that no sink takes, in either form, is not even decoded (they are the big ones,
+        and nothing else is made from them)."""
         relative = key.removeprefix(self.prefix)
+        view = relative in VIEWS
+        raw = None if view else self._raw_channel(key)
+        keep_raw = raw is not None and raw.has_sinks()
+        only = ONLY_FROM.get(relative)
+        if only is not None and not keep_raw and not self.channels[only].has_sinks():
+            self.skipped += 1
+            return
         model = model_of(relative)
         try:
-            data = msgpack.unpackb(payload)
-            message = messages.decode(payload, model) if model is not None else None
+            data = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+            message = messages.validated(data, model) if model is not None else None
         except (ValueError, TypeError, msgpack.UnpackException, MessageError):
             self.dropped += 1
             return
-        view = relative in VIEWS and isinstance(data, dict)
+        view = view and isinstance(data, dict)
         out = self.translator.feed(relative, data if view else message) if view or message else []
         own = data.get("stamp") if view else getattr(message, "stamp", None)
         stamp = self.log_time(float(own) if isinstance(own, int | float) else None)
-        raw = None if view else self._raw_channel(key)
-        if raw is not None and raw.has_sinks():
+        if raw is not None and keep_raw:
             raw.log(json.dumps(to_json(data)).encode(), log_time=stamp)
         for topic, converted in out:
             channel = self.channels[topic]

@@ -162,6 +162,30 @@ def test_nothing_is_converted_for_a_topic_that_nobody_takes():
     assert [topic for topic, _ in translator.feed("scan", scan)] == ["/scan"]
 
 
+def test_a_scan_that_no_sink_takes_is_not_decoded_and_one_that_a_file_takes_is(tmp_path):
+    import foxglove
+
+    from pico.foxglove_bridge import Bridge
+
+    scan = messages.Scan(
+        seq=1, stamp=0.1, angle_min=-2.0, angle_max=2.0, angle_increment=4 / 999,
+        range_min=0.01, range_max=10.0, ranges=np.ones(1000, dtype=np.float32),
+    )  # fmt: skip
+    idle = Bridge(foxglove.Context(), "pico", None)
+    idle.handle("pico/scan", messages.encode(scan))
+    assert (idle.skipped, idle.logged, idle.dropped) == (1, 0, 0)
+    context = foxglove.Context()
+    writer = foxglove.open_mcap(tmp_path / "one.mcap", context=context)
+    taken = Bridge(context, "pico", None)
+    taken.handle("pico/scan", messages.encode(scan))
+    taken.handle("pico/scan", b"\xc1")  # not msgpack: dropped and counted
+    writer.close()
+    assert (taken.skipped, taken.logged, taken.dropped) == (0, 1, 1)
+    with (tmp_path / "one.mcap").open("rb") as stream:
+        topics = [c.topic for _, c, _ in make_reader(stream).iter_messages()]
+    assert sorted(topics) == ["/scan", "pico/scan"]
+
+
 # --- a recorded mission, read back -------------------------------------------------------------
 
 
@@ -333,6 +357,7 @@ def test_a_foxglove_client_subscribes_to_the_scan_and_decodes_it(router, client)
     try:
         wait_until(lambda: len(scans) > 3, what="scans")
         assert not live.bridge.channels["/scan"].has_sinks()  # nobody asked: nothing converted
+        wait_until(lambda: live.bridge.skipped > 0, what="a scan left undecoded")
         scan_channel, log_time, laser = first_message(live.port, "/scan")
         assert scan_channel["schemaName"] == "foxglove.LaserScan"
         stamp = seconds(laser.timestamp)
