@@ -93,7 +93,7 @@ def _bench_chaos(args: argparse.Namespace) -> int:
     from pico.chaos_bench import run_chaos_bench
 
     return run_chaos_bench(
-        args.runs, args.kills, args.seed, args.report or Path("bench-chaos.json")
+        args.runs, args.kills, args.seed, args.report or Path("bench-chaos.json"), args.overload
     )
 
 
@@ -187,6 +187,10 @@ def _add_bench(sub: Any) -> None:
     chaos.add_argument(
         "--kills", type=positive, default=5, help="kill -9s per run (default 5: each service once)"
     )
+    chaos.add_argument(
+        "--overload", type=int, default=3, metavar="N",
+        help="the first N hospitals also at --speed 1 with every core kept busy (default 3)",
+    )  # fmt: skip
     seed(chaos)
     soak = suite(
         "soak", "one mission given its cabinets again and again: memory, timeouts, restarts",

@@ -158,7 +158,9 @@ def rss_mb(pid: int) -> float | None:
 @dataclass
 class Soak:
     """A soak's bookkeeping: the cabinets given again each time the mission finishes, the
-    memory of every process at ``warm_s`` and at the end, and their counters at the end."""
+    memory of every process at ``warm_s``, after each round and at the end, and their counters
+    at the end. Every sample follows a query of every service's state, as a user's
+    ``pico state`` would make, so that what a query costs once is in the first sample too."""
 
     cabinets: list[int]
     warm_s: float
@@ -166,14 +168,22 @@ class Soak:
     requeued: bool = False
     rss: dict[str, list[float | None]] = field(default_factory=dict)
     counters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    series: list[tuple[float, dict[str, float | None]]] = field(default_factory=list)
 
     def step(self, stamp: float, state: str, session: Any, keys: Keys, stack: Stack) -> None:
         if state == "FINISHED" and not self.requeued:
             session.put(keys.supervisor_tasks, pack(list(self.cabinets)))
             self.laps += 1
+            self.series.append((stamp, self._sample(session, keys, stack)))
         self.requeued = state == "FINISHED"
         if stamp >= self.warm_s and not self.rss:
-            self.rss = {name: [rss_mb(p.pid)] for name, p in stack.processes.items()}
+            self.rss = {name: [mb] for name, mb in self._sample(session, keys, stack).items()}
+
+    @staticmethod
+    def _sample(session: Any, keys: Keys, stack: Stack) -> dict[str, float | None]:
+        for _ in session.get(keys.all_states, timeout=2.0):
+            pass
+        return {name: rss_mb(p.pid) for name, p in stack.processes.items()}
 
     def finish(self, stack: Stack, states: dict[str, dict[str, Any]]) -> None:
         for name, process in stack.processes.items():
@@ -191,7 +201,9 @@ class Soak:
         processes = {
             name: {"rss_mb": rss, **self.counters.get(name, {})} for name, rss in self.rss.items()
         }
-        return {"rounds": self.laps, "warm_s": self.warm_s, "processes": processes}
+        series = [{"t": round(t, 2), "rss_mb": rss} for t, rss in self.series]
+        return {"rounds": self.laps, "warm_s": self.warm_s, "processes": processes,
+                "series": series}  # fmt: skip
 
 
 @dataclass
@@ -336,8 +348,8 @@ def _follow(
     faults: list[Fault] | None = None,
 ) -> tuple[bool, str, float | None]:
     """Watch the truth until ``done``, the timeout, a stall or a service dying for good (a
-    service that exits is started again, up to ``MAX_RESTARTS`` times; the router and the
-    simulator, which is the world, are not). ``kills`` are carried out as their time comes;
+    service or the router that exits is started again, up to ``MAX_RESTARTS`` times; the
+    simulator, which is the world, is not). ``kills`` are carried out as their time comes;
     every service that goes down is a fault in ``faults``."""
     next_progress = PROGRESS_EVERY_S
     rec.quiet_since = time.monotonic()
@@ -352,7 +364,7 @@ def _follow(
             killed.add(kill.service)
             faults.append(Fault(kill.service, stamp, _tick(stamp), scheduled=True))
             say(f"  t={stamp:6.1f} s  kill -9 {kill.service}")
-        restarted, failure = stack.revive(fixed=("router", "sim"))
+        restarted, failure = stack.revive(fixed=("sim",))
         for name in restarted:
             if name in killed:
                 killed.discard(name)
@@ -454,9 +466,10 @@ def run_mission(
         if not cabinets:
             raise ValueError(f"{world.source}: cabinets: the hospital mission needs cabinets")
     ours = mission_services(mission)
-    schedule = [parse_kill(k, ours) if isinstance(k, str) else k for k in kills]
+    killable = [*ours, "router"]
+    schedule = [parse_kill(k, killable) if isinstance(k, str) else k for k in kills]
     for kill in schedule:
-        parse_kill(f"{kill.service}@0", ours)  # (a Kill given as such names a service too)
+        parse_kill(f"{kill.service}@0", killable)  # (a Kill given as such names one too)
         if sum(k.service == kill.service for k in schedule) > MAX_RESTARTS:
             raise ValueError(
                 f"--kill: {kill.service} is started again at most {MAX_RESTARTS} times a run"
@@ -511,7 +524,8 @@ def run_mission(
             stack.start_service("viewer", *flags)
             if http is not None:
                 say(f"pico run: the live view is at http://{address}/")
-        with contextlib.closing(stack.session()) as session:
+        with contextlib.closing(stack.session(peer=True)) as session:
+            stack.wait_linked(session)
             _listen(session, keys, rec, trace=trace is not None, lockstep=lockstep)
             live = None if live_at is None else _live_view(session, keys, world, live_at, say)
             # with the viewer, the services compute their debug data anyway: keep it, so that

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from pico.run import DEFAULT_CABINETS, run_mission
 from pico.stack import StackError
@@ -18,6 +19,15 @@ def growth(rss: list[float | None]) -> float | None:
     """The relative growth of a process's memory from the first sample to the last."""
     first, last = rss[0], rss[-1]
     return None if first is None or last is None or first <= 0 else last / first - 1
+
+
+def peak_after(soak: dict[str, Any], name: str) -> float | None:
+    """The most memory (MB) process ``name`` had from the warm-up on: at the first sample after
+    it, after each later round, at the end."""
+    warm = soak["processes"][name]["rss_mb"]
+    later = [s["rss_mb"].get(name) for s in soak.get("series", []) if s["t"] >= soak["warm_s"]]
+    known = [v for v in [*warm, *later] if v is not None]
+    return max(known) if known else None
 
 
 def run_soak_bench(hours: float, report: Path) -> int:
@@ -32,8 +42,8 @@ def run_soak_bench(hours: float, report: Path) -> int:
         print(f"pico: {exc}", flush=True)
         return 1
     soak = result.get("soak") or {"rounds": 0, "warm_s": 0.0, "processes": {}}
-    print(f"{'process':<11} {'rss0 MB':>8} {'rss1 MB':>8} {'growth':>7} {'rejected':>8}"
-          f" {'timeouts':>8} {'restarts':>8}")  # fmt: skip
+    print(f"{'process':<11} {'rss0 MB':>8} {'rss1 MB':>8} {'max MB':>8} {'growth':>7}"
+          f" {'rejected':>8} {'timeouts':>8} {'restarts':>8}")  # fmt: skip
     worst, timeouts = 0.0, 0
     for name, p in soak["processes"].items():
         rise = growth(p["rss_mb"])
@@ -42,8 +52,10 @@ def run_soak_bench(hours: float, report: Path) -> int:
         first, last = (
             f"{v:.1f}" if v is not None else "-" for v in (p["rss_mb"][0], p["rss_mb"][-1])
         )
+        peak = _mb(peak_after(soak, name))
         print(
-            f"{name:<11} {first:>8} {last:>8} {_percent(rise):>7} {p.get('rejected', '-'):>8}"
+            f"{name:<11} {first:>8} {last:>8} {peak:>8} {_percent(rise):>7}"
+            f" {p.get('rejected', '-'):>8}"
             f" {p.get('lockstep_timeouts', '-'):>8} {result['restarts'].get(name, 0):>8}"
         )
     restarts = sum(result["restarts"].values())

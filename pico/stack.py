@@ -179,9 +179,12 @@ class Stack:
         old = self.log_path(name)
         if old.exists():
             old.rename(self.log_dir / f"{name}.{count + 1}.log")
-        self.start_service(name, *self.flags[name])
+        if name == "router":  # on the same endpoint: every session reconnects by itself
+            self.start_router()
+        else:
+            self.start_service(name, *self.flags[name])
 
-    def revive(self, fixed: Sequence[str] = ("router",)) -> tuple[list[str], str | None]:
+    def revive(self, fixed: Sequence[str] = ("sim",)) -> tuple[list[str], str | None]:
         """Restart every exited service: the names restarted, and why the stack cannot go on
         (a process in ``fixed`` exited, one failed to start again, or one ran out of its
         ``MAX_RESTARTS``), else None."""
@@ -196,15 +199,29 @@ class Stack:
             restarted.append(name)
         return restarted, None
 
-    def session(self) -> zenoh.Session:
-        """A client session on this stack's router."""
+    def session(self, *, peer: bool = False) -> zenoh.Session:
+        """A client session on this stack's router; with ``peer`` (in a stack of peers) a peer
+        linked to every service directly, which hears them while the router is gone."""
         identity: dict[str, Any] = {}
         if self.secure is not None:
             identity = json.loads((self.secure / "operator.json").read_text())["zenoh"]
         options = SessionOptions(
-            namespace=self.namespace, connect=(self.endpoint,), zenoh_config=identity
+            namespace=self.namespace,
+            connect=(self.endpoint,),
+            listen=(PEER_LISTEN,) if peer and self.peers else (),
+            zenoh_config=identity,
         )
         return open_session(options, wait=False)
+
+    def wait_linked(self, session: zenoh.Session) -> None:
+        """In a stack of peers, wait until the peer ``session`` (``session(peer=True)``) has a
+        direct link to every service, so that it hears each from its first message on."""
+        services = len([name for name in self.processes if name != "router"])
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while self.peers and len(list(session.info.peers_zid())) < services:
+            if time.monotonic() > deadline:
+                raise StackError(f"not linked to the {services} services in {READY_TIMEOUT_S} s")
+            time.sleep(0.01)
 
     def wait_alive(self, names: Sequence[str]) -> None:
         keys = Keys(self.namespace)

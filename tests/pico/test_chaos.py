@@ -10,14 +10,28 @@ from pico.run import Kill, mission_services, parse_kill
 
 
 def test_a_plan_kills_each_service_once_at_seeded_moments_in_order():
-    plan = chaos_plan(7, 40.0, 5)
+    plan = chaos_plan(7, 40.0, 5, router_share=0.0)
     assert sorted(k.service for k in plan) == sorted(mission_services("hospital"))
     times = [k.at_s for k in plan]
     assert times == sorted(times)
     assert times[0] >= FIRST_KILL_S and times[-1] <= LAST_KILL_SHARE * 40.0
-    assert chaos_plan(7, 40.0, 5) == plan and chaos_plan(8, 40.0, 5) != plan
+    assert chaos_plan(7, 40.0, 5, 0.0) == plan and chaos_plan(8, 40.0, 5, 0.0) != plan
     twice = chaos_plan(7, 40.0, 10)
     assert all(sum(k.service == s for k in twice) == 2 for s in mission_services("hospital"))
+
+
+def test_some_plans_kill_the_router_once_besides_every_service():
+    plans = [chaos_plan(seed, 40.0, 5) for seed in range(40)]
+    routers = [sum(k.service == "router" for k in plan) for plan in plans]
+    assert set(routers) == {0, 1} and 10 <= sum(routers) <= 30  # about half of the seeds
+    for plan, router in zip(plans, routers, strict=True):
+        assert len(plan) == 5 + router
+        assert [k.at_s for k in plan] == sorted(k.at_s for k in plan)
+        assert all(FIRST_KILL_S <= k.at_s <= LAST_KILL_SHARE * 40.0 for k in plan)
+    # the services' kills are the same with or without the router's
+    assert [k for k in chaos_plan(3, 40.0, 5) if k.service != "router"] == chaos_plan(
+        3, 40.0, 5, 0.0
+    )
 
 
 def test_a_kill_is_parsed_and_checked():
@@ -35,6 +49,7 @@ def test_a_kill_is_parsed_and_checked():
         parse_kill("controller@POSITONING", run)  # a typo would never kill
     with pytest.raises(ValueError, match="'sim' is not a service"):  # the world is not killed
         parse_kill("sim@3", run)
+    assert parse_kill("router@4", [*run, "router"]) == Kill("router", 4.0)
 
 
 def test_recovery_is_to_the_first_tick_under_way_and_moving():

@@ -4,6 +4,7 @@ each again); ten thousand malformed messages from an outside client. The mission
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -186,10 +187,10 @@ def test_a_lossy_link_drops_a_tenth_of_the_scans_and_delays_odometry_and_the_mis
     assert data["localization"]["rms_xy_m"] < 0.01  # 0.6 mm: as on a clean link
 
 
-def killed_run(tmp_path, *kills: str) -> dict:
+def killed_run(tmp_path, *kills: str, extra: tuple[str, ...] = ()) -> dict:
     """``pico run hospital --cabinets 0 3`` with these ``--kill``s: its report."""
     report = tmp_path / f"{'+'.join(kills).replace('@', '-')}.json"
-    flags = [arg for kill in kills for arg in ("--kill", kill)]
+    flags = [arg for kill in kills for arg in ("--kill", kill)] + list(extra)
     result = subprocess.run(
         [sys.executable, "-m", "pico.cli", "run", "hospital", "--cabinets", "0", "3",
          "--timeout", "120", *flags, "--report", str(report)],
@@ -249,3 +250,20 @@ def test_the_base_watchdog_stops_the_robot_when_the_controller_is_killed_at_real
     base, top = BaseParams(), 0.5 * math.sqrt(2)  # vx and vy each capped at 0.5 m/s
     bound = top * base.cmd_timeout_s + top**2 / (2 * base.brake_linear) + top / 30
     assert travel < bound, (travel, bound)
+
+
+def test_a_router_restart_mid_mission_loses_nothing(tmp_path):
+    """``kill -9`` of the router at 5 s: ``pico run`` starts it again on the same endpoint,
+    the services (linked to each other directly) go on, and the planner, killed after that,
+    finds the others through the new router. The run heard every tick meanwhile: its trace
+    has every tick, 1/30 s apart, and each cabinet is reached and announced once."""
+    trace = tmp_path / "trace.csv"
+    data = killed_run(tmp_path, "router@5", "planner@8", extra=("--trace", str(trace)))
+    assert data["success"] and data["collisions"] == 0, data["reason"]
+    assert [c["id"] for c in data["cabinets"] if c["reached"]] == [0, 3]
+    assert data["restarts"] == {"router": 1, "planner": 1}
+    assert [f["service"] for f in data["faults"]] == ["router", "planner"]
+    assert all(f["recovery_s"] is not None and f["recovery_s"] <= 1.0 for f in data["faults"])
+    with trace.open() as rows:
+        stamps = np.array([float(row["stamp"]) for row in csv.DictReader(rows)])
+    assert stamps[-1] > 8.0 and np.allclose(np.diff(stamps), 1 / 30, atol=1e-5)
