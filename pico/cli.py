@@ -345,8 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--kill",
         action="append",
         metavar="SERVICE@SECONDS",
-        help="kill -9 a service of the run when the simulated clock reaches SECONDS (repeatable;"
-        " it is started again, and the report lists it under 'faults')",
+        help="kill -9 a service of the run, or the router, when the simulated clock reaches"
+        " SECONDS, when the supervisor is first in STATE (SERVICE@POSITIONING), or right after"
+        " the first announcement (SERVICE@reached); repeatable; it is started again, and the"
+        " report lists it under 'faults'",
     )
     run.set_defaults(func=_run)
 

@@ -249,7 +249,7 @@ def test_the_base_watchdog_stops_the_robot_when_the_controller_is_killed_at_real
     travel = np.hypot(*(after[stopped, 1:] - after[0, 1:]))
     base, top = BaseParams(), 0.5 * math.sqrt(2)  # vx and vy each capped at 0.5 m/s
     bound = top * base.cmd_timeout_s + top**2 / (2 * base.brake_linear) + top / 30
-    assert travel < bound, (travel, bound)
+    assert travel < min(bound, 0.1), (travel, bound)  # and the target, 0.1 m
 
 
 def test_a_router_restart_mid_mission_loses_nothing(tmp_path):
