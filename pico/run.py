@@ -169,12 +169,16 @@ class Soak:
     rss: dict[str, list[float | None]] = field(default_factory=dict)
     counters: dict[str, dict[str, Any]] = field(default_factory=dict)
     series: list[tuple[float, dict[str, float | None]]] = field(default_factory=list)
+    say: Callable[[str], None] | None = None
 
     def step(self, stamp: float, state: str, session: Any, keys: Keys, stack: Stack) -> None:
         if state == "FINISHED" and not self.requeued:
             session.put(keys.supervisor_tasks, pack(list(self.cabinets)))
             self.laps += 1
             self.series.append((stamp, self._sample(session, keys, stack)))
+            if self.say is not None:
+                rss = " ".join(f"{n} {mb:.0f}" for n, mb in self.series[-1][1].items() if mb)
+                self.say(f"  round {self.laps} done at t={stamp:7.1f} s; RSS MB: {rss}")
         self.requeued = state == "FINISHED"
         if stamp >= self.warm_s and not self.rss:
             self.rss = {name: [mb] for name, mb in self._sample(session, keys, stack).items()}
@@ -436,10 +440,12 @@ def run_mission(
     kills: Sequence[Kill | str] = (),
     soak: bool = False,
     quiet: bool = False,
+    soak_progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run one mission and return its report (also written to ``report`` if given).
     ``prefixes`` run processes by name under a command (``Stack``'s); ``start_order`` names
-    the simulator and the mission's services in the order to start them."""
+    the simulator and the mission's services in the order to start them; a soak says a line
+    per round to ``soak_progress``, also when ``quiet``."""
     world: World = load_world(world_name)
     try:
         live_at = None if foxglove is None else host_port(foxglove)
@@ -484,7 +490,7 @@ def run_mission(
     faults: list[Fault] = []
     if soak and mission != "hospital":
         raise ValueError("a soak gives the hospital mission its cabinets again and again")
-    soaking = Soak(cabinets or [], warm_s=min(SOAK_WARM_S, timeout / 3))
+    soaking = Soak(cabinets or [], warm_s=min(SOAK_WARM_S, timeout / 3), say=soak_progress)
     clock = ["--clock", "lockstep"] if lockstep else ["--clock", "realtime", "--speed", str(speed)]
     if config is not None and not config.is_file():  # (each service checks its section)
         raise ValueError(f"--config: {config}: no such file")

@@ -36,8 +36,9 @@ def run_soak_bench(hours: float, report: Path) -> int:
           f" {seconds:.0f} s of simulated time, lockstep")  # fmt: skip
     try:
         result = run_mission(
-            "hospital", cabinets=DEFAULT_CABINETS, timeout=seconds, soak=True, quiet=True
-        )
+            "hospital", cabinets=DEFAULT_CABINETS, timeout=seconds, soak=True, quiet=True,
+            soak_progress=lambda line: print(line, flush=True),
+        )  # fmt: skip
     except StackError as exc:
         print(f"pico: {exc}", flush=True)
         return 1
