@@ -13,9 +13,8 @@ from typing import Any
 import zenoh
 
 from common.config import parse_json_object, read_text
+from common.deployment import resolve_paths
 from common.session import DEFAULT_ENDPOINT, zenoh_config
-
-AUTH_FILE = "transport/auth/usrpwd/dictionary_file"
 
 
 def open_router(
@@ -32,14 +31,12 @@ def open_router(
 
 
 def load_router_config(path: Path) -> dict[str, Any]:
-    """Zenoh config keys from a JSON file; a relative ``dictionary_file`` (the user/password
-    list) is taken from the file's own folder."""
+    """Zenoh config keys from a JSON file; a relative file in it (the user/password list, the
+    TLS certificates and key) is taken from the file's own folder."""
     data = parse_json_object(
         read_text(path, "router config", ValueError), str(path), "router config", ValueError
     )
-    if isinstance(data.get(AUTH_FILE), str) and not Path(data[AUTH_FILE]).is_absolute():
-        data[AUTH_FILE] = str((path.parent / data[AUTH_FILE]).resolve())
-    return data
+    return resolve_paths(data, path.parent)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -52,7 +49,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--scout", action="store_true", help="turn on multicast scouting")
     parser.add_argument(
-        "--config", type=Path, help="JSON of Zenoh config keys (deploy/secure/router.json)"
+        "--config",
+        type=Path,
+        help="JSON of Zenoh config keys (DIR/router.json of pico secure init)",
     )
     args = parser.parse_args(argv)
     listen = args.listen or [DEFAULT_ENDPOINT]

@@ -35,6 +35,7 @@ from common.config import (
     parse_config_object,
     read_text,
 )
+from common.deployment import resolve_paths
 from common.keys import Keys
 from common.lockstep import (
     LOCKSTEP_SERVICES,
@@ -721,7 +722,8 @@ class Service:
 def load_config(
     path: Path | None, service: str, model: type[StrictModel]
 ) -> tuple[dict[str, Any], StrictModel]:
-    """The ``zenoh`` section and the validated section of ``service`` from a stack config file."""
+    """The ``zenoh`` section (relative files taken from the file's folder) and the validated
+    section of ``service`` from a stack config file."""
     if path is None:
         return {}, model()
     data = parse_config_object(
@@ -734,6 +736,7 @@ def load_config(
     zenoh_section = data.get("zenoh", {})
     if not isinstance(zenoh_section, dict):
         raise ConfigError(f"{path}: zenoh: must be an object of Zenoh config keys")
+    zenoh_section = resolve_paths(zenoh_section, path.parent)  # its files, from its folder
     try:
         config = model.model_validate(data.get(service, {}))
     except ValidationError as exc:

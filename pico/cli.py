@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from common.world import WorldError, load_world, world_from_dict
-from pico import config_file, operator, recording
+from pico import config_file, operator, recording, secure
 from pico.operator import NoRouter
 from worlds import DEFAULT_WORLD, shipped
 from worlds.escape import random_escape_room
@@ -331,8 +331,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--secure",
         type=Path,
+        nargs="?",
+        const=secure.THROWAWAY,
         metavar="DIR",
-        help="run under the secure profile of DIR (deploy/secure): passwords, access control",
+        help="run under the secure deployment DIR (pico secure init): TLS, a certificate and "
+        "password per service, access control; without DIR, a throwaway one made for the run",
     )
     run.add_argument(
         "--start-order",
@@ -469,6 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
         "schema", help="a JSON Schema of the config file, for editors"
     )
     config_schema.set_defaults(func=config_file.print_schema)
+
+    secure.add_arguments(sub)
 
     up = sub.add_parser("up", help="the router and every service in the foreground; Ctrl-C stops")
     up.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")

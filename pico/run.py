@@ -51,6 +51,7 @@ from pico.evaluation import (
     recovery_s,
 )
 from pico.recording import LiveView, Recorder, host_port, writable
+from pico.secure import run_deployment, run_endpoint
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
 from services.sim.core import RATE_HZ
 from services.supervisor.escape import State as EscapeState
@@ -477,7 +478,7 @@ def run_mission(
     if record is not None:
         writable(record, "--record")
     order = None if start_order is None else checked_start_order(start_order, ["sim", *ours])
-    endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
+    endpoint = endpoint or run_endpoint(secure, free_port())
     keys = Keys()
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
     rec = Recording()
@@ -489,6 +490,7 @@ def run_mission(
     if config is not None and not config.is_file():  # (each service checks its section)
         raise ValueError(f"--config: {config}: no such file")
     log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
+    secure = run_deployment(secure, endpoint, log_dir)  # --secure alone: made for this run
     peers = secure is None and not prefixes and _loopback(endpoint)
     stack = Stack(
         endpoint, log_dir=log_dir, config=config, prefixes=prefixes, secure=secure, peers=peers

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import json
 import os
 import signal
 import socket
@@ -19,8 +18,10 @@ from typing import Any
 
 import zenoh
 
+from common.deployment import identity_file, load_identity
 from common.keys import Keys
 from common.session import SessionOptions, open_session
+from common.topics import OPERATOR
 
 READY_TIMEOUT_S = 20.0
 PR_SET_PDEATHSIG = 1  # prctl(2)
@@ -88,7 +89,7 @@ class Stack:
             raise StackError("--secure: each service takes its identity as its --config file")
         self.endpoint = endpoint
         self.config = config  # the stack's config file, given to every service
-        self.secure = secure  # a folder like deploy/secure: the router's and every identity's
+        self.secure = secure  # a deployment (pico secure init): the router's and every identity's
         # a command line to run a process under, by name: ["ip", "netns", "exec", "hostA"] puts
         # it on another (network namespace) host, ["taskset", "-c", "1"] on one core
         self.prefixes = {name: list(prefix) for name, prefix in (prefixes or {}).items()}
@@ -146,7 +147,7 @@ class Stack:
 
     def start_service(self, name: str, *flags: str) -> None:
         """Start ``python -m services.<name>`` and wait for its liveliness token."""
-        config = self.config if self.secure is None else self.secure / f"{name}.json"
+        config = self.config if self.secure is None else self._identity(name)
         if config is not None and "--config" not in flags:
             flags = (*flags, "--config", str(config))
         if self.peers and "--listen" not in flags:
@@ -199,12 +200,17 @@ class Stack:
             restarted.append(name)
         return restarted, None
 
+    def _identity(self, name: str) -> Path:
+        """The config file of ``name`` (a service, the operator) in the secure deployment."""
+        assert self.secure is not None
+        return identity_file(self.secure, self.namespace, name)
+
     def session(self, *, peer: bool = False) -> zenoh.Session:
         """A client session on this stack's router; with ``peer`` (in a stack of peers) a peer
         linked to every service directly, which hears them while the router is gone."""
         identity: dict[str, Any] = {}
         if self.secure is not None:
-            identity = json.loads((self.secure / "operator.json").read_text())["zenoh"]
+            identity = load_identity(self._identity(OPERATOR))
         options = SessionOptions(
             namespace=self.namespace,
             connect=(self.endpoint,),
