@@ -25,6 +25,7 @@ from pydantic import Field
 
 from common.config import StrictModel
 from common.messages import Tock
+from common.topics import controlled_by
 
 # Which service puts which output keys (relative to the namespace) that other services read.
 # One table: the latency model, the tocks' counts and the consumers' waits all come from it.
@@ -36,12 +37,10 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
     "controller": ("cmd_vel", "event/emergency_stop"),
 }
 # Which services take control requests from which (the supervisor resets the map, asks for a
-# replan, makes the controller back off): in lockstep they travel in the sender's tocks.
-CONTROLLED_BY: dict[str, tuple[str, ...]] = {
-    "mapper": ("supervisor",),
-    "planner": ("supervisor",),
-    "controller": ("supervisor",),
-}
+# replan, makes the controller back off): in lockstep they travel in the sender's tocks. From
+# the topic table, like the router's access control: a request the table does not grant is
+# left out of the relay as the router leaves out such a query.
+CONTROLLED_BY: dict[str, tuple[str, ...]] = controlled_by()
 LOCKSTEP_SERVICES = tuple(OUTPUTS)
 HISTORY_TICKS = 64  # tocks kept per producer (more than any latency of the model)
 
@@ -84,11 +83,13 @@ class TockInfo:
 
 
 def tock_info(tock: Tock) -> TockInfo:
-    """The bookkeeping's view of a tock message (malformed requests are left out)."""
+    """The bookkeeping's view of a tock message (malformed requests, and those to a service
+    that the tock's sender does not control, are left out)."""
     requests = tuple(
         (str(r.get("service")), r.get("request", {}))
         for r in tock.requests
         if isinstance(r.get("request"), dict)
+        and tock.service in CONTROLLED_BY.get(str(r.get("service")), ())
     )
     return TockInfo(tock.seq, dict(tock.sent), requests)
 

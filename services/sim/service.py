@@ -164,6 +164,9 @@ class SimService(Service):
         except MessageError as exc:
             self.reject(self.keys.all_lockstep, str(exc))
             return
+        if str(sample.key_expr) != self.keys.lockstep(tock.service):  # whoever may put the key
+            self.reject(self.keys.all_lockstep, f"a tock of {tock.service} on {sample.key_expr}")
+            return
         with self._gate_cond:
             self.gate.put(tock.service, tock_info(tock))
             if tock.seq >= 0:  # (a tock of -1 says "ready", not that a tick was handled)

@@ -13,7 +13,9 @@ from common.lockstep import (
     TickGate,
     TockInfo,
     producer_of,
+    tock_info,
 )
+from common.messages import Tock
 
 
 @pytest.mark.parametrize("latency", [1, 2, 5])
@@ -225,3 +227,14 @@ def test_after_a_loss_and_a_resync_later_tocks_are_complete_again():
     clock.put(TockInfo(12, {"pose": 5}))
     assert not clock.complete(12, {"pose": 3})  # the next one is waited for as before
     assert clock.complete(12, {"pose": 4})
+
+
+def test_a_tock_relays_only_the_requests_its_sender_may_make():
+    """The topic table says who controls whom, as it does for the router's access control."""
+    tock = Tock(service="supervisor", seq=3, sent={}, requests=[
+        {"service": "planner", "request": {"cmd": "replan"}},
+        {"service": "sim", "request": {"cmd": "teleport", "x": 1.0, "y": 1.0}},
+    ])  # fmt: skip
+    assert tock_info(tock).requests == (("planner", {"cmd": "replan"}),)
+    forged = tock.model_copy(update={"service": "controller"})
+    assert tock_info(forged).requests == ()

@@ -121,6 +121,18 @@ def test_lockstep_sends_a_tick_once_the_tocks_due_at_it_have_come_and_relays_the
     assert sim.lockstep_timeouts == 0
 
 
+def test_a_tock_on_another_services_key_is_refused(client, start_sim):
+    """The router lets each service put only its own tocks; one that names another service
+    than its key's would speak for that one."""
+    sim = start_sim(square_room(4.0), clock="lockstep")
+    sim.enable_lockstep(LockstepConfig(), frozenset({"supervisor"}))
+    forged = client.declare_publisher(KEYS.lockstep("controller"))
+    forged.put(encode(Tock(service="supervisor", seq=-1, sent={})))
+    wait_until(lambda: sim.rejected.get(KEYS.all_lockstep) == 1, what="the refused tock")
+    assert control(client, cmd="resume")["ok"]
+    assert sim_state(client)["waiting_for"] == ["supervisor"]  # still not ready
+
+
 def test_realtime_ticks_at_30_hz_times_speed(client, start_sim):
     start_sim(square_room(4.0), clock="realtime", speed=4.0)
     scans, _sub = collect_scans(client)
