@@ -15,7 +15,7 @@ from typing import Any
 
 from common.world import WorldError, load_world, world_from_dict
 from pico import config_file, operator, recording, secure
-from pico.operator import NoRouter
+from pico.operator import IdentityError, NoRouter
 from worlds import DEFAULT_WORLD, shipped
 from worlds.escape import random_escape_room
 
@@ -479,7 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")
     up.add_argument("--http", default="127.0.0.1:8080", help="where the viewer serves")
     up.add_argument("--logs", type=Path, help="folder for the services' logs (default: a temp one)")
-    operator.add_connection_arguments(up)
+    operator.add_connection_arguments(up, identity=False)
     up.set_defaults(func=operator.up)
     return parser
 
@@ -499,7 +499,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         code: int = args.func(args)
-    except WorldError as exc:
+    except (WorldError, IdentityError) as exc:
         print(f"pico: {exc}", file=sys.stderr)
         return 2
     except NoRouter as exc:

@@ -22,6 +22,7 @@ import msgpack
 import numpy as np
 import zenoh
 
+from common.deployment import load_identity
 from common.keys import Keys
 from common.messages import MessageError, unpack_map
 from common.session import SessionOptions, open_session
@@ -36,28 +37,47 @@ def default_endpoint() -> str:
     return os.environ.get("PICO_ENDPOINT") or DEFAULT_ENDPOINT
 
 
-def add_connection_arguments(parser: argparse.ArgumentParser) -> None:
+def add_connection_arguments(parser: argparse.ArgumentParser, identity: bool = True) -> None:
     parser.add_argument(
         "--endpoint",
         default=default_endpoint(),
         help="the router to join (default: $PICO_ENDPOINT, else %(default)s)",
     )
     parser.add_argument("--namespace", default="pico", help="the robot's key prefix")
+    if identity:
+        parser.add_argument(
+            "--identity",
+            type=Path,
+            metavar="FILE",
+            default=os.environ.get("PICO_IDENTITY"),
+            help="who to join as, on a secure router: an identity's config file, such as "
+            "DIR/pico/operator.json of pico secure init (default: $PICO_IDENTITY, else none)",
+        )
 
 
 class NoRouter(RuntimeError):
     """Nothing answers at the endpoint; ``str()`` is the line to print."""
 
 
+class IdentityError(ValueError):
+    """The ``--identity`` file cannot be used; ``str()`` is the line to print."""
+
+
 @contextlib.contextmanager
 def connected(args: argparse.Namespace) -> Iterator[zenoh.Session]:
-    """A client session on the router at ``--endpoint``; NoRouter if none answers."""
+    """A client session on the router at ``--endpoint`` (as ``--identity``); NoRouter if none
+    answers or it refuses the identity."""
+    identity: Path | None = getattr(args, "identity", None)
     try:
-        session = open_session(
-            SessionOptions(namespace=args.namespace, connect=(args.endpoint,)), wait=False
-        )
+        keys = {} if identity is None else load_identity(Path(identity))
+    except ValueError as exc:
+        raise IdentityError(f"--identity: {exc}") from None
+    options = SessionOptions(namespace=args.namespace, connect=(args.endpoint,), zenoh_config=keys)
+    try:
+        session = open_session(options, wait=False)
     except zenoh.ZError:
-        raise NoRouter(f"no Zenoh router answers at {args.endpoint}") from None
+        who = "" if identity is None else f" to {identity}"
+        raise NoRouter(f"no Zenoh router answers{who} at {args.endpoint}") from None
     try:
         yield session
     finally:

@@ -27,6 +27,7 @@ from common.messages import Scan, Twist, decode, encode, pack
 from common.router import load_router_config, open_router
 from common.session import SessionOptions, open_session
 from common.world import load_world
+from pico.cli import main
 from pico.secure import init_deployment
 from pico.stack import free_port, port_open
 from services.sim.service import SimService
@@ -198,6 +199,25 @@ def test_two_namespaces_cannot_put_each_others_keys(router: str, deployment: Pat
     finally:
         for s in sessions:
             s.close()
+
+
+def test_the_cli_joins_a_secure_router_with_an_identity(
+    router: str, deployment: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sim = SimService(identity(deployment, router, "sim"), world=load_world("hospital"))
+    thread = threading.Thread(target=sim.serve, daemon=True)
+    thread.start()
+    operator = str(identity_file(deployment, "pico", "operator"))
+    echo = ["echo", "odom", "--once", "--field", "seq", "--endpoint", router]
+    try:
+        assert main([*echo, "--identity", operator]) == 0
+        assert capsys.readouterr().out.strip().isdigit()
+        assert main(echo) == 1  # no identity: refused
+        assert f"no Zenoh router answers at {router}" in capsys.readouterr().err
+        assert main([*echo, "--identity", str(deployment / "nothing.json")]) == 2
+        assert "--identity: " in capsys.readouterr().err
+    finally:
+        stop_services([sim], [thread])
 
 
 def run_secure(args: list[str], report: Path, endpoint: str | None = None) -> str:
