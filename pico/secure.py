@@ -262,9 +262,15 @@ def _try(problems: list[str], func: Any, *args: Any) -> Any:
 
 
 def _cert_problems(
-    folder: Path, stem: str, ca: Certificate, common: str, now: datetime.datetime
+    folder: Path,
+    stem: str,
+    ca: Certificate,
+    common: str,
+    now: datetime.datetime,
+    hosts: Sequence[str] = (),
 ) -> list[str]:
-    """What is wrong with ``folder/stem.pem`` and its key ``stem.key``."""
+    """What is wrong with ``folder/stem.pem`` and its key ``stem.key`` (a server's
+    certificate must also be for ``hosts``)."""
     problems: list[str] = []
     cert = _try(problems, certs.load_cert, folder / f"{stem}.pem")
     key = _try(problems, certs.load_key, folder / f"{stem}.key")
@@ -273,6 +279,9 @@ def _cert_problems(
         problems += certs.certificate_problems(
             cert, ca=ca, key=key, common=common, now=now, where=where
         )
+        missing = [h for h in hosts if h not in certs.hosts_of(cert)]
+        if missing:
+            problems.append(f"{where}: not for {', '.join(missing)}")
     return problems
 
 
@@ -334,14 +343,11 @@ def check_deployment(folder: Path, now: datetime.datetime | None = None) -> list
     if ca is None:
         return problems
     problems += _cert_problems(folder, "ca", ca, CA_NAME, now)
-    problems += _cert_problems(folder, "router", ca, "router", now)
-    router = _try(problems, certs.load_cert, folder / "router.pem")
-    if router is not None:
-        missing = set(manifest.hosts) - set(certs.hosts_of(router))
-        if missing:
-            problems.append(f"{folder / 'router.pem'}: not for {', '.join(sorted(missing))}")
+    problems += _cert_problems(folder, "router", ca, "router", now, manifest.hosts)
     users_file = folder / USERS
     users = read_users(users_file) if manifest.auth != "cert" and users_file.is_file() else {}
+    if manifest.auth != "cert" and not users_file.is_file():
+        problems.append(f"{users_file}: missing: the router knows no password")
     for namespace in manifest.namespaces:
         home = namespace_folder(folder, namespace)
         for identity in IDENTITIES:

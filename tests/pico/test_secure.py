@@ -200,3 +200,16 @@ def test_pico_run_secure_without_a_folder_makes_one_in_the_run_folder(tmp_path: 
     assert run_deployment(None, "tcp/127.0.0.1:7000", tmp_path) is None
     with pytest.raises(ValueError, match=r"--endpoint: tcp/127\.0\.0\.1:7000: .* takes tls/"):
         run_deployment(made, "tcp/127.0.0.1:7000", tmp_path)
+
+
+def test_a_router_certificate_for_other_hosts_and_a_missing_password_list(copy: Path) -> None:
+    manifest = json.loads((copy / "deployment.json").read_text())
+    manifest["hosts"].append("robot.local")
+    (copy / "deployment.json").write_text(json.dumps(manifest))
+    (copy / "users.txt").unlink()
+    problems = check_deployment(copy)
+    assert problems[:2] == [
+        f"{copy}/router.pem: not for robot.local",
+        f"{copy}/users.txt: missing: the router knows no password",
+    ]
+    assert len(problems) == 2 + 16  # and each identity's password is not the router's
