@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from common.world import WorldError, load_world, world_from_dict
-from pico import config_file, operator, recording
-from pico.operator import NoRouter
+from pico import config_file, operator, recording, secure
+from pico.operator import IdentityError, NoRouter
 from worlds import DEFAULT_WORLD, shipped
 from worlds.escape import random_escape_room
 
@@ -331,8 +331,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--secure",
         type=Path,
+        nargs="?",
+        const=secure.THROWAWAY,
         metavar="DIR",
-        help="run under the secure profile of DIR (deploy/secure): passwords, access control",
+        help="run under the secure deployment DIR (pico secure init): TLS, a certificate and "
+        "password per service, access control; without DIR, a throwaway one made for the run",
     )
     run.add_argument(
         "--start-order",
@@ -472,11 +475,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     config_schema.set_defaults(func=config_file.print_schema)
 
+    secure.add_arguments(sub)
+
     up = sub.add_parser("up", help="the router and every service in the foreground; Ctrl-C stops")
     up.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")
     up.add_argument("--http", default="127.0.0.1:8080", help="where the viewer serves")
     up.add_argument("--logs", type=Path, help="folder for the services' logs (default: a temp one)")
-    operator.add_connection_arguments(up)
+    operator.add_connection_arguments(up, identity=False)
     up.set_defaults(func=operator.up)
     return parser
 
@@ -496,7 +501,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         code: int = args.func(args)
-    except WorldError as exc:
+    except (WorldError, IdentityError) as exc:
         print(f"pico: {exc}", file=sys.stderr)
         return 2
     except NoRouter as exc:
