@@ -488,7 +488,8 @@ def secure_check(args: argparse.Namespace) -> int:
     for problem in problems:
         print(problem)
     if problems:
-        print(f"pico secure check: {len(problems)} problems in {args.dir}", file=sys.stderr)
+        count = f"{len(problems)} problem{'s' if len(problems) > 1 else ''}"
+        print(f"pico secure check: {count} in {args.dir}", file=sys.stderr)
         return 1
     print(f"{args.dir}: ok")
     return 0
