@@ -59,8 +59,6 @@ from common.messages import (
     unpack_map,
 )
 from common.session import SessionOptions, add_session_arguments, open_session, session_options
-from common.world import World, load_world
-from worlds import DEFAULT_WORLD
 
 ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
 READER_FIFO = 1024  # messages a reader holds between two reads
@@ -840,28 +838,6 @@ class ScanService(Service):
                 scan, odom = pair
                 self._handle_scan(scan, None if self.odometry == "none" else odom)
             self.end_tick(self.tock_state())
-
-
-class MapScanService(ScanService):
-    """A per-scan service that works on the robot's map, named by ``--world``."""
-
-    def __init__(
-        self, options: SessionOptions, config: StrictModel | None = None, *, world: World
-    ) -> None:
-        super().__init__(options, config)
-        self.world = world
-
-    @classmethod
-    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument(
-            "--world", default=DEFAULT_WORLD, help="map file or shipped name (default: hospital)"
-        )
-
-    @classmethod
-    def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
-        return cls(options, config, world=load_world(args.world))
 
 
 class Placeholder(Service):

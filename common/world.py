@@ -1,7 +1,7 @@
 """World files (contract section 5): load, validate, and hand out geometry as numpy arrays.
 
 A world is the course's map format (``points``, ``walls``, ``cabinets``, ``doors``, ``start_area``)
-plus an optional ``sim`` block that only the simulator sees. ``load_world`` refuses a malformed
+plus an optional ``sim`` block that only the simulator sees. ``read_world`` refuses a malformed
 file with a ``WorldError`` whose one line names the file, the field and the entry.
 """
 
@@ -318,11 +318,9 @@ def _check_free(
             )
 
 
-def load_world(path: str | Path) -> World:
-    """Load and validate a world file, or a shipped world by name (see ``worlds``)."""
-    from worlds import resolve
-
-    file = resolve(path)
+def read_world(path: str | Path) -> World:
+    """Load and validate a world file (a shipped world by name: ``worlds.load_world``)."""
+    file = Path(path)
     return parse_world(read_text(file, "world", WorldError), str(file))
 
 

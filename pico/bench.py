@@ -22,12 +22,14 @@ from common.messages import Scan, Twist, decode, encode
 from common.raycast import cast, cast_all_pairs
 from common.router import open_router
 from common.session import SessionOptions, open_session
-from common.world import World, load_world
+from common.tick import RATE_HZ
+from common.world import World
 from pico.evaluation import pocket_depth_reached
 from pico.progress import Progress
 from pico.stack import StackError, free_port
-from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, RATE_HZ, SimCore
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
 from services.sim.service import SimService
+from worlds import load_world
 from worlds.escape import pocket_openings
 
 

@@ -13,10 +13,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from common.world import WorldError, load_world, world_from_dict
+from common.world import WorldError, world_from_dict
 from pico import config_file, operator, recording, secure
 from pico.operator import IdentityError, NoRouter
-from worlds import DEFAULT_WORLD, shipped
+from worlds import DEFAULT_WORLD, load_world, shipped
 from worlds.escape import random_escape_room
 
 

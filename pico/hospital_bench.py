@@ -11,12 +11,12 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from common.world import load_world
 from pico.bench import bare_chain_factor, finish_suite, speed_line, suite_digest, trace_digest
 from pico.evaluation import cabinet_legs
 from pico.progress import Progress
 from pico.run import DEFAULT_CABINETS, run_mission
 from pico.stack import StackError
+from worlds import load_world
 from worlds.hospital_variants import hospital_variant
 
 

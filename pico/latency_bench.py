@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from common.lockstep import LockstepConfig
+from common.tick import DT
 from pico.run import run_mission
-from services.sim.core import DT
 
 
 def latency_ticks(p99_ms: float) -> int:

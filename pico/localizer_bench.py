@@ -19,11 +19,12 @@ from typing import Any
 import numpy as np
 
 from common.geometry import point_in_polygon, wrap_angle
-from common.world import World, load_world, world_from_dict
+from common.world import World, world_from_dict
 from pico.route import HOSPITAL_ROUTE, RouteFollower
 from services.localizer.localizer import Localizer, LocalizerParams
 from services.localizer.search import LaserScan
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore, Tick
+from worlds import load_world
 
 Pose = tuple[float, float, float]
 

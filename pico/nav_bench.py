@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from common.world import World, load_world
+from common.world import World
 from pico.route import HOSPITAL_ROUTE, RouteFollower
 from services.mapper.grid import (
     GridGeometry,
@@ -25,6 +25,7 @@ from services.mapper.grid import (
 from services.planner.astar import astar_pyastar2d, astar_python
 from services.planner.planner import CostGrid, PlannerParams, plan
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, RANGE_MAX, SimCore
+from worlds import load_world
 
 # five start/goal pairs across rooms of the shipped hospital (cabinet targets among them)
 PLANNER_PAIRS: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = (

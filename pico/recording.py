@@ -30,10 +30,11 @@ from mcap.reader import make_reader
 
 from common.keys import DATA_KEYS, Keys
 from common.service import encoding_for
-from common.world import World, WorldError, load_world
+from common.world import World, WorldError
 from pico import mcap_picture
 from pico.foxglove_bridge import VIEWS, Bridge, from_json
 from pico.operator import connected
+from worlds import load_world
 
 VIEW_KEYS = "debug/viewer/*"  # the viewer's live views, JPEG
 

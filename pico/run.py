@@ -42,7 +42,8 @@ from common.messages import (
     pack,
     unpack_map,
 )
-from common.world import World, load_world
+from common.tick import RATE_HZ
+from common.world import World
 from pico.evaluation import (
     cabinet_legs,
     escape_lower_bound,
@@ -53,9 +54,9 @@ from pico.evaluation import (
 from pico.recording import LiveView, Recorder, host_port, writable
 from pico.secure import run_deployment, run_endpoint
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
-from services.sim.core import RATE_HZ
 from services.supervisor.escape import State as EscapeState
 from services.supervisor.hospital import State as HospitalState
+from worlds import load_world
 
 M = TypeVar("M", bound=BaseModel)
 TRACE_HEADER = [

@@ -1,8 +1,14 @@
-"""Worlds shipped with the project, usable by name (``hospital``, ``escape_small_exit``, ...)."""
+"""Worlds shipped with the project, usable by name (``hospital``, ``escape_small_exit``, ...).
+
+The format and its checks are ``common.world``'s; this package adds the shipped files and the
+generators built on the format, so it sits above ``common`` and ``common`` never imports it.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+from common.world import World, read_world
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_WORLD = "hospital"
@@ -20,3 +26,8 @@ def resolve(name_or_path: str | Path) -> Path:
         return path
     candidate = HERE / f"{path.name}.json"
     return candidate if candidate.exists() else path
+
+
+def load_world(name_or_path: str | Path) -> World:
+    """Load and validate a world file, or a shipped world by name."""
+    return read_world(resolve(name_or_path))

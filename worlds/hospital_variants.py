@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from common.geometry import box_polygon, point_in_polygon, point_segment_distance, polygon_segments
-from common.world import World, load_world
+from common.world import World
+from worlds import load_world
 
 OBJECT_CLEARANCE_M = 0.55  # from walls, doors, cabinets and other objects: room to pass
 TARGET_CLEARANCE_M = 0.9  # from the start and every cabinet's target

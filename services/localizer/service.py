@@ -17,11 +17,13 @@ from typing import Any
 
 from common.config import StrictModel, write_json_atomic
 from common.messages import Odometry, PoseEstimate, Scan
-from common.service import MapScanService, Service
+from common.service import Service
 from common.session import SessionOptions
-from common.world import World, load_world
+from common.world import World
 from services.localizer.localizer import Localizer, LocalizerParams
 from services.localizer.search import LaserScan
+from services.map_scan import MapScanService
+from worlds import load_world
 
 POSE_SAVE_S = 1.0  # simulated seconds between writes of the pose file
 

@@ -19,9 +19,9 @@ from pydantic import Field
 
 from common.config import StrictModel
 from common.messages import Grid, Odometry, PoseEstimate, Scan
-from common.service import MapScanService
 from common.session import SessionOptions
 from common.world import World
+from services.map_scan import MapScanService
 from services.mapper.grid import (
     GridGeometry,
     GridParams,

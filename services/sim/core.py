@@ -26,12 +26,11 @@ from common.geometry import (
     wrap_angle,
 )
 from common.raycast import cast
+from common.tick import DT
 from common.world import World
 from services.sim.actors import Door, MoverState
 from services.sim.odometry import DriftingOdometry
 
-RATE_HZ = 30.0
-DT = 1.0 / RATE_HZ
 BEAMS = 1000
 ANGLE_MIN, ANGLE_MAX = -2.0, 2.0
 ANGLE_INCREMENT = (ANGLE_MAX - ANGLE_MIN) / (BEAMS - 1)

@@ -27,12 +27,12 @@ from common.messages import (
 )
 from common.service import Service
 from common.session import SessionOptions
-from common.world import World, WorldError, load_world
+from common.tick import DT
+from common.world import World, WorldError
 from services.sim.core import (
     ANGLE_INCREMENT,
     ANGLE_MAX,
     ANGLE_MIN,
-    DT,
     RANGE_MAX,
     RANGE_MIN,
     BaseParams,
@@ -40,7 +40,7 @@ from services.sim.core import (
     SimEvent,
     Tick,
 )
-from worlds import DEFAULT_WORLD
+from worlds import DEFAULT_WORLD, load_world
 
 WAIT_SLICE_S = 0.02
 MAX_LATENCY_SAMPLES = 1_000_000

@@ -20,9 +20,10 @@ import zenoh
 from common.config import StrictModel, write_json_atomic
 from common.features import FeatureParams, scan_points
 from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, pack
+from common.render import Scene, render_pov
 from common.service import ScanService, Service, encoding_for
 from common.session import SessionOptions
-from common.world import World, load_world
+from common.world import World
 from services.supervisor.escape import (
     Beams,
     EscapeFSM,
@@ -32,8 +33,7 @@ from services.supervisor.escape import (
     decide,
 )
 from services.supervisor.hospital import HospitalFSM, HospitalParams, PathNews
-from services.viewer.render import Scene, render_pov
-from worlds import DEFAULT_WORLD
+from worlds import DEFAULT_WORLD, load_world
 
 GOAL_CHANGE_M = 0.01
 FSM_DEBUG_EVERY = 10  # scans between repeats of an unchanged hospital state

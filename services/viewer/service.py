@@ -44,13 +44,13 @@ from common.messages import (
     unpack_map,
 )
 from common.messages import Path as PathMessage
+from common.render import MapFrame, render_map, render_pov, side_by_side
 from common.service import SERVICE_NAMES, Service
 from common.session import SessionOptions
-from common.world import World, load_world
-from services.viewer.render import MapFrame, render_map, render_pov, side_by_side
+from common.world import World
 from services.viewer.timeline import SceneState, Timeline
 from services.viewer.video import VideoFile
-from worlds import DEFAULT_WORLD
+from worlds import DEFAULT_WORLD, load_world
 
 VIEW_TOPICS = ("map", "pov")  # <ns>/debug/viewer/<topic>: the live views as JPEG, when wanted
 PAGE = (Path(__file__).with_name("page.html")).read_bytes()  # no external scripts or fonts

@@ -19,8 +19,8 @@ from common.features import scan_points
 from common.geometry import compose, relative
 from common.messages import Goal, Grid, Odometry, Pose, PoseEstimate, Scan
 from common.messages import Path as PathMessage
+from common.render import Scene
 from common.world import World
-from services.viewer.render import Scene
 
 # the order of inputs with the same stamp: sensors first, what is computed from them after,
 # events last (a snapshot at a `reached` event shows everything of its tick)

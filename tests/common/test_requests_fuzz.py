@@ -6,12 +6,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from common.service import read_request
-from common.world import load_world
 from services.controller.service import ControlRequest as ControllerRequest
 from services.mapper.service import ControlRequest as MapperRequest
 from services.planner.service import ControlRequest as PlannerRequest
 from services.sim.service import ControlRequest as SimRequest
 from services.supervisor.service import parse_tasks
+from worlds import load_world
 
 MODELS = [SimRequest, MapperRequest, PlannerRequest, ControllerRequest]
 HOSPITAL = load_world("hospital")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import worlds
-from common.world import Cabinet, WorldError, load_world, world_from_dict
+from common.world import Cabinet, WorldError, world_from_dict
+from worlds import load_world
 
 # a byte-for-byte copy of ../shared/maps/hospital-2019-course.json, so that a clone tests alone
 COURSE_MAP = Path(__file__).resolve().parents[1] / "data/hospital-2019-course.json"

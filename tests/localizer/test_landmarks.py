@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from common.world import load_world, world_from_dict
+from common.world import world_from_dict
 from services.localizer.landmarks import (
     junction_sectors,
     line_overlaps,
@@ -13,6 +13,7 @@ from services.localizer.landmarks import (
     visible_corners,
 )
 from tests.conftest import inner_wall_room
+from worlds import load_world
 
 
 def test_a_t_junction_is_two_concave_corners_and_a_straight_wall():

@@ -3,11 +3,12 @@
 import math
 
 from common.geometry import compose, relative, wrap_angle
-from common.world import World, load_world, world_from_dict
+from common.world import World, world_from_dict
 from pico.localizer_bench import drive, localize_tick
 from pico.route import HOSPITAL_ROUTE, RouteFollower
 from services.localizer.localizer import Localizer
 from services.sim.core import SimCore
+from worlds import load_world
 
 HOSPITAL = load_world("hospital")
 

@@ -7,7 +7,6 @@ import pytest
 
 from common.features import scan_points
 from common.geometry import wrap_angle
-from common.world import load_world
 from pico.localizer_bench import initialize, random_starts, with_start
 from services.localizer.landmarks import map_landmarks
 from services.localizer.search import (
@@ -22,6 +21,7 @@ from services.localizer.search import (
 )
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
 from tests.conftest import door_room, square_room
+from worlds import load_world
 
 HOSPITAL = load_world("hospital")
 

@@ -11,11 +11,11 @@ import msgpack
 from common.keys import Keys
 from common.messages import Scan, Twist, decode, encode, pack, unpack_map
 from common.session import SessionOptions
-from common.world import load_world
 from pico.stack import alive_services
 from services.localizer.service import LocalizerService
 from services.sim.service import SimService
 from tests.conftest import record_truth_and_poses, wait_until
+from worlds import load_world
 
 KEYS = Keys()
 

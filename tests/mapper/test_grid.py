@@ -6,7 +6,6 @@ import math
 import numpy as np
 import pytest
 
-from common.world import load_world
 from services.mapper.grid import (
     GridGeometry,
     GridParams,
@@ -17,6 +16,7 @@ from services.mapper.grid import (
     update,
 )
 from tests.conftest import square_room
+from worlds import load_world
 
 GEOMETRY = GridGeometry(origin_x=0.0, origin_y=0.0, resolution=0.1, width=40, height=30)
 

@@ -22,7 +22,6 @@ from common import messages
 from common.geometry import compose, point_segment_distance
 from common.keys import Keys
 from common.session import SessionOptions
-from common.world import load_world
 from pico import foxglove_messages as fm
 from pico import mcap_picture
 from pico.cli import main
@@ -31,6 +30,7 @@ from pico.recording import LiveView, summary_rows
 from services.sim.service import SimService
 from services.viewer.service import ViewerService
 from tests.conftest import stop_services, wait_until
+from worlds import load_world
 
 KEYS = Keys()
 

@@ -8,12 +8,12 @@ import pytest
 
 from common.keys import Keys
 from common.session import SessionOptions
-from common.world import load_world
 from pico.cli import main
 from pico.stack import alive_services, free_port
 from services.sim.service import SimService
 from services.supervisor.service import HospitalSupervisor
 from tests.conftest import stop_services, wait_until
+from worlds import load_world
 
 KEYS = Keys()
 

@@ -17,12 +17,12 @@ from mcap.reader import make_reader
 from common.keys import Keys
 from common.messages import PoseEstimate, Scan, decode, encode
 from common.session import SessionOptions
-from common.world import load_world
 from pico.cli import main
 from pico.foxglove_bridge import from_json, to_json
 from pico.stack import alive_services
 from services.sim.service import SimService
 from tests.conftest import wait_until
+from worlds import load_world
 
 KEYS = Keys()
 

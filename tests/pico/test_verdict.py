@@ -9,10 +9,10 @@ import math
 
 import pytest
 
-from common.world import World, load_world, world_from_dict
+from common.world import World, world_from_dict
 from pico.evaluation import cabinet_legs
 from pico.run import verdict_failure
-from worlds import resolve
+from worlds import load_world, resolve
 
 
 def result(*cabinets: dict, collisions: int = 0, mission: str = "hospital") -> dict:

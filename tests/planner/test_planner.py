@@ -9,11 +9,11 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from common.geometry import polygon_segments, segment_distances
-from common.world import load_world
 from services.mapper.grid import GridGeometry, GridParams, occupancy_percent, prior
 from services.planner.astar import ENGINES, astar_python
 from services.planner.costmap import CostParams, blocking, clearance, compress, decompress, weights
 from services.planner.planner import CostGrid, PlannerParams, path_valid, plan, shortcut
+from worlds import load_world
 
 HOSPITAL = load_world("hospital")
 PAIRS = [

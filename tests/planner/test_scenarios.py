@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from common.geometry import box_polygon, polygon_segments, segment_distances
-from common.world import load_world, world_from_dict
+from common.world import world_from_dict
 from services.mapper.grid import (
     GridGeometry,
     GridParams,
@@ -19,6 +19,7 @@ from services.mapper.grid import (
 )
 from services.planner.planner import CostGrid, PlannerParams, path_valid, plan
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, RANGE_MAX, SimCore
+from worlds import load_world
 
 PARAMS = GridParams()
 ANGLES = ANGLE_MIN + np.arange(BEAMS) * ANGLE_INCREMENT

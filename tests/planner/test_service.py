@@ -13,13 +13,13 @@ from common.geometry import polygon_segments, segment_distances
 from common.keys import Keys
 from common.messages import Goal, Grid, Path, Scan, Twist, decode, encode, pack, unpack_map
 from common.session import SessionOptions
-from common.world import load_world
 from pico.stack import alive_services
 from services.localizer.service import LocalizerService
 from services.mapper.service import MapperConfig, MapperService
 from services.planner.service import PlannerService
 from services.sim.service import SimService
 from tests.conftest import record_truth_and_poses, stop_services, wait_until
+from worlds import load_world
 
 KEYS = Keys()
 

@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from common.world import load_world, world_from_dict
+from common.world import world_from_dict
 from pico.evaluation import escape_lower_bound, past_finish
 from services.controller.potential_field import PotentialField
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
 from services.supervisor.escape import Beams, EscapeFSM, decide
+from worlds import load_world
 from worlds.escape import Pocket, escape_room
 
 

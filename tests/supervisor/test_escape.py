@@ -7,7 +7,7 @@ import pytest
 from common.features import scan_points, split_and_merge
 from common.geometry import relative
 from common.raycast import cast
-from common.world import load_world, world_from_dict
+from common.world import world_from_dict
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
 from services.supervisor.escape import (
     EscapeFSM,
@@ -25,6 +25,7 @@ from services.supervisor.escape import (
     seen_depth,
     sees_through,
 )
+from worlds import load_world
 from worlds.escape import Pocket, escape_room
 
 

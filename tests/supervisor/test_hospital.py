@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from common.world import load_world
 from services.controller.rope import blocked_ahead, footprint_distance, rope_target
 from services.supervisor.hospital import HospitalFSM, HospitalParams, PathNews
+from worlds import load_world
 
 CABINETS = {c.id: c for c in load_world("hospital").cabinets}
 FAR = (1.0, 4.45, 0.0)

@@ -8,9 +8,9 @@ import sys
 import numpy as np
 
 from common.geometry import box_polygon
-from common.world import load_world
 from pico.run import TRACE_HEADER
 from tests.conftest import refused
+from worlds import load_world
 
 
 def test_pico_run_escapes_in_lockstep_and_writes_report_and_trace(tmp_path):

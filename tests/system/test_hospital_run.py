@@ -9,8 +9,8 @@ import sys
 import cv2
 
 from common.geometry import wrap_angle
-from common.world import load_world
 from tests.conftest import refused
+from worlds import load_world
 
 
 def test_pico_run_visits_two_cabinets_in_lockstep(tmp_path):

@@ -7,9 +7,9 @@ import numpy as np
 from common.geometry import polygon_segments, segment_distances
 from common.keys import Keys
 from common.messages import Goal, Grid, Path, decode, encode
-from common.world import load_world
 from pico.stack import Stack
 from tests.conftest import wait_until
+from worlds import load_world
 
 KEYS = Keys()
 

@@ -7,7 +7,7 @@ import math
 import subprocess
 import sys
 
-from common.world import load_world
+from worlds import load_world
 
 
 def test_a_robot_carried_off_mid_mission_relocalizes_and_finishes_the_mission(tmp_path):

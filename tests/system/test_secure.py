@@ -26,12 +26,12 @@ from common.keys import Keys
 from common.messages import Scan, Twist, decode, encode, pack
 from common.router import load_router_config, open_router
 from common.session import SessionOptions, open_session
-from common.world import load_world
 from pico.cli import main
 from pico.secure import init_deployment
 from pico.stack import free_port, port_open
 from services.sim.service import SimService
 from tests.conftest import command_line, processes_on, stop_services, wait_until
+from worlds import load_world
 
 OTHER = "ward/pico2"
 TRIES = 20  # puts per refused identity and key

@@ -11,12 +11,12 @@ import msgpack
 from common.keys import Keys
 from common.messages import Pose, decode, pack, unpack_map
 from common.session import SessionOptions
-from common.world import load_world
 from pico.evaluation import past_finish
 from services.controller.service import ControllerService
 from services.sim.service import SimService
 from services.supervisor.service import EscapeSupervisor
 from tests.conftest import stop_services, wait_until
+from worlds import load_world
 
 ROBOTS = {"ward/pico1": "escape_small_exit", "ward/pico2": "escape_large_parallel_exit"}
 

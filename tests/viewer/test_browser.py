@@ -21,12 +21,12 @@ import cv2
 import numpy as np
 import pytest
 
-from common.world import load_world
+from common.render import MapFrame
 from pico.stack import free_port
 from services.supervisor.hospital import State
-from services.viewer.render import MapFrame
 from services.viewer.service import ViewerConfig
 from tests.conftest import wait_until
+from worlds import load_world
 
 CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 DOCS_SCREENSHOT = Path(__file__).resolve().parents[2] / "docs" / "viewer-page.png"

@@ -16,15 +16,15 @@ from mcap.reader import make_reader
 
 from common import messages
 from common.keys import Keys
+from common.render import ESTIMATE, PATH, SCAN, MapFrame, render_map, render_pov
 from common.session import SessionOptions
-from common.world import load_world
 from pico.cli import main
 from pico.foxglove_bridge import TYPES, from_json
 from pico.stack import alive_services
-from services.viewer.render import ESTIMATE, PATH, SCAN, MapFrame, render_map, render_pov
 from services.viewer.service import ViewerConfig, ViewerService
 from services.viewer.timeline import SceneState
 from tests.conftest import wait_until
+from worlds import load_world
 
 HOSPITAL = load_world("hospital")
 

@@ -14,11 +14,11 @@ import pytest
 from common.keys import Keys
 from common.messages import Event, encode
 from common.session import SessionOptions
-from common.world import load_world
 from pico.stack import alive_services, free_port
 from services.sim.service import SimService
 from services.viewer.service import ViewerService
 from tests.conftest import wait_until
+from worlds import load_world
 
 KEYS = Keys()
 

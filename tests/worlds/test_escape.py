@@ -7,7 +7,8 @@ import pytest
 
 from common.geometry import footprint_clearance
 from common.raycast import cast
-from common.world import load_world, world_from_dict
+from common.world import world_from_dict
+from worlds import load_world
 from worlds.escape import POCKET_DEPTH, POCKET_GAP, POCKET_WIDTH, random_escape_room
 
 SEEDS = range(200)

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from services.viewer.render import (
+from common.render import (
     CONCAVE,
     ESTIMATE,
     PATH,

@@ -1,4 +1,7 @@
-"""The viewer's two pictures, drawn with OpenCV (pure: from a ``Scene`` of plain values).
+"""The two pictures of the stack, drawn with OpenCV (pure: from a ``Scene`` of plain values).
+
+The viewer draws both; the supervisor saves the point of view at each cabinet. So the drawing
+lives here, below every service, and neither service imports the other.
 
 - The **world map** (the seed's left window): the map's walls, doors and cabinets, the occupancy
   grid in shades by probability, the planned path in green, PICO at its estimated pose (red),

@@ -1,0 +1,37 @@
+"""The shell of the per-scan services that work on the robot's map (localizer, mapper).
+
+It lives in the services layer, not in ``common.service``, because a map named by ``--world``
+may be a shipped world, which only ``worlds`` (a layer above ``common``) knows.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from common.config import StrictModel
+from common.service import ScanService, Service
+from common.session import SessionOptions
+from common.world import World
+from worlds import DEFAULT_WORLD, load_world
+
+
+class MapScanService(ScanService):
+    """A per-scan service that works on the robot's map, named by ``--world``."""
+
+    def __init__(
+        self, options: SessionOptions, config: StrictModel | None = None, *, world: World
+    ) -> None:
+        super().__init__(options, config)
+        self.world = world
+
+    @classmethod
+    def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--world", default=DEFAULT_WORLD, help="map file or shipped name (default: hospital)"
+        )
+
+    @classmethod
+    def from_args(
+        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
+    ) -> Service:
+        return cls(options, config, world=load_world(args.world))
