@@ -13,13 +13,13 @@ import re
 from collections.abc import Sequence
 from typing import Any, Literal
 
+from common.roster import SERVICES
 from common.topics import (
     COMMANDERS,
     IDENTITIES,
     PUBLISHERS,
     READ_QUERIES,
     SERVERS,
-    SERVICES,
     commands_of,
     common_name,
     puts_of,

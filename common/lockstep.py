@@ -25,6 +25,7 @@ from pydantic import Field
 
 from common.config import StrictModel
 from common.messages import Tock
+from common.roster import ROBOT, SIM
 from common.topics import controlled_by
 
 # Which service puts which output keys (relative to the namespace) that other services read.
@@ -41,7 +42,8 @@ OUTPUTS: dict[str, tuple[str, ...]] = {
 # the topic table, like the router's access control: a request the table does not grant is
 # left out of the relay as the router leaves out such a query.
 CONTROLLED_BY: dict[str, tuple[str, ...]] = controlled_by()
-LOCKSTEP_SERVICES = tuple(OUTPUTS)
+# every service of the robot tocks but the simulator, which keeps the clock (and reads the tocks)
+LOCKSTEP_SERVICES = tuple(name for name in ROBOT if name != SIM)
 HISTORY_TICKS = 64  # tocks kept per producer (more than any latency of the model)
 
 

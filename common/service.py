@@ -58,13 +58,13 @@ from common.messages import (
     pack,
     unpack_map,
 )
+from common.roster import SERVICES
 from common.session import SessionOptions, add_session_arguments, open_session, session_options
 
 ODOM_WAIT_S = 0.05  # how long a scan waits for the odometry of its tick
 READER_FIFO = 1024  # messages a reader holds between two reads
 HANDLE_MS_KEPT = 100_000  # per-scan handling times kept for the state
 DATA_POLL_S = 0.002  # lockstep: how often a wait looks for counted data still on its way
-SERVICE_NAMES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
 M = TypeVar("M", bound=BaseModel)
 
 
@@ -727,7 +727,7 @@ def load_config(
     data = parse_config_object(
         read_text(path, "config", ConfigError), str(path), "config file", ConfigError
     )
-    known = ["zenoh", "lockstep", *SERVICE_NAMES]
+    known = ["zenoh", "lockstep", *SERVICES]
     for key in data:
         if key not in known:  # (YAML may give a key that is not a string: `on:`, `1:`)
             raise ConfigError(f"{path}: unknown section '{key}'{did_you_mean(str(key), known)}")

@@ -14,13 +14,12 @@ for states). What it may *change* is written here, key by key, relative to the n
 from __future__ import annotations
 
 from common.keys import check_namespace
+from common.roster import ROBOT, SERVICES
 
-# the processes of a robot, each its own identity, and the operator: a person's or a tool's
-SERVICES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
+# the processes of a robot (common.roster), each its own identity, and the operator: a person's
+# or a tool's
 OPERATOR = "operator"
 IDENTITIES = (*SERVICES, OPERATOR)
-# the services that run the robot (the viewer only watches)
-_ROBOT = ("sim", "localizer", "mapper", "planner", "controller", "supervisor")
 
 # key (relative to the namespace) -> the identities that put it
 PUBLISHERS: dict[str, tuple[str, ...]] = {
@@ -34,10 +33,10 @@ PUBLISHERS: dict[str, tuple[str, ...]] = {
     "cmd_vel": ("controller",),
     "open_door": ("supervisor", "controller"),
     "speak": ("supervisor",),
-    "event/**": (*_ROBOT, OPERATOR),  # the contract: any (the viewer only watches)
+    "event/**": (*ROBOT, OPERATOR),  # the contract: any (the viewer only watches)
     "supervisor/tasks": (OPERATOR,),  # a put there replaces a running mission's queue
     **{f"debug/{s}/**": (s,) for s in SERVICES},  # each its own free-form data
-    **{f"lockstep/{s}": (s,) for s in _ROBOT if s != "sim"},  # each its own tocks
+    **{f"lockstep/{s}": (s,) for s in ROBOT if s != "sim"},  # each its own tocks
 }
 
 # key -> the identities that answer queries on it

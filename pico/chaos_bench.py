@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from common.roster import mission_services
 from pico.bench import finish_suite
 from pico.progress import Progress
-from pico.run import Kill, mission_services, run_mission
+from pico.run import Kill, run_mission
 from pico.stack import StackError
 from worlds.hospital_variants import hospital_variant
 

@@ -4,7 +4,7 @@ accepts (JSON, or YAML with ``--yaml``); ``schema`` prints a JSON Schema of the 
 an editor's completion and checks.
 
 The sections are ``zenoh`` (free-form Zenoh config keys), ``lockstep`` (the latency model, in
-ticks) and one per service of ``common.service.SERVICE_NAMES``, whose model is the ``Config`` of
+ticks) and one per service of ``common.roster.SERVICES``, whose model is the ``Config`` of
 that service's class.
 """
 
@@ -21,7 +21,8 @@ from pydantic.json_schema import models_json_schema
 
 from common.config import StrictModel, did_you_mean
 from common.lockstep import LockstepConfig
-from common.service import SERVICE_NAMES, Service
+from common.roster import SERVICES
+from common.service import Service
 
 ZENOH_SECTION = {
     "type": "object",
@@ -46,7 +47,7 @@ def service_model(name: str) -> type[StrictModel]:
 
 def sections() -> dict[str, type[StrictModel]]:
     """Every modelled section of the config file, in the order a dump shows them."""
-    return {"lockstep": LockstepConfig, **{name: service_model(name) for name in SERVICE_NAMES}}
+    return {"lockstep": LockstepConfig, **{name: service_model(name) for name in SERVICES}}
 
 
 def defaults(only: str | None = None) -> dict[str, Any]:

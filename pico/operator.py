@@ -25,6 +25,7 @@ import zenoh
 from common.deployment import load_identity
 from common.keys import Keys
 from common.messages import MessageError, unpack_map
+from common.roster import SERVICES
 from common.session import SessionOptions, open_session
 from pico import introspect
 from pico.stack import Stack, StackError, alive_services
@@ -281,24 +282,30 @@ def tasks(args: argparse.Namespace) -> int:
         return 1
 
 
+def up_flags(world: str, http: str) -> dict[str, list[str]]:
+    """The flags of each service that ``pico up`` starts (every one of ``common.roster``, like
+    the procfile), beyond the endpoint and namespace that the stack gives all of them."""
+    on_map = ["--world", world]
+    flags = {
+        "sim": [*on_map, "--clock", "realtime"],
+        "localizer": on_map,
+        "mapper": on_map,
+        "controller": ["--mission", "hospital"],
+        "supervisor": ["--mission", "hospital", *on_map],
+        "viewer": [*on_map, "--http", http],
+    }
+    return {name: flags.get(name, []) for name in SERVICES}
+
+
 def up(args: argparse.Namespace) -> int:
     """The router and every service, like the procfile, in the foreground; Ctrl-C stops all."""
     log_dir = Path(args.logs or tempfile.mkdtemp(prefix="pico-up-"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    world = ["--world", args.world]
-    services: list[tuple[str, list[str]]] = [
-        ("sim", [*world, "--clock", "realtime"]),
-        ("localizer", world),
-        ("mapper", world),
-        ("planner", []),
-        ("controller", ["--mission", "hospital"]),
-        ("supervisor", ["--mission", "hospital", *world]),
-        ("viewer", [*world, "--http", args.http]),
-    ]
+    services = up_flags(args.world, args.http)
     with Stack(args.endpoint, args.namespace, log_dir=log_dir) as stack:
         try:
             stack.start_router()
-            for name, flags in services:
+            for name, flags in services.items():
                 stack.start_service(name, *flags)
         except StackError as exc:
             print(f"pico: {exc}", file=sys.stderr)

@@ -42,6 +42,7 @@ from common.messages import (
     pack,
     unpack_map,
 )
+from common.roster import mission_services
 from common.tick import RATE_HZ
 from common.world import World
 from pico.evaluation import (
@@ -399,13 +400,6 @@ def _follow(
                 state = rec.state[max(rec.state)] if rec.state else "?"
                 say(f"  t={truth.stamp:6.1f} s  {state:<12} x={truth.x:6.2f} y={truth.y:6.2f}")
                 next_progress += PROGRESS_EVERY_S
-
-
-def mission_services(mission: str) -> list[str]:
-    """The services a mission runs besides the simulator (the viewer is optional)."""
-    if mission == "hospital":
-        return ["localizer", "mapper", "planner", "controller", "supervisor"]
-    return ["controller", "supervisor"]
 
 
 def checked_start_order(names: Sequence[str], run: list[str]) -> list[str]:

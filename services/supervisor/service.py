@@ -21,6 +21,7 @@ from common.config import StrictModel, write_json_atomic
 from common.features import FeatureParams, scan_points
 from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, pack
 from common.render import Scene, render_pov
+from common.roster import MISSIONS
 from common.service import ScanService, Service, encoding_for
 from common.session import SessionOptions
 from common.world import World
@@ -38,7 +39,8 @@ from worlds import DEFAULT_WORLD, load_world
 GOAL_CHANGE_M = 0.01
 FSM_DEBUG_EVERY = 10  # scans between repeats of an unchanged hospital state
 GOAL_CHANGE_RAD = 0.1
-NEEDED = frozenset({"sim", "localizer", "mapper", "planner", "controller"})  # hospital
+# the services the hospital supervisor watches: the rest of its mission
+NEEDED = frozenset(MISSIONS["hospital"]) - {"supervisor"}
 
 
 class SupervisorConfig(StrictModel):

@@ -45,7 +45,8 @@ from common.messages import (
 )
 from common.messages import Path as PathMessage
 from common.render import MapFrame, render_map, render_pov, side_by_side
-from common.service import SERVICE_NAMES, Service
+from common.roster import SERVICES
+from common.service import Service
 from common.session import SessionOptions
 from common.world import World
 from services.viewer.timeline import SceneState, Timeline
@@ -255,7 +256,7 @@ class ViewerService(Service):
             if reply.ok is not None:
                 alive.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
         with self._views_lock:
-            self.states = {"services": states, "alive": sorted(alive), "known": list(SERVICE_NAMES)}
+            self.states = {"services": states, "alive": sorted(alive), "known": list(SERVICES)}
 
     # --- loop -------------------------------------------------------------------------------
     def watch(self) -> None:

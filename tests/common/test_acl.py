@@ -8,10 +8,10 @@ import pytest
 
 from common.acl import access_control, acl_problems, includes, permits, probe_keys
 from common.lockstep import OUTPUTS
+from common.roster import SERVICES
 from common.topics import (
     IDENTITIES,
     PUBLISHERS,
-    SERVICES,
     common_name,
     controlled_by,
     puts_of,

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import pytest
 
+from common.roster import mission_services
 from pico.chaos_bench import FIRST_KILL_S, LAST_KILL_SHARE, chaos_plan
 from pico.evaluation import recovery_s
-from pico.run import Kill, mission_services, parse_kill
+from pico.run import Kill, parse_kill
 
 
 def test_a_plan_kills_each_service_once_at_seeded_moments_in_order():
