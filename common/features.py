@@ -16,9 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.config import StrictModel
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from common.geometry import FloatArray, IntArray
 
 
 class FeatureParams(StrictModel):

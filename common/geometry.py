@@ -12,7 +12,11 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+# the shared type aliases: every module takes them from here
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+# a pose as plain numbers (x, y, a); not ``common.messages.Pose``, the message with a stamp
+XYA = tuple[float, float, float]
 
 FOOTPRINT_HALF_LENGTH = 0.10
 FOOTPRINT_HALF_WIDTH = 0.20

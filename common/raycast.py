@@ -13,11 +13,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
-from common.geometry import to_frame
-
-FloatArray = NDArray[np.float64]
+from common.geometry import FloatArray, to_frame
 
 
 def cast(

@@ -28,14 +28,14 @@ from numpy.typing import NDArray
 from common.geometry import (
     FOOTPRINT_HALF_LENGTH,
     FOOTPRINT_HALF_WIDTH,
+    XYA,
+    FloatArray,
     box_polygon,
     polygon_segments,
 )
 from common.world import World
 
 Image = NDArray[np.uint8]
-FloatArray = NDArray[np.float64]
-Pose = tuple[float, float, float]
 
 WALL = (40, 40, 40)
 DOOR = (60, 140, 220)
@@ -60,16 +60,16 @@ class Scene:
     occupancy: NDArray[np.uint8] | None = None  # the contract's Grid layout, row 0 at origin y
     grid_origin: tuple[float, float] = (0.0, 0.0)
     grid_resolution: float = 0.05
-    estimate: Pose | None = None
+    estimate: XYA | None = None
     status: str = ""
-    odometry: Pose | None = None  # already in the map frame
-    truth: Pose | None = None
+    odometry: XYA | None = None  # already in the map frame
+    truth: XYA | None = None
     path: FloatArray | None = None
     scan_points: FloatArray | None = None  # robot frame
     features: dict[str, Any] = field(default_factory=dict)  # the localizer's debug
     fields: dict[str, Any] = field(default_factory=dict)  # the controller's debug
     state: str = ""
-    goal: Pose | None = None
+    goal: XYA | None = None
     queue: list[int] = field(default_factory=list)
     stamp: float = 0.0
 
@@ -113,7 +113,7 @@ def _segments(image: Image, frame: MapFrame, segments: FloatArray, colour: Any, 
         )
 
 
-def _robot(image: Image, frame: MapFrame, pose: Pose, colour: Any, filled: bool) -> None:
+def _robot(image: Image, frame: MapFrame, pose: XYA, colour: Any, filled: bool) -> None:
     outline = frame.px(box_polygon(*pose, 2 * FOOTPRINT_HALF_LENGTH, 2 * FOOTPRINT_HALF_WIDTH))
     if filled:
         cv2.fillPoly(image, [outline], colour)
@@ -124,7 +124,7 @@ def _robot(image: Image, frame: MapFrame, pose: Pose, colour: Any, filled: bool)
              tuple(int(v) for v in frame.px(tip)), colour, 2, cv2.LINE_AA)  # fmt: skip
 
 
-def _to_world(pose: Pose, local: FloatArray) -> FloatArray:
+def _to_world(pose: XYA, local: FloatArray) -> FloatArray:
     c, s = math.cos(pose[2]), math.sin(pose[2])
     return np.column_stack(
         [pose[0] + c * local[:, 0] - s * local[:, 1], pose[1] + s * local[:, 0] + c * local[:, 1]]
@@ -159,7 +159,7 @@ def _grid(image: Image, frame: MapFrame, scene: Scene) -> None:
     region[...] = darker
 
 
-def _arrow(image: Image, frame: MapFrame, pose: Pose, vector: list[float], colour: Any) -> None:
+def _arrow(image: Image, frame: MapFrame, pose: XYA, vector: list[float], colour: Any) -> None:
     if len(vector) != 2 or not all(math.isfinite(v) for v in vector):
         return
     end = _to_world(pose, np.array([[0.5 * vector[0], 0.5 * vector[1]]]))[0]

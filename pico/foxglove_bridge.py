@@ -33,6 +33,7 @@ from foxglove.channels import (
 from foxglove.messages import FrameTransform, FrameTransforms
 
 from common import messages
+from common.geometry import XYA
 from common.messages import MessageError
 from common.world import World
 from pico import foxglove_messages as fm
@@ -115,9 +116,9 @@ class Translator:
         self.world = world
         self.wanted = wanted
         self.clock_s = 0.0  # the newest simulated stamp of the simulator's messages
-        self._odometry: OrderedDict[int, fm.XYA] = OrderedDict()
+        self._odometry: OrderedDict[int, XYA] = OrderedDict()
         self._estimated = False
-        self._anchor: fm.XYA | None = None  # map -> odom before the first estimate
+        self._anchor: XYA | None = None  # map -> odom before the first estimate
         self._pending: dict[int, messages.PoseEstimate] = {}  # estimates ahead of odometry
         self._path: messages.Path | None = None
         self._goal: messages.Goal | None = None
@@ -173,7 +174,7 @@ class Translator:
             transforms.append(self._placed(pending, self._odometry.get(seq, here)))
         return [("/tf", FrameTransforms(transforms=transforms))]
 
-    def _placed(self, pose: messages.PoseEstimate, odometry: fm.XYA) -> FrameTransform:
+    def _placed(self, pose: messages.PoseEstimate, odometry: XYA) -> FrameTransform:
         self._estimated = True
         placed = fm.map_to_odom((pose.x, pose.y, pose.a), odometry)
         return fm.transform(fm.MAP, fm.ODOM, pose.stamp, placed)

@@ -38,10 +38,8 @@ from foxglove.messages import (
 )
 
 from common import messages as pico
-from common.geometry import compose, relative
+from common.geometry import XYA, compose, relative
 from common.world import World
-
-XYA = tuple[float, float, float]
 
 MAP, ODOM, BASE, TRUTH = "map", "odom", "base_link", "truth"
 WALL = Color(r=0.55, g=0.55, b=0.6, a=1.0)

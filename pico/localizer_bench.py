@@ -18,15 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from common.geometry import point_in_polygon, wrap_angle
+from common.geometry import XYA, point_in_polygon, wrap_angle
 from common.world import World, world_from_dict
 from pico.route import HOSPITAL_ROUTE, RouteFollower
 from services.localizer.localizer import Localizer, LocalizerParams
 from services.localizer.search import LaserScan
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore, Tick
 from worlds import load_world
-
-Pose = tuple[float, float, float]
 
 
 @dataclass
@@ -106,19 +104,19 @@ def drive(
     return result
 
 
-def with_start(world: World, start: Pose) -> World:
+def with_start(world: World, start: XYA) -> World:
     """The same world with the robot starting at ``start``."""
     raw = copy.deepcopy(world.raw)
     raw.setdefault("sim", {})["start"] = {"x": start[0], "y": start[1], "a": start[2]}
     return world_from_dict(raw, f"{world.source} (start {start})")
 
 
-def random_starts(world: World, count: int, seed: int) -> list[Pose]:
+def random_starts(world: World, count: int, seed: int) -> list[XYA]:
     """Poses spread uniformly over the start area's bounding box (inside it), any heading."""
     assert world.start_area is not None
     rng = np.random.default_rng(seed)
     low, high = world.start_area.min(axis=0), world.start_area.max(axis=0)
-    out: list[Pose] = []
+    out: list[XYA] = []
     while len(out) < count:
         x, y = rng.uniform(low + 0.05, high - 0.05)
         if point_in_polygon((float(x), float(y)), world.start_area):
@@ -126,7 +124,7 @@ def random_starts(world: World, count: int, seed: int) -> list[Pose]:
     return out
 
 
-def initialize(world: World, start: Pose, seed: int, timeout: float = 3.0) -> tuple[float, Pose]:
+def initialize(world: World, start: XYA, seed: int, timeout: float = 3.0) -> tuple[float, XYA]:
     """Stand at ``start`` until the localizer tracks: the simulated time that took (inf if not
     within ``timeout``) and the estimate then."""
     core = SimCore(with_start(world, start), seed=seed)

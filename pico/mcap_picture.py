@@ -18,9 +18,8 @@ import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
-from common.geometry import compose
+from common.geometry import XYA, compose
 
-XYA = tuple[float, float, float]
 PX_PER_M = 60
 TICK_SPREAD_NS = 999_999  # the messages of one stamp are logged a nanosecond apart from it on
 MARGIN_M = 0.5

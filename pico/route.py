@@ -9,9 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from common.geometry import MAX_VA, wrap_angle
-
-Pose = tuple[float, float, float]
+from common.geometry import MAX_VA, XYA, wrap_angle
 
 # The shipped hospital: hallway, room 0, through the inner door into room 1, back to the hallway,
 # into room 5, along the hallway to room 3. It keeps 0.05 m or more from the hallway's object and
@@ -50,7 +48,7 @@ class RouteFollower:
     def done(self) -> bool:
         return self.index >= len(self.waypoints)
 
-    def command(self, truth: Pose) -> tuple[float, float, float]:
+    def command(self, truth: XYA) -> tuple[float, float, float]:
         """Body velocity ``(vx, vy, va)`` for the current true pose; zero once done."""
         while not self.done:
             wx, wy = self.waypoints[self.index]

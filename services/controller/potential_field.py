@@ -26,13 +26,13 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from common.config import StrictModel
-from common.features import FloatArray
 from common.geometry import (
     FOOTPRINT_HALF_LENGTH,
     FOOTPRINT_HALF_WIDTH,
     MAX_VA,
     MAX_VX,
     MAX_VY,
+    FloatArray,
     relative,
     wrap_angle,
 )

@@ -23,10 +23,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from common.config import StrictModel
-from common.geometry import wrap_angle, wrap_angles
-
-FloatArray = NDArray[np.float64]
-Pose = tuple[float, float, float]
+from common.geometry import XYA, FloatArray, wrap_angle, wrap_angles
 
 
 class MotionNoise(StrictModel):
@@ -41,7 +38,7 @@ class MotionNoise(StrictModel):
     trans_rot: float = Field(0.01, ge=0)
 
 
-def odometry_motion(odom0: Pose, odom1: Pose) -> tuple[float, float, float]:
+def odometry_motion(odom0: XYA, odom1: XYA) -> tuple[float, float, float]:
     """``(rot1, trans, rot2)`` taking ``odom0`` to ``odom1``. Without translation the whole turn
     is ``rot2`` (the direction of a zero-length move is undefined)."""
     dx, dy = odom1[0] - odom0[0], odom1[1] - odom0[1]
@@ -77,7 +74,7 @@ def motion_covariance(rot1: float, trans: float, rot2: float, noise: MotionNoise
 
 
 def predict(
-    mu: FloatArray, sigma: FloatArray, odom0: Pose, odom1: Pose, noise: MotionNoise = MotionNoise()
+    mu: FloatArray, sigma: FloatArray, odom0: XYA, odom1: XYA, noise: MotionNoise = MotionNoise()
 ) -> tuple[FloatArray, FloatArray]:
     """Motion update: the mean moved by the odometry's motion, the covariance grown by it."""
     rot1, trans, rot2 = odometry_motion(odom0, odom1)

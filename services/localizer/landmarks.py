@@ -22,10 +22,15 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from common.geometry import point_in_polygon, polygon_segments, segments_touch, wrap_angles
+from common.geometry import (
+    FloatArray,
+    point_in_polygon,
+    polygon_segments,
+    segments_touch,
+    wrap_angles,
+)
 from common.world import World
 
-FloatArray = NDArray[np.float64]
 Kind = Literal["convex", "concave"]
 
 STRAIGHT_TOLERANCE = math.radians(5.0)  # sectors this close to pi are a straight wall

@@ -34,6 +34,8 @@ from pydantic import Field
 from common.config import StrictModel
 from common.features import FeatureParams, scan_points
 from common.geometry import (
+    XYA,
+    FloatArray,
     compose,
     point_in_polygon,
     point_segment_distance,
@@ -60,9 +62,7 @@ from services.localizer.search import (
     to_world,
 )
 
-FloatArray = NDArray[np.float64]
 Status = Literal["initializing", "tracking", "lost"]
-Pose = tuple[float, float, float]
 
 
 class LocalizerParams(StrictModel):
@@ -130,9 +130,9 @@ class Localizer:
         self.status: Status = "initializing"
         self.mu = np.zeros(3)
         self.sigma = np.diag([1e3, 1e3, math.pi**2])
-        self.odom: Pose | None = None
+        self.odom: XYA | None = None
         self.last_search_stamp = -math.inf
-        self.last_good: Pose | None = None
+        self.last_good: XYA | None = None
         self.driven_since_good = 0.0
         self.bad_since: float | None = None
         self.lost_since = -math.inf
@@ -142,12 +142,12 @@ class Localizer:
         self.times_lost = 0
         self.last_search: SearchResult | None = None
         self.start_area_failed = False
-        self.pending: tuple[Pose, Pose, int] | None = None  # a weak winner, its odometry, count
-        self.last_correction: tuple[float, Pose] | None = None  # stamp and odometry
+        self.pending: tuple[XYA, XYA, int] | None = None  # a weak winner, its odometry, count
+        self.last_correction: tuple[float, XYA] | None = None  # stamp and odometry
         self.corrections = 0
-        self.hint: tuple[Pose, Pose] | None = None  # a pose once tracked, and its odometry
+        self.hint: tuple[XYA, XYA] | None = None  # a pose once tracked, and its odometry
 
-    def resume(self, pose: Pose, odom: Pose) -> None:
+    def resume(self, pose: XYA, odom: XYA) -> None:
         """Start from a pose tracked before (a restart mid-mission): ``pose`` when odometry
         read ``odom``. The first search covers a box around it, moved on by the odometry since;
         a confident pose there is taken unless the whole map is sure of another, else the
@@ -155,7 +155,7 @@ class Localizer:
         self.hint = (pose, odom)
 
     # --- hand-over between search and EKF ---------------------------------------------
-    def _start_tracking(self, pose: Pose) -> None:
+    def _start_tracking(self, pose: XYA) -> None:
         self.mu = np.array(pose)
         self.sigma = np.diag(np.square(self.params.initial_std))
         self.status = "tracking"
@@ -163,7 +163,7 @@ class Localizer:
         self.last_good = pose
         self.driven_since_good = 0.0
 
-    def _search(self, scan: LaserScan, points: FloatArray, stamp: float, odom: Pose) -> Pose | None:
+    def _search(self, scan: LaserScan, points: FloatArray, stamp: float, odom: XYA) -> XYA | None:
         """Search for the pose as the status asks; the pose once it is sure of one.
 
         Initializing: the start area, then (not sure there) the whole map. Lost: the box
@@ -208,7 +208,7 @@ class Localizer:
                 self.last_search_stamp = -math.inf  # search the whole map at the next scan
         return accepted
 
-    def _from_hint(self, scan: LaserScan, points: FloatArray, odom: Pose) -> Pose | None:
+    def _from_hint(self, scan: LaserScan, points: FloatArray, odom: XYA) -> XYA | None:
         """The pose near the hint that the scan confidently fits, unless the whole map
         confidently puts the robot elsewhere (tried once)."""
         assert self.hint is not None
@@ -268,7 +268,7 @@ class Localizer:
         segments = self.landmarks.segments
         return search(self.field, segments, scan, points, positions, yaws, params, self.doors)
 
-    def _accept(self, result: SearchResult | None, odom: Pose) -> Pose | None:
+    def _accept(self, result: SearchResult | None, odom: XYA) -> XYA | None:
         """A confident search, or a weakly leading pose that ``confirm`` searches from as many
         views agreed on (moved by the odometry in between). A view counts once the robot has
         turned ``confirm_turn`` or moved ``confirm_move`` since the last one that counted:
@@ -301,14 +301,14 @@ class Localizer:
             return result.pose
         return None
 
-    def _new_view(self, then: Pose, now: Pose) -> bool:
+    def _new_view(self, then: XYA, now: XYA) -> bool:
         p = self.params
         return (
             math.hypot(now[0] - then[0], now[1] - then[1]) >= p.confirm_move
             or abs(wrap_angle(now[2] - then[2])) >= p.confirm_turn
         )
 
-    def _near_start_area(self, pose: Pose) -> bool:
+    def _near_start_area(self, pose: XYA) -> bool:
         area = self.world.start_area
         if area is None:
             return False
@@ -420,7 +420,7 @@ class Localizer:
             self.driven_since_good = 0.0
         return inliers
 
-    def _correction_due(self, stamp: float, odom: Pose) -> bool:
+    def _correction_due(self, stamp: float, odom: XYA) -> bool:
         if self.last_correction is None:
             return True
         then, before = self.last_correction
@@ -431,7 +431,7 @@ class Localizer:
             or stamp - then >= p.correct_interval - 1e-9  # (stamps are multiples of 1/30 s)
         )
 
-    def step(self, stamp: float, scan: LaserScan, odom: Pose) -> Estimate:
+    def step(self, stamp: float, scan: LaserScan, odom: XYA) -> Estimate:
         """Handle one scan and the odometry reading of its tick."""
         previous, self.odom = self.odom, odom
         if previous is not None and self.status != "initializing":

@@ -25,9 +25,7 @@ from common.features import (
     corners_and_edges,
     split_and_merge,
 )
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from common.geometry import FloatArray, IntArray
 
 
 class ObservationParams(StrictModel):

@@ -26,10 +26,8 @@ from pydantic import Field
 from scipy import ndimage
 
 from common.config import StrictModel
-from common.geometry import closest_on_segments, point_in_polygon, wrap_angle
+from common.geometry import FloatArray, closest_on_segments, point_in_polygon, wrap_angle
 from common.raycast import cast
-
-FloatArray = NDArray[np.float64]
 
 
 class SearchParams(StrictModel):

@@ -29,10 +29,8 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from common.config import StrictModel
-from common.geometry import polygon_segments
+from common.geometry import FloatArray, polygon_segments
 from common.world import World
-
-FloatArray = NDArray[np.float64]
 
 
 class GridParams(StrictModel):

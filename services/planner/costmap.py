@@ -21,9 +21,8 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from common.config import StrictModel
-from common.geometry import FOOTPRINT_HALF_WIDTH
+from common.geometry import FOOTPRINT_HALF_WIDTH, FloatArray
 
-FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from pydantic import Field
 
 from common.config import StrictModel
+from common.geometry import FloatArray
 from services.planner.astar import ENGINES
 from services.planner.costmap import (
     CostParams,
@@ -33,7 +34,6 @@ from services.planner.costmap import (
     weights,
 )
 
-FloatArray = NDArray[np.float64]
 Cells = NDArray[np.int64]
 
 

@@ -24,13 +24,18 @@ from numpy.typing import NDArray
 from common.config import StrictModel
 from common.features import (
     FeatureParams,
-    FloatArray,
     Segment,
     intersect,
     scan_points,
     split_and_merge,
 )
-from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, wrap_angle, wrap_angles
+from common.geometry import (
+    FOOTPRINT_HALF_LENGTH,
+    FOOTPRINT_HALF_WIDTH,
+    FloatArray,
+    wrap_angle,
+    wrap_angles,
+)
 
 State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
 Verdict = Literal["exit", "dead_end", "unknown"]

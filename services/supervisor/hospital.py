@@ -41,7 +41,7 @@ from typing import Any, Literal
 from pydantic import Field
 
 from common.config import StrictModel
-from common.geometry import wrap_angle
+from common.geometry import XYA, wrap_angle
 from common.world import Cabinet
 
 State = Literal[
@@ -54,7 +54,6 @@ State = Literal[
     "RECOVERING",
     "FINISHED",
 ]
-Pose = tuple[float, float, float]
 
 
 class HospitalParams(StrictModel):
@@ -173,7 +172,7 @@ class HospitalFSM:
         if self.state == "FINISHED":
             self.state = "TASK_MANAGER"
 
-    def at_target(self, pose: Pose) -> bool:
+    def at_target(self, pose: XYA) -> bool:
         """Inside the square in front of the current cabinet (with a margin), facing it."""
         assert self.current is not None
         cabinet = self.cabinets[self.current]
@@ -188,7 +187,7 @@ class HospitalFSM:
     def update(
         self,
         stamp: float,
-        pose: Pose | None,
+        pose: XYA | None,
         tracking: bool,
         path: PathNews | None,
         emergency_stop: bool,
@@ -289,7 +288,7 @@ class HospitalFSM:
             act.goal = (self.goal_id, self.cabinets[self.current])
             self._go(stamp, "PLANNING", "relocalized")
 
-    def _stalled(self, stamp: float, pose: Pose) -> bool:
+    def _stalled(self, stamp: float, pose: XYA) -> bool:
         if self.anchor is None:
             self.anchor = (pose[0], pose[1], stamp)
         if math.hypot(pose[0] - self.anchor[0], pose[1] - self.anchor[1]) >= self.params.progress_m:
