@@ -66,6 +66,7 @@ READER_FIFO = 1024  # messages a reader holds between two reads
 HANDLE_MS_KEPT = 100_000  # per-scan handling times kept for the state
 DATA_POLL_S = 0.002  # lockstep: how often a wait looks for counted data still on its way
 M = TypeVar("M", bound=BaseModel)
+C = TypeVar("C", bound=StrictModel)  # a service's config model
 
 
 def read_request(payload: bytes, model: type[M]) -> M | str:
@@ -318,17 +319,22 @@ class EmptyConfig(StrictModel):
     """A service without parameters of its own."""
 
 
-class Service:
-    """Base of every service: subclasses set ``name``, ``Config`` and implement ``run``."""
+class Service(Generic[C]):
+    """Base of every service: subclasses set ``name``, ``Config`` and implement ``run``.
+
+    A service is generic over its config model ``C`` (``class SimService(Service[SimConfig])``
+    with ``Config = SimConfig``), so that ``self.config`` has the subclass's type: its section
+    of ``--config`` validated by ``Config``, or ``Config()`` by default.
+    """
 
     name: ClassVar[str] = "service"
     description: ClassVar[str] = ""
-    Config: ClassVar[type[StrictModel]] = EmptyConfig
+    Config: type[C]  # the model of the service's section of the config file (EmptyConfig: none)
 
-    def __init__(self, options: SessionOptions, config: StrictModel | None = None) -> None:
+    def __init__(self, options: SessionOptions, config: C | None = None) -> None:
         self.options = options
         self.keys = Keys(options.namespace)
-        self.config = config if config is not None else self.Config()
+        self.config: C = config if config is not None else self.Config()
         self.logger = logging.getLogger(f"pico.{self.name}")
         self.log = RateLimitedLog(self.logger)
         self.stopping = threading.Event()
@@ -651,9 +657,7 @@ class Service:
         """Flags of this service beyond the common ones."""
 
     @classmethod
-    def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
+    def from_args(cls, args: argparse.Namespace, options: SessionOptions, config: C) -> Service[C]:
         """Build the service from parsed flags; subclasses with flags override this."""
         return cls(options, config)
 
@@ -704,7 +708,7 @@ class Service:
         try:
             service = cls.from_args(args, options, config)
             if run is not None:
-                service.enable_lockstep(lockstep, run)  # type: ignore[arg-type]
+                service.enable_lockstep(lockstep, run)
         except (ValueError, OSError) as exc:
             print(f"{cls.name}: {exc}", file=sys.stderr, flush=True)
             os._exit(2)  # a session the half-made service opened must not keep the process up
@@ -717,9 +721,7 @@ class Service:
         return 0
 
 
-def load_config(
-    path: Path | None, service: str, model: type[StrictModel]
-) -> tuple[dict[str, Any], StrictModel]:
+def load_config(path: Path | None, service: str, model: type[M]) -> tuple[dict[str, Any], M]:
     """The ``zenoh`` section (relative files taken from the file's folder) and the validated
     section of ``service`` from a stack config file."""
     if path is None:
@@ -743,7 +745,7 @@ def load_config(
     return zenoh_section, config
 
 
-class ScanService(Service):
+class ScanService(Service[C]):
     """A service that works once per scan, with the odometry reading of the same tick.
 
     It always handles the newest scan: when it falls behind, it skips scans rather than queue.
@@ -759,7 +761,7 @@ class ScanService(Service):
 
     odometry: ClassVar[Literal["exact", "newest", "none"]] = "newest"
 
-    def __init__(self, options: SessionOptions, config: StrictModel | None = None) -> None:
+    def __init__(self, options: SessionOptions, config: C | None = None) -> None:
         super().__init__(options, config)
         self.ticks = RecentTicks()
         self.handle_ms: deque[float] = deque(maxlen=HANDLE_MS_KEPT)
@@ -838,20 +840,3 @@ class ScanService(Service):
                 scan, odom = pair
                 self._handle_scan(scan, None if self.odometry == "none" else odom)
             self.end_tick(self.tock_state())
-
-
-class Placeholder(Service):
-    """A service that is not built yet: it idles with its token and state so the stack starts."""
-
-    def state(self) -> dict[str, Any]:
-        return {**super().state(), "implemented": False}
-
-
-def placeholder_main(name: str) -> int:
-    """``python -m services.<name>`` for a service that is not implemented yet."""
-    cls: type[Placeholder] = type(
-        f"{name.title()}Placeholder",
-        (Placeholder,),
-        {"name": name, "description": f"PICO {name} (not implemented yet: idles)"},
-    )
-    return cls.main()

@@ -8,19 +8,16 @@ from __future__ import annotations
 
 import argparse
 
-from common.config import StrictModel
-from common.service import ScanService, Service
+from common.service import C, ScanService, Service
 from common.session import SessionOptions
 from common.world import World
 from worlds import DEFAULT_WORLD, load_world
 
 
-class MapScanService(ScanService):
+class MapScanService(ScanService[C]):
     """A per-scan service that works on the robot's map, named by ``--world``."""
 
-    def __init__(
-        self, options: SessionOptions, config: StrictModel | None = None, *, world: World
-    ) -> None:
+    def __init__(self, options: SessionOptions, config: C | None = None, *, world: World) -> None:
         super().__init__(options, config)
         self.world = world
 
@@ -31,7 +28,5 @@ class MapScanService(ScanService):
         )
 
     @classmethod
-    def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
+    def from_args(cls, args: argparse.Namespace, options: SessionOptions, config: C) -> Service[C]:
         return cls(options, config, world=load_world(args.world))

@@ -49,7 +49,7 @@ class ControlRequest(StrictModel):
     seconds: float = Field(1.5, gt=0, le=10)
 
 
-class ControllerService(ScanService):
+class ControllerService(ScanService[ControllerConfig]):
     name = "controller"
     description = "PICO controller: potential-field motion to the goal, along the path."
     Config = ControllerConfig
@@ -62,9 +62,8 @@ class ControllerService(ScanService):
         mission: Literal["escape", "hospital"] = "hospital",
     ) -> None:
         super().__init__(options, config)
-        self.settings: ControllerConfig = self.config  # type: ignore[assignment]
         self.mission = mission
-        self.algorithm = CONTROLLERS[self.settings.algorithm](params=self.settings.field)
+        self.algorithm = CONTROLLERS[self.config.algorithm](params=self.config.field)
         self.goals = self.reader(self.keys.goal, Goal)
         self.poses = self.reader(self.keys.pose, PoseEstimate)
         self.paths = self.reader(self.keys.path, Path)
@@ -89,9 +88,9 @@ class ControllerService(ScanService):
 
     @classmethod
     def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
-        return cls(options, config, mission=args.mission)  # type: ignore[arg-type]
+        cls, args: argparse.Namespace, options: SessionOptions, config: ControllerConfig
+    ) -> Service[ControllerConfig]:
+        return cls(options, config, mission=args.mission)
 
     def _handle(self, request: ControlRequest) -> dict[str, Any]:
         # counted from the next scan
@@ -158,7 +157,7 @@ class ControllerService(ScanService):
     def _pose_now(self, scan: Scan, odom: Odometry) -> tuple[float, float, float] | None:
         """The newest tracked pose, moved on to this scan's tick by the odometry."""
         pose = self.poses.get()
-        rope = self.settings.rope
+        rope = self.config.rope
         if pose is None or pose.status != "tracking" or scan.stamp - pose.stamp > rope.stale_s:
             return None
         then = self.ticks.at_stamp(pose.stamp)
@@ -170,7 +169,7 @@ class ControllerService(ScanService):
     def _hospital(
         self, scan: Scan, odom: Odometry, goal: Goal | None, points: Any
     ) -> tuple[float, float, float]:
-        rope = self.settings.rope
+        rope = self.config.rope
         pose = self._pose_now(scan, odom)
         if scan.stamp < self.turn_until and pose is None:
             return turn_on_spot(points, rope)

@@ -15,7 +15,7 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from common.config import StrictModel, write_json_atomic
+from common.config import write_json_atomic
 from common.messages import Odometry, PoseEstimate, Scan
 from common.service import Service
 from common.session import SessionOptions
@@ -28,7 +28,7 @@ from worlds import load_world
 POSE_SAVE_S = 1.0  # simulated seconds between writes of the pose file
 
 
-class LocalizerService(MapScanService):
+class LocalizerService(MapScanService[LocalizerParams]):
     name = "localizer"
     description = "PICO localizer: EKF on the map's corners and walls, search-based start."
     Config = LocalizerParams
@@ -43,7 +43,7 @@ class LocalizerService(MapScanService):
         pose_file: Path | None = None,
     ) -> None:
         super().__init__(options, config, world=world)
-        self.localizer = Localizer(world, self.config)  # type: ignore[arg-type]
+        self.localizer = Localizer(world, self.config)
         self.put_pose = self.publisher(self.keys.pose)
         self.step_ms: deque[float] = deque(maxlen=300)
         self.published = 0
@@ -65,10 +65,10 @@ class LocalizerService(MapScanService):
 
     @classmethod
     def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
+        cls, args: argparse.Namespace, options: SessionOptions, config: LocalizerParams
+    ) -> Service[LocalizerParams]:
         world = load_world(args.world)
-        return cls(options, config, world=world, pose_file=args.pose_file)  # type: ignore[arg-type]
+        return cls(options, config, world=world, pose_file=args.pose_file)
 
     def _save_pose(self, stamp: float, pose: tuple[float, float, float], odom: Odometry) -> None:
         if self.pose_file is None or stamp - self.pose_saved < POSE_SAVE_S:

@@ -42,7 +42,7 @@ class ControlRequest(StrictModel):
     cmd: Literal["reset"]
 
 
-class MapperService(MapScanService):
+class MapperService(MapScanService[MapperConfig]):
     name = "mapper"
     description = "PICO mapper: a log-odds occupancy grid from the map and every scan."
     Config = MapperConfig
@@ -52,8 +52,7 @@ class MapperService(MapScanService):
         self, options: SessionOptions, config: MapperConfig | None = None, *, world: World
     ) -> None:
         super().__init__(options, config, world=world)
-        self.settings: MapperConfig = self.config  # type: ignore[assignment]
-        p = self.settings.grid
+        p = self.config.grid
         self.geometry = GridGeometry.around(world, p.resolution, p.margin)
         self.prior = prior(world, self.geometry, p)
         self.reset()
@@ -90,11 +89,11 @@ class MapperService(MapScanService):
         pose = self.poses.get()
         if pose is not None and pose.stamp > self.last_pose_stamp:
             self.last_pose_stamp = pose.stamp
-            if _due(pose.stamp, self.last_update, self.settings.integrate_hz):
+            if _due(pose.stamp, self.last_update, self.config.integrate_hz):
                 self.integrate(pose)
         elif pose is not None and pose.stamp < self.last_pose_stamp:
             self.last_pose_stamp = pose.stamp  # the simulator restarted
-        if _due(scan.stamp, self.last_publish, self.settings.publish_hz):
+        if _due(scan.stamp, self.last_publish, self.config.publish_hz):
             self.last_publish = scan.stamp
             self.publish(scan.stamp)
 
@@ -115,9 +114,9 @@ class MapperService(MapScanService):
             scan.ranges.astype(np.float64),
             angles,
             scan.range_max,
-            self.settings.grid.no_return_clear,
+            self.config.grid.no_return_clear,
         )
-        update(self.logodds, free, occupied, self.settings.grid)
+        update(self.logodds, free, occupied, self.config.grid)
         self.last_update = scan.stamp
         self.seen[free] = True
         self.seen[occupied] = True

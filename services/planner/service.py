@@ -23,7 +23,7 @@ class ControlRequest(StrictModel):
     fine: bool = False
 
 
-class PlannerService(ScanService):
+class PlannerService(ScanService[PlannerParams]):
     name = "planner"
     description = "PICO planner: weighted, blocking, compressed A* on the occupancy grid."
     Config = PlannerParams
@@ -31,7 +31,6 @@ class PlannerService(ScanService):
 
     def __init__(self, options: SessionOptions, config: PlannerParams | None = None) -> None:
         super().__init__(options, config)
-        self.params: PlannerParams = self.config  # type: ignore[assignment]
         self.grids = self.reader(self.keys.grid, Grid)
         self.poses = self.reader(self.keys.pose, PoseEstimate)
         self.goals = self.reader(self.keys.goal, Goal)
@@ -50,9 +49,9 @@ class PlannerService(ScanService):
 
     @classmethod
     def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
-        return cls(options, config)  # type: ignore[arg-type]
+        cls, args: argparse.Namespace, options: SessionOptions, config: PlannerParams
+    ) -> Service[PlannerParams]:
+        return cls(options, config)
 
     def _handle(self, request: ControlRequest) -> dict[str, Any]:
         self.pending_fine = request.fine
@@ -73,7 +72,7 @@ class PlannerService(ScanService):
         blocked (checked on the fine grid from the robot onwards)."""
         if grid is not None:
             self.cost = CostGrid.from_occupancy(
-                grid.occupancy, (grid.origin_x, grid.origin_y), grid.resolution, self.params.cost
+                grid.occupancy, (grid.origin_x, grid.origin_y), grid.resolution, self.config.cost
             )
         if goal is not None and (self.goal is None or goal.id != self.goal.id):
             self.goal = goal
@@ -104,7 +103,7 @@ class PlannerService(ScanService):
                 "a grid" if self.cost is None else "a goal" if goal is None else "a tracked pose"
             )
             return
-        result = plan(self.cost, (pose.x, pose.y), (goal.x, goal.y), self.params, fine_only=fine)
+        result = plan(self.cost, (pose.x, pose.y), (goal.x, goal.y), self.config, fine_only=fine)
         self.last = result
         self.plans += 1
         if len(result.points) == 0:
@@ -128,7 +127,7 @@ class PlannerService(ScanService):
         last = self.last
         return {
             **super().state(),
-            "engine": self.params.engine,
+            "engine": self.config.engine,
             "goal_id": None if self.goal is None else self.goal.id,
             "plans": self.plans,
             "failures": self.failures,

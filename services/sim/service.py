@@ -73,7 +73,7 @@ class ControlRequest(StrictModel):
     at: int | None = None
 
 
-class SimService(Service):
+class SimService(Service[SimConfig]):
     name = "sim"
     description = "PICO simulator: holonomic base, laser, drifting odometry, doors and movers."
     Config = SimConfig
@@ -92,8 +92,7 @@ class SimService(Service):
         if speed <= 0:
             raise ValueError(f"--speed must be positive, got {speed}")
         super().__init__(options, config)
-        self.sim_config: SimConfig = self.config  # type: ignore[assignment]
-        self.core = SimCore(world, seed, self.sim_config.base)
+        self.core = SimCore(world, seed, self.config.base)
         self.clock = clock
         self.speed = speed
         self.paused = paused
@@ -111,7 +110,7 @@ class SimService(Service):
         self.control = self.requests(self.keys.sim_control)
         self._seen_command = 0
         self._seen_door = 0
-        self._link = np.random.default_rng(self.sim_config.link_seed)
+        self._link = np.random.default_rng(self.config.link_seed)
         self._late_odometry: deque[Odometry] = deque()
         self.dropped_scans = 0
         self.dropped_seq = -1  # the last scan that did not go out: nothing answers it
@@ -195,12 +194,12 @@ class SimService(Service):
 
     @classmethod
     def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
+        cls, args: argparse.Namespace, options: SessionOptions, config: SimConfig
+    ) -> Service[SimConfig]:
         world = load_world(args.world)
         return cls(
             options,
-            config,  # type: ignore[arg-type]
+            config,
             world=world,
             clock=args.clock,
             speed=args.speed,
@@ -223,14 +222,14 @@ class SimService(Service):
         self._late_odometry.append(
             Odometry(seq=tick.seq, stamp=tick.stamp, x=tick.odom[0], y=tick.odom[1], a=tick.odom[2])
         )
-        while self._late_odometry[0].stamp <= tick.stamp - self.sim_config.odom_delay_s + 1e-9:
+        while self._late_odometry[0].stamp <= tick.stamp - self.config.odom_delay_s + 1e-9:
             odom = self._late_odometry.popleft()
             self.put_odom(odom)
             self.odom_out = odom.seq
             if not self._late_odometry:
                 break
         self._keep_metrics(tick.seq)
-        if self._link.random() < self.sim_config.drop_scans:
+        if self._link.random() < self.config.drop_scans:
             self.dropped_scans += 1
             self.dropped_seq = tick.seq
         else:
@@ -354,7 +353,7 @@ class SimService(Service):
                 except WorldError as exc:
                     return {"ok": False, "error": str(exc)}, False
                 with self._core_lock:
-                    self.core = SimCore(world, request.seed, self.sim_config.base)
+                    self.core = SimCore(world, request.seed, self.config.base)
             else:
                 with self._core_lock:
                     if request.seed is not None:
@@ -374,7 +373,7 @@ class SimService(Service):
         """Lockstep: wait for a Twist answering scan ``seq``; False on timeout or restart."""
         if seq == self.dropped_seq:
             return True  # the scan never went out: the last command holds for this tick
-        deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
+        deadline = time.monotonic() + self.config.lockstep_timeout_s
         while not self.stopping.is_set():
             if self.commands.wait_for(lambda twist: twist.seq == seq, WAIT_SLICE_S) is not None:
                 return True
@@ -386,7 +385,7 @@ class SimService(Service):
                 self.lockstep_timeouts += 1
                 self.log.warning(
                     "lockstep",
-                    f"no Twist answering scan {seq} within {self.sim_config.lockstep_timeout_s} s",
+                    f"no Twist answering scan {seq} within {self.config.lockstep_timeout_s} s",
                 )
                 return True
         return False
@@ -404,7 +403,7 @@ class SimService(Service):
     def _wait_until_heard(self) -> bool:
         """Lockstep: before tick 0, wait until every service of the run has said it is ready
         (False on a control request that restarted or paused the simulation)."""
-        deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
+        deadline = time.monotonic() + self.config.lockstep_timeout_s
         while not self.stopping.is_set():
             with self._gate_cond:
                 self._tocks_awaited = self.gate.unheard()
@@ -424,7 +423,7 @@ class SimService(Service):
         """Lockstep: wait until every tock due at ``tick`` has come (those of services that
         are back but not heard from yet are not waited for), or a control request restarted
         or paused the simulation, or ``lockstep_timeout_s`` went by."""
-        deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
+        deadline = time.monotonic() + self.config.lockstep_timeout_s
         while not self.stopping.is_set():
             with self._gate_cond:
                 self._tocks_awaited = self.gate.waiting(tick, frozenset(self.fresh))
@@ -438,7 +437,7 @@ class SimService(Service):
                 if not self._wait_for_services():
                     self._tocks_awaited = []
                     return
-                deadline = time.monotonic() + self.sim_config.lockstep_timeout_s
+                deadline = time.monotonic() + self.config.lockstep_timeout_s
             if time.monotonic() >= deadline:
                 self.lockstep_timeouts += 1
                 self.log.warning(
@@ -498,7 +497,7 @@ class SimService(Service):
             "waiting_for": sorted({*self.waiting_for(), *self._tocks_awaited}),
             "commands_applied": self.commands_applied,
             "dropped_scans": self.dropped_scans,
-            "odom_delay_s": self.sim_config.odom_delay_s,
+            "odom_delay_s": self.config.odom_delay_s,
             "latency_ms": _percentiles(self.latencies_ms),
         }
 

@@ -73,7 +73,7 @@ def parse_tasks(payload: bytes, world: World) -> list[int]:
     return check_cabinets(ids, world)
 
 
-class SupervisorService(ScanService):
+class SupervisorService(ScanService[SupervisorConfig]):
     """The mission's state machine; ``--mission`` picks which (``from_args`` builds it)."""
 
     name = "supervisor"
@@ -83,7 +83,6 @@ class SupervisorService(ScanService):
 
     def __init__(self, options: SessionOptions, config: SupervisorConfig | None = None) -> None:
         super().__init__(options, config)
-        self.settings: SupervisorConfig = self.config  # type: ignore[assignment]
         self.put_goal = self.publisher(self.keys.goal)
         self.goal: Goal | None = None
 
@@ -109,14 +108,14 @@ class SupervisorService(ScanService):
 
     @classmethod
     def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
+        cls, args: argparse.Namespace, options: SessionOptions, config: SupervisorConfig
+    ) -> Service[SupervisorConfig]:
         if args.mission == "escape":
-            return EscapeSupervisor(options, config)  # type: ignore[arg-type]
+            return EscapeSupervisor(options, config)
         world = load_world(args.world)
         return HospitalSupervisor(
             options,
-            config,  # type: ignore[arg-type]
+            config,
             world=world,
             cabinets=check_cabinets(args.cabinets, world),
             snapshots=args.snapshots,
@@ -141,7 +140,7 @@ class EscapeSupervisor(SupervisorService):
 
     def __init__(self, options: SessionOptions, config: SupervisorConfig | None = None) -> None:
         super().__init__(options, config)
-        self.fsm = EscapeFSM(params=self.settings.escape)
+        self.fsm = EscapeFSM(params=self.config.escape)
         self.goal_id = 0
 
     def tock_state(self) -> str | None:
@@ -165,9 +164,7 @@ class EscapeSupervisor(SupervisorService):
             scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
         )
         before, changes = self.fsm.state, len(self.fsm.changes)
-        target = decide(
-            self.fsm, scan.stamp, pose, whole, self.settings.features, self.settings.exits
-        )
+        target = decide(self.fsm, scan.stamp, pose, whole, self.config.features, self.config.exits)
         for stamp, reason in self.fsm.changes[changes:]:
             self.logger.info("t=%.2f s: %s", stamp, reason)
             self.publish_event("exit_dropped", reason, stamp, {"reason": reason})
@@ -226,10 +223,10 @@ class HospitalSupervisor(SupervisorService):
         self.progress_file = progress
         if progress is not None and progress.exists():
             saved = json.loads(progress.read_text())
-            self.fsm = HospitalFSM.resumed(by_id, saved, self.settings.hospital)
+            self.fsm = HospitalFSM.resumed(by_id, saved, self.config.hospital)
             self.logger.info("going on from %s: queue %s", progress, self.fsm.queue)
         else:
-            self.fsm = HospitalFSM(by_id, list(cabinets), self.settings.hospital)
+            self.fsm = HospitalFSM(by_id, list(cabinets), self.config.hospital)
         self.saved_progress: dict[str, Any] | None = None
         self._save_progress()
         self.alive: set[str] = set()
@@ -345,7 +342,7 @@ class HospitalSupervisor(SupervisorService):
         tracking = (
             estimate is not None
             and estimate.status == "tracking"
-            and scan.stamp - estimate.stamp <= self.settings.hospital.plan_timeout_s
+            and scan.stamp - estimate.stamp <= self.config.hospital.plan_timeout_s
         )
         pose = None if estimate is None else (estimate.x, estimate.y, estimate.a)
         path = self.paths.get()

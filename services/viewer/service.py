@@ -68,7 +68,7 @@ class ViewerConfig(StrictModel):
     watch_s: float = Field(2.0, gt=0)  # the live views are drawn this long after a page asks
 
 
-class ViewerService(Service):
+class ViewerService(Service[ViewerConfig]):
     name = "viewer"
     description = "PICO viewer: the world map and PICO's point of view, over HTTP."
     Config = ViewerConfig
@@ -89,9 +89,8 @@ class ViewerService(Service):
             self.http = ThreadingHTTPServer(http, self._handler())
             self.http.daemon_threads = True
         super().__init__(options, config)
-        self.settings: ViewerConfig = self.config  # type: ignore[assignment]
         self.world = world
-        self.frame = MapFrame.around(world, self.settings.width_px)
+        self.frame = MapFrame.around(world, self.config.width_px)
         self.snapshots = snapshots
         if snapshots is not None:
             snapshots.mkdir(parents=True, exist_ok=True)
@@ -99,7 +98,7 @@ class ViewerService(Service):
         if video is not None:
             video.parent.mkdir(parents=True, exist_ok=True)
             try:
-                self.video = VideoFile(video, self.settings.video_fps, self.frame.size)
+                self.video = VideoFile(video, self.config.video_fps, self.frame.size)
             except ValueError as exc:
                 raise ValueError(f"--video: {exc}") from None
         self.live = SceneState(world)  # the newest of everything: the live page
@@ -155,14 +154,14 @@ class ViewerService(Service):
 
     @classmethod
     def from_args(
-        cls, args: argparse.Namespace, options: SessionOptions, config: StrictModel
-    ) -> Service:
+        cls, args: argparse.Namespace, options: SessionOptions, config: ViewerConfig
+    ) -> Service[ViewerConfig]:
         host, _, port = args.http.rpartition(":")
         if not host or not port.isdigit():
             raise ValueError(f"--http: '{args.http}' is not HOST:PORT")
         return cls(
             options,
-            config,  # type: ignore[arg-type]
+            config,
             world=load_world(args.world),
             http=(host, int(port)),
             snapshots=args.snapshots,
@@ -210,7 +209,7 @@ class ViewerService(Service):
         messages ``lag_s`` past t have arrived (or, with ``flush``, everything queued)."""
         timeline = self.timeline
         horizon = timeline.newest if flush else self._settled(timeline.newest)
-        period = 1.0 / self.settings.video_fps
+        period = 1.0 / self.config.video_fps
         while True:
             upcoming = timeline.next_stamp()
             if self.next_frame is None and upcoming is not None:
@@ -236,10 +235,10 @@ class ViewerService(Service):
         service may fall behind)."""
         now, seen = time.monotonic(), self._newest_seen
         seen.append((now, newest))
-        while len(seen) > 1 and seen[1][0] <= now - self.settings.lag_wall_s:
+        while len(seen) > 1 and seen[1][0] <= now - self.config.lag_wall_s:
             seen.popleft()
-        then = seen[0][1] if seen[0][0] <= now - self.settings.lag_wall_s else -math.inf
-        return min(newest - self.settings.lag_s, then)
+        then = seen[0][1] if seen[0][0] <= now - self.config.lag_wall_s else -math.inf
+        return min(newest - self.config.lag_s, then)
 
     def _ask_states(self) -> None:
         states: dict[str, Any] = {}
@@ -261,7 +260,7 @@ class ViewerService(Service):
     # --- loop -------------------------------------------------------------------------------
     def watch(self) -> None:
         """A page wants the live views: draw them for ``watch_s`` from now."""
-        self._watch_until = time.monotonic() + self.settings.watch_s
+        self._watch_until = time.monotonic() + self.config.watch_s
 
     def watched(self) -> bool:
         """Whether anyone looks at the live views: a page lately, or a subscriber of the views
@@ -276,7 +275,7 @@ class ViewerService(Service):
             self._draw_live()
         else:
             self.skipped_draws += 1
-        quiet = time.monotonic() - self.last_input >= self.settings.quiet_s
+        quiet = time.monotonic() - self.last_input >= self.config.quiet_s
         self._follow_timeline(flush=quiet)
 
     def _draw_live(self) -> None:
@@ -318,13 +317,13 @@ class ViewerService(Service):
         self.snapshots_taken += 1
 
     def run(self) -> None:
-        period = 1.0 / self.settings.fps
+        period = 1.0 / self.config.fps
         next_state = 0.0
         while not self.stopping.is_set():
             self.stopping.wait(period)
             try:
                 if time.monotonic() >= next_state:
-                    next_state = time.monotonic() + self.settings.state_every_s
+                    next_state = time.monotonic() + self.config.state_every_s
                     self._ask_states()
                 self.draw()
             except Exception as exc:  # a drawing bug must not take the viewer down

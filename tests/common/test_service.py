@@ -12,14 +12,15 @@ import pytest
 
 from common.keys import Keys
 from common.messages import Odometry, Scan, Twist, encode, unpack_map
-from common.service import Latest, RateLimitedLog, RecentTicks, Service
+from common.service import EmptyConfig, Latest, RateLimitedLog, RecentTicks, Service
 from common.session import SessionOptions
 from pico.stack import alive_services
 from tests.conftest import wait_until
 
 
-class Echo(Service):
+class Echo(Service[EmptyConfig]):
     name = "echo"
+    Config = EmptyConfig
 
     def __init__(self, options: SessionOptions) -> None:
         super().__init__(options)
@@ -85,10 +86,11 @@ def test_a_wildcard_state_query_gets_one_reply_per_service(router, client):
 KEYS_CMD_VEL = Keys().cmd_vel
 
 
-class Reading(Service):
+class Reading(Service[EmptyConfig]):
     """Reads its Twists from a FIFO."""
 
     name = "reading"
+    Config = EmptyConfig
 
     def __init__(self, options: SessionOptions) -> None:
         super().__init__(options)
