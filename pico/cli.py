@@ -15,6 +15,7 @@ from typing import Any
 
 from common.world import WorldError, world_from_dict
 from pico import config_file, operator, recording, secure
+from pico.argtypes import number_up_to
 from pico.operator import IdentityError, NoRouter
 from worlds import DEFAULT_WORLD, load_world, shipped
 from worlds.escape import random_escape_room
@@ -44,15 +45,7 @@ def count(text: str) -> int:
     return value
 
 
-def hours(text: str) -> float:
-    """An argparse type: a positive number of hours."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0 or value > 1000:
-        raise argparse.ArgumentTypeError(f"must be more than 0 and at most 1000, got {text}")
-    return value
+hours = number_up_to(1000)  # an argparse type: simulated hours
 
 
 def tcp_port(text: str) -> int:

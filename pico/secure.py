@@ -40,6 +40,7 @@ from common.deployment import (
 from common.keys import check_namespace
 from common.topics import IDENTITIES, common_name
 from pico import certificates as certs
+from pico.argtypes import number_up_to
 from pico.certificates import Certificate, IPAddress
 
 DEFAULT_DAYS = 365.0
@@ -396,14 +397,7 @@ def run_deployment(secure: Path | None, endpoint: str, run_dir: Path) -> Path | 
 # --- the command line -----------------------------------------------------------------------
 
 
-def _days(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0 < value <= 36500:
-        raise argparse.ArgumentTypeError(f"must be more than 0 and at most 36500, got {text}")
-    return value
+_days = number_up_to(36500)  # an argparse type: a certificate's validity
 
 
 def add_arguments(sub: Any) -> None:
