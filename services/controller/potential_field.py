@@ -1,7 +1,8 @@
 """The seed's potential-field motion, on one scan at a time (pure numpy, robot frame).
 
 - attractive vector: unit vector towards the goal;
-- repulsive vector: every laser point within ``influence`` of the footprint pushes away from it
+- repulsive vector (``repulsion="mean"``; ``"seed_sum"`` is the seed's, ``summed_repulsion``):
+  every laser point within ``influence`` of the footprint pushes away from it
   with weight ``1/d - 1/influence``; the weighted *mean* of the push directions is used, so its
   length is 1 when everything near is on one side and near 0 between two walls (the seed
   normalised the sum to length 1, which in a corridor amplifies noise into a random push), and it
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -61,6 +63,12 @@ class FieldParams(StrictModel):
     look_reach: float = Field(
         1.8, ge=0, le=1.9
     )  # rad: a look heading keeps the travel at most this far off it (in the laser's view)
+    # "mean": the weighted mean above; "seed_sum": the seed's sum of every push within
+    # ``influence``, scaled to length 1 (``summed_repulsion``)
+    repulsion: Literal["mean", "seed_sum"] = "mean"
+    # m: the escape mission's influence, if not ``influence`` (the seed used every laser point
+    # in the escape room, 1.5 m in the hospital)
+    escape_influence: float | None = Field(None, gt=0)
 
     @model_validator(mode="after")
     def _influence_beyond_d_min_t(self) -> FieldParams:
@@ -91,9 +99,7 @@ def repulsive_field(
     """
     if len(points) == 0:
         return np.zeros(2), math.inf
-    half = np.array([FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH])
-    offset = points - np.clip(points, -half, half)
-    distance = np.hypot(offset[:, 0], offset[:, 1])
+    offset, distance = footprint_offsets(points)
     side = np.array([-heading[1], heading[0]])
     strip = FOOTPRINT_HALF_LENGTH * abs(heading[1]) + FOOTPRINT_HALF_WIDTH * abs(heading[0])
     front = FOOTPRINT_HALF_LENGTH * abs(heading[0]) + FOOTPRINT_HALF_WIDTH * abs(heading[1])
@@ -122,6 +128,37 @@ def repulsive_field(
         np.clip((params.influence - closest) / (params.influence - params.d_min_t), 0.0, 1.0)
     )
     return np.asarray(mean * fade), d_min
+
+
+def footprint_offsets(points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Each point's offset (m, robot frame) from the nearest point of the footprint, and its
+    length: 0 inside the footprint."""
+    half = np.array([FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH])
+    offset = points - np.clip(points, -half, half)
+    return offset, np.hypot(offset[:, 0], offset[:, 1])
+
+
+def summed_repulsion(points: FloatArray, influence: float) -> tuple[FloatArray, float]:
+    """The seed's repulsive field (robot frame) and ``Dmin``, the distance (m) from the
+    footprint to the nearest point in any direction.
+
+    Every point within ``influence`` of the footprint pushes straight away from it with the
+    gradient of a ``1/d`` potential (length ``1/d^2``); the sum is then scaled to length 1, "to
+    avoid that the field is stronger when PICO observes more points". So the field is as strong
+    two metres from a wall as next to it; only the Dmin weighting (``combine``) makes it stronger
+    near one. Zero with no point within reach.
+    """
+    if len(points) == 0:
+        return np.zeros(2), math.inf
+    offset, distance = footprint_offsets(points)
+    d_min = float(distance.min())
+    near = distance < influence
+    if not near.any():
+        return np.zeros(2), d_min
+    d = np.maximum(distance[near], 1e-3)
+    total = (-offset[near] / d[:, None] ** 3).sum(axis=0)
+    norm = float(np.hypot(*total))
+    return (np.asarray(total / norm) if norm > 1e-12 else np.zeros(2)), d_min
 
 
 def combine(
@@ -187,8 +224,11 @@ class PotentialField:
         )
         smoothed = to_odom.T @ self.filtered
         travel = smoothed / max(float(np.hypot(*smoothed)), 1e-9)
-        horizon = min(distance, self.params.horizon)
-        repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
+        if self.params.repulsion == "seed_sum":
+            repulsive, d_min = summed_repulsion(points, self.params.influence)
+        else:
+            horizon = min(distance, self.params.horizon)
+            repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(smoothed * scale, repulsive, d_min, self.params)
         heading_error = look_error(

@@ -63,7 +63,10 @@ class ControllerService(ScanService[ControllerConfig]):
     ) -> None:
         super().__init__(options, config)
         self.mission = mission
-        self.algorithm = CONTROLLERS[self.config.algorithm](params=self.config.field)
+        field = self.config.field
+        if mission == "escape" and field.escape_influence is not None:
+            field = field.model_copy(update={"influence": field.escape_influence})
+        self.algorithm = CONTROLLERS[self.config.algorithm](params=field)
         self.goals = self.reader(self.keys.goal, Goal)
         self.poses = self.reader(self.keys.pose, PoseEstimate)
         self.paths = self.reader(self.keys.path, Path)
