@@ -3,7 +3,8 @@
 Pure functions on numpy arrays in the robot frame (metres, radians), shared by the escape-room
 exit detection and the localizer. The seed fitted ``y = a x + b``, which cannot represent walls
 parallel to the robot's y axis; here every line is a total-least-squares fit (the principal axis
-of the points), which handles every orientation.
+of the points), which handles every orientation. ``FeatureParams.fit = "y_ax_b"`` gives the
+seed's ordinary least squares instead (the seed profile).
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ class FeatureParams(StrictModel):
     min_points: int = 6  # segments with fewer points are dropped
     corner_distance: float = 0.12  # neighbouring segment ends this close meet in a corner
     merge_angle: float = math.radians(4.0)  # neighbours this collinear are merged
+    # "total_least_squares": the principal axis; "y_ax_b": the seed's y = a x + b
+    fit: Literal["total_least_squares", "y_ax_b"] = "total_least_squares"
 
 
 @dataclass(frozen=True)
@@ -101,32 +104,46 @@ def scan_points(
     return points, beams.astype(np.int64)
 
 
-def fit_line(points: FloatArray) -> Line:
-    """Total-least-squares line through ``(N >= 2, 2)`` points (the principal axis)."""
-    centre = points.mean(axis=0)
-    d = points - centre
-    sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
-    angle = 0.5 * math.atan2(2.0 * sxy, sxx - syy)  # the major axis of the scatter matrix
+Fit = Literal["total_least_squares", "y_ax_b"]
+
+
+def _line_of_moments(centre: FloatArray, cxx: float, cyy: float, cxy: float, fit: Fit) -> Line:
+    """The line through ``centre`` fitted from the points' central second moments."""
+    if fit == "y_ax_b":
+        # ordinary least squares of y on x: slope a = cxy / cxx. Points on a line parallel to
+        # the y axis have cxx near 0 and a slope made of noise: the seed's failure
+        a = cxy / cxx if cxx > 1e-12 else math.copysign(1e12, cxy or 1.0)
+        return Line(centre, np.array([1.0, a]) / math.hypot(1.0, a))
+    angle = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # the major axis of the scatter matrix
     return Line(centre, np.array([math.cos(angle), math.sin(angle)]))
 
 
-class _PrefixSums:
-    """Running sums of x, y, x^2, y^2 and xy over the points, so that the total-least-squares
-    line of any index range costs a handful of operations instead of a pass over its points."""
+def fit_line(points: FloatArray, fit: Fit = "total_least_squares") -> Line:
+    """The line through ``(N >= 2, 2)`` points: total least squares (the principal axis), or
+    with ``fit="y_ax_b"`` the seed's ``y = a x + b`` by ordinary least squares."""
+    centre = points.mean(axis=0)
+    d = points - centre
+    sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
+    return _line_of_moments(centre, sxx, syy, sxy, fit)
 
-    def __init__(self, points: FloatArray) -> None:
+
+class _PrefixSums:
+    """Running sums of x, y, x^2, y^2 and xy over the points, so that the fitted line of any
+    index range costs a handful of operations instead of a pass over its points."""
+
+    def __init__(self, points: FloatArray, fit: Fit = "total_least_squares") -> None:
         x, y = points[:, 0], points[:, 1]
         columns = np.column_stack([x, y, x * x, y * y, x * y])
         self.sums = np.vstack([np.zeros(5), np.cumsum(columns, axis=0)])
+        self.kind: Fit = fit
 
     def fit(self, first: int, last: int) -> Line:
-        """The line ``fit_line(points[first : last + 1])`` would give."""
+        """The line ``fit_line(points[first : last + 1], fit)`` would give."""
         n = last - first + 1
         sx, sy, sxx, syy, sxy = (self.sums[last + 1] - self.sums[first]).tolist()
         mx, my = sx / n, sy / n
         cxx, cyy, cxy = sxx - n * mx * mx, syy - n * my * my, sxy - n * mx * my
-        angle = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)
-        return Line(np.array([mx, my]), np.array([math.cos(angle), math.sin(angle)]))
+        return _line_of_moments(np.array([mx, my]), cxx, cyy, cxy, self.kind)
 
 
 def _make_segment(points: FloatArray, first: int, last: int, sums: _PrefixSums) -> Segment:
@@ -187,7 +204,7 @@ def split_and_merge(
     whose fitted lines are collinear, and drops segments of fewer than ``min_points`` points.
     """
     segments: list[Segment] = []
-    sums = _PrefixSums(points) if len(points) else None
+    sums = _PrefixSums(points, params.fit) if len(points) else None
     for run_first, run_last in _runs(points, beams, params):
         assert sums is not None
         pieces = _split(points, run_first, run_last, params.split_threshold)

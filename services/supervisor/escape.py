@@ -20,10 +20,12 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
 from common.config import StrictModel
 from common.features import (
     FeatureParams,
+    Line,
     Segment,
     intersect,
     scan_points,
@@ -38,6 +40,7 @@ from common.geometry import (
 )
 
 State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
+TRAIL_SCANS = 10  # the positions kept: the way the robot moved over the last 1/3 s
 Verdict = Literal["exit", "dead_end", "unknown"]
 
 
@@ -56,6 +59,10 @@ class ExitParams(StrictModel):
     band_margin: float = 0.12  # m inside each jamb's line: hits nearer to it are a corridor wall
     settle_beams: int = 3  # beams it takes to call a mouth an exit or a dead end
     jamb_slack: float = 0.1  # m beyond a jamb's line that a hit still counts as inside its mouth
+    # "jambs": the rules above; "slopes": the seed's two cases by the slopes of the fitted lines
+    # (``find_exits_by_slopes``)
+    detector: Literal["jambs", "slopes"] = "jambs"
+    slope_tolerance: float = Field(0.2, gt=0)  # the seed's: slopes this close are "equal"
 
 
 @dataclass(frozen=True)
@@ -289,12 +296,63 @@ def _verdict(
     return "unknown"
 
 
+def slope(line: Line) -> float:
+    """The coefficient ``a`` of the line written as ``y = a x + b`` (robot frame); infinite for a
+    line parallel to the y axis, which that form cannot write."""
+    dx, dy = float(line.direction[0]), float(line.direction[1])
+    return dy / dx if abs(dx) > 1e-12 else math.copysign(math.inf, dy)
+
+
+def seed_case(a: Line, b: Line, tolerance: float) -> Literal[1, 2] | None:
+    """Which of the seed's two cases two fitted lines show: 1 when their slopes are equal up to
+    ``tolerance`` (the walls on both sides of the corridor), 2 when ``a_j = -1 / a_k`` up to it
+    (a corridor wall and the room wall across the entrance), else None."""
+    aj, ak = slope(a), slope(b)
+    if abs(aj - ak) <= tolerance:
+        return 1
+    if ak != 0 and math.isfinite(ak) and abs(aj + 1.0 / ak) <= tolerance:
+        return 2
+    return None
+
+
+def find_exits_by_slopes(segments: list[Segment], params: ExitParams = ExitParams()) -> list[Mouth]:
+    """The seed's exit detection (robot frame), nearest first: a corridor is possibly seen
+    where an edge lies between two subsequent segments (a jump or a gap). In case 1
+    (``seed_case``) the edge furthest from the robot, in case 2 the one closest to it, is joined
+    by a line perpendicular to the line fit of the opposite wall; the middle of that line is the
+    target. Gaps narrower than ``min_width`` (block walls) are no exit. The mouth's normal runs
+    along the opposite wall, away from the robot."""
+    mouths: list[Mouth] = []
+    for j in range(len(segments) - 1):
+        a, b = segments[j], segments[j + 1]
+        if float(np.linalg.norm(b.start - a.end)) <= params.break_distance:
+            continue  # a corner, not an edge
+        case = seed_case(a.line, b.line, params.slope_tolerance)
+        if case is None:
+            continue
+        ends = [(a.end, b.line), (b.start, a.line)]  # an edge, and the wall opposite it
+        ends.sort(key=lambda e: float(np.linalg.norm(e[0])), reverse=case == 1)
+        edge, opposite = ends[0]
+        foot = opposite.project(edge[None, :])[0]
+        width = float(np.linalg.norm(foot - edge))
+        if not params.min_width <= width <= params.max_width:
+            continue
+        along = opposite.direction
+        mid = (edge + foot) / 2
+        normal = along if float(along @ mid) >= 0 else -along
+        mouths.append(Mouth(edge.copy(), foot, np.asarray(normal)))
+    return sorted(mouths, key=lambda m: float(np.linalg.norm(m.mid)))
+
+
 def find_exits(
     segments: list[Segment], params: ExitParams = ExitParams(), points: FloatArray | None = None
 ) -> list[Mouth]:
     """Corridor entrances seen in one scan (robot frame), nearest first. With the scan's
     ``points``, a mouth the laser does not look through (a wall seen edge-on with a hole in
-    its points, say) is dropped."""
+    its points, say) is dropped. ``params.detector = "slopes"``: the seed's detection instead
+    (``find_exits_by_slopes``)."""
+    if params.detector == "slopes":
+        return find_exits_by_slopes(segments, params)
     mouths: list[Mouth] = _corridors(segments, params)
     for j in range(len(segments) - 1):
         a, b = segments[j], segments[j + 1]
@@ -323,7 +381,9 @@ class EscapeParams(StrictModel):
     approach: float = 0.35  # the entry point this far in front of the mouth
     side_margin: float = 0.3  # keep the robot's centre this far from a jamb when it crosses
     in_mouth: float = 0.1  # depth (m along the normal) beyond which the robot is in the corridor
-    scan_turn: float = 2.4  # rad turned on the spot to see behind (the laser covers 4 of 2 pi)
+    # rad turned on the spot to see behind at the start (the laser covers 4 of 2 pi; the seed
+    # turned 2 pi)
+    scan_turn: float = Field(2.4, gt=0, le=2 * math.pi)
     update_until: float = -0.6  # refine the mouth from new scans until this close to it
     line_up: float = 0.05  # lateral slack (m) beyond which the robot is not lined up
     turn_room: float = 0.1  # m to spare on each side to turn inside a mouth
@@ -347,6 +407,20 @@ class EscapeParams(StrictModel):
     view_from: float = 1.2  # m in front of a mouth not seen to run on: its entry point
     explore_reached: float = 0.5  # m: exploring has got where it headed for
     explore_s: float = 8.0  # s: or it looks again after this long on the way
+    # the seed's ways, one option each (the seed profile, deploy/profiles/seed.json):
+    # EXECUTING: "mouth" keeps the chosen mouth, settles it by a look, lines up and drops a
+    # wrong one; "detected" is the seed's attractive field on the target detected now (the
+    # last one while none is)
+    targeting: Literal["mouth", "detected"] = "mouth"
+    # EXPLORING: "farthest" heads for the far 30 % of the points; "straight" is the seed's
+    # point ``explore_ahead`` m ahead along the way the robot moves, until a wall turns it
+    explore: Literal["farthest", "straight"] = "farthest"
+    explore_ahead: float = Field(1.0, gt=0)
+    # REACHED: "depth" is ``deep`` - 0.3 m into the corridor; "no_walls" the seed's "the final
+    # target reached (within ``reached_radius``) and no wall seen ahead"
+    reached: Literal["depth", "no_walls"] = "depth"
+    reached_radius: float = Field(0.3, gt=0)
+    look_around: bool = True  # look where the laser has not looked on the way (``look_heading``)
 
 
 def max_tilt(width: float, params: EscapeParams) -> float:
@@ -466,6 +540,10 @@ class EscapeFSM:
     seen: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     look: float | None = None  # the heading of the sweep under way (``look_heading``)
     explore: tuple[float, FloatArray] | None = None  # since when, and where, exploring heads
+    turned: float = 0.0  # rad turned so far in INITIALIZING
+    heading: float | None = None  # the heading of the last scan
+    trail: list[FloatArray] = field(default_factory=list)  # the last positions, oldest first
+    target: Target | None = None  # the last target given
     _progress: tuple[float, float] = (0.0, math.inf)  # (when, how far from the goal) last gained
 
     def _dead(self, mouth: Mouth) -> bool:
@@ -573,6 +651,7 @@ class EscapeFSM:
         blocked: bool = False,
         verdict: Verdict = "unknown",
         middle: float | None = None,
+        walls: bool = True,
     ) -> Target:
         """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points,
         whether the scan shows a wall before the mouth the robot is heading for, and what a look
@@ -581,11 +660,35 @@ class EscapeFSM:
         robot gets no nearer for a while, and swapped for one seen to be an exit. On the way
         to a mouth not yet seen to be an exit, and while exploring, the robot looks where the
         laser has not looked yet (``look_heading``). Inside the corridor, ``middle`` (where the
-        laser sees its middle, ``corridor_middle``) re-centres the chosen mouth."""
+        laser sees its middle, ``corridor_middle``) re-centres the chosen mouth. ``walls``:
+        whether the scan shows a wall ahead (``reached = "no_walls"``)."""
+        self.target = self._update(stamp, pose, mouths, centroid, blocked, verdict, middle, walls)
+        return self.target
+
+    def _update(
+        self,
+        stamp: float,
+        pose: tuple[float, float, float],
+        mouths: list[Mouth],
+        centroid: FloatArray | None,
+        blocked: bool,
+        verdict: Verdict,
+        middle: float | None,
+        walls: bool,
+    ) -> Target:
         position = np.array(pose[:2])
         if len(self.seen) != self.params.look_bins:
             self.seen = np.zeros(self.params.look_bins, dtype=bool)
         looked_along(self.seen, pose[2], self.params.field_of_view - self.params.look_margin)
+        if self.state == "INITIALIZING" and self.heading is not None:
+            self.turned += abs(wrap_angle(pose[2] - self.heading))
+        self.heading = pose[2]
+        self.trail = [*self.trail[-TRAIL_SCANS + 1 :], position]
+        if self.params.targeting == "detected":
+            chosen = self._detected(stamp, pose, mouths, walls)
+            if chosen is not None:
+                return chosen
+            return self._not_executing(stamp, pose, centroid)
         if self.state == "EXECUTING" and self.mouth is not None:
             self._check(stamp, position, verdict, blocked)
         self.dead_ends += [m for m in mouths if m.verdict == "dead_end" and not self._dead(m)]
@@ -607,7 +710,8 @@ class EscapeFSM:
                 self.mouth = replace(
                     self.mouth, near=self.mouth.near + shift, far=self.mouth.far + shift
                 )
-            if depth >= self.params.deep - 0.3:
+            final = self.mouth.mid + self.mouth.normal * self.params.deep
+            if self._reached(position, final, walls):
                 self._go(stamp, "REACHED")
             else:
                 # a mouth not seen to run on is approached from in front, where a look settles
@@ -622,16 +726,67 @@ class EscapeFSM:
                     self._look(position, goal) if unsettled and not self.entering and far else None
                 )
                 return Target(float(goal[0]), float(goal[1]), heading, look)
+        return self._not_executing(stamp, pose, centroid)
+
+    def _not_executing(
+        self, stamp: float, pose: tuple[float, float, float], centroid: FloatArray | None
+    ) -> Target:
+        """REACHED: stand; INITIALIZING: turn ``scan_turn`` in all; EXPLORING as ``explore``."""
         if self.state == "REACHED":
             return Target(pose[0], pose[1], pose[2])
         if self.state == "INITIALIZING":
-            if self.turn_goal is None:
-                self.turn_goal = wrap_angle(pose[2] + self.params.scan_turn)
-            if abs(wrap_angle(pose[2] - self.turn_goal)) < 0.1:
+            left = self.params.scan_turn - self.turned
+            if left < 0.1:
                 self._go(stamp, "EXPLORING")
             else:
+                # aim at the turn's end once it is less than half a turn away (a heading
+                # further than that would be reached the short way round, backwards)
+                if self.turn_goal is None or left > math.pi:
+                    start = pose[2] - self.turned
+                    ahead = start + self.params.scan_turn if left <= math.pi else pose[2] + 1.5
+                    self.turn_goal = wrap_angle(ahead)
                 return Target(pose[0], pose[1], self.turn_goal)
+        if self.params.explore == "straight":
+            return self._explore_straight(pose)
         return self._explore(stamp, pose, centroid)
+
+    def _reached(self, position: FloatArray, final: FloatArray, walls: bool) -> bool:
+        """Whether the robot is out (``reached``): ``deep`` - 0.3 m past the chosen mouth, or
+        (the seed's) within ``reached_radius`` of the ``final`` target with no wall ahead."""
+        if self.params.reached == "no_walls":
+            near = float(np.linalg.norm(final - position)) < self.params.reached_radius
+            return near and not walls
+        assert self.mouth is not None
+        return float((position - self.mouth.mid) @ self.mouth.normal) >= self.params.deep - 0.3
+
+    def _detected(
+        self, stamp: float, pose: tuple[float, float, float], mouths: list[Mouth], walls: bool
+    ) -> Target | None:
+        """The seed's EXECUTING (``targeting = "detected"``): the attractive field on the
+        nearest target detected now, on the last one while none is; None outside EXECUTING."""
+        position = np.array(pose[:2])
+        if mouths and self.state != "REACHED":
+            self.mouth = min(mouths, key=lambda m: float(np.linalg.norm(m.mid - position)))
+            if self.state != "EXECUTING":
+                self._go(stamp, "EXECUTING")
+        if self.state != "EXECUTING" or self.mouth is None:
+            return None
+        goal = self.mouth.mid
+        if self._reached(position, goal, walls):
+            self._go(stamp, "REACHED")
+            return None
+        return Target(float(goal[0]), float(goal[1]), math.atan2(*(goal - position)[::-1]))
+
+    def _explore_straight(self, pose: tuple[float, float, float]) -> Target:
+        """The seed's EXPLORING: a point ``explore_ahead`` m ahead along the way the robot has
+        moved lately (its heading while it stands), so that when a wall's repulsion turns the
+        motion, the point turns with it and the robot turns away from the wall."""
+        position = np.array(pose[:2])
+        moved = position - self.trail[0] if self.trail else np.zeros(2)
+        way = math.atan2(moved[1], moved[0]) if float(np.hypot(*moved)) > 0.02 else pose[2]
+        ahead = position + self.params.explore_ahead * np.array([math.cos(way), math.sin(way)])
+        look = self._look(position, ahead)
+        return Target(float(ahead[0]), float(ahead[1]), way, look)
 
     def _explore(
         self, stamp: float, pose: tuple[float, float, float], centroid: FloatArray | None
@@ -647,7 +802,7 @@ class EscapeFSM:
                 return Target(float(place[0]), float(place[1]), travel)
         self.explore = None
         if centroid is None or float(np.linalg.norm(centroid - position)) < 0.3:
-            self.turn_goal = wrap_angle(pose[2] + self.params.scan_turn)
+            self.turn_goal = wrap_angle(pose[2] + min(self.params.scan_turn, 2.4))
             return Target(pose[0], pose[1], self.turn_goal)
         # with no mouth in mind, look all round before setting off (what is behind may be it)
         look = self._look(position, centroid, math.pi)
@@ -662,6 +817,8 @@ class EscapeFSM:
     ) -> float | None:
         """The heading to look along on the way to ``goal`` (``look_heading``); ``reach``
         (rad) how far off the travel it may be (standing: pi)."""
+        if not self.params.look_around:
+            return None
         travel = math.atan2(*(goal - position)[::-1])
         p = self.params
         fov = p.field_of_view - p.look_margin
@@ -744,7 +901,16 @@ def decide(
     )
     inside = chosen is not None and float(-chosen.mid @ chosen.normal) > fsm.params.in_mouth
     middle = corridor_middle(points, chosen) if chosen is not None and inside else None
-    return fsm.update(stamp, pose, mouths, centroid, blocked, verdict, middle)
+    walls = fsm.params.reached != "no_walls" or walls_ahead(
+        split_and_merge(points, scan.indices, features)
+    )
+    return fsm.update(stamp, pose, mouths, centroid, blocked, verdict, middle, walls)
+
+
+def walls_ahead(segments: list[Segment]) -> bool:
+    """Whether any wall (a fitted segment, robot frame) reaches in front of the robot: the
+    seed's "it no longer detects any walls" once out, with the walls behind it left out."""
+    return any(float(s.start[0]) > 0 or float(s.end[0]) > 0 for s in segments)
 
 
 def corridor_middle(
