@@ -731,7 +731,8 @@ def load_config(path: Path | None, service: str, model: type[M]) -> tuple[dict[s
     )
     known = ["zenoh", "lockstep", *SERVICES]
     for key in data:
-        if key not in known:  # (YAML may give a key that is not a string: `on:`, `1:`)
+        comment = isinstance(key, str) and key.startswith("_")  # as in every section
+        if key not in known and not comment:  # (YAML may give a key that is not a string: `on:`)
             raise ConfigError(f"{path}: unknown section '{key}'{did_you_mean(str(key), known)}")
     zenoh_section = data.get("zenoh", {})
     if not isinstance(zenoh_section, dict):

@@ -25,6 +25,7 @@ from common.session import SessionOptions, open_session
 from common.tick import RATE_HZ
 from common.world import World
 from pico.evaluation import pocket_depth_reached
+from pico.profiles import DEFAULT_PROFILE
 from pico.progress import Progress
 from pico.stack import StackError, free_port
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
@@ -232,8 +233,17 @@ def speed_line(factors: list[float], bare: list[float]) -> str:
     return f"stack x{stack:.1f} / bare chain x{chain:.1f} = {stack / chain:.2f}" if chain else ""
 
 
-def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0) -> int:
-    """The seed's three rooms plus ``rooms`` generated ones, each a real lockstep ``pico run``."""
+def run_escape_bench(
+    rooms: int,
+    seed: int,
+    report: Path,
+    timeout: float = 120.0,
+    profile: str | None = None,
+    config: Path | None = None,
+    quiet: bool = False,
+) -> int:
+    """The seed's three rooms plus ``rooms`` generated ones, each a real lockstep ``pico run``
+    with ``profile`` and ``config``; ``quiet``: only the summary line, no row per room."""
     from pico.run import run_mission
     from worlds.escape import random_escape_room
 
@@ -243,22 +253,28 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         path = workdir / f"escape_random_{k}.json"
         path.write_text(json.dumps(random_escape_room(k)))
         worlds.append(str(path))
-    print(f"pico bench escape: {len(worlds)} rooms in lockstep, {os.cpu_count()} cores", flush=True)
+    say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
+    named = profile or DEFAULT_PROFILE
+    say(
+        f"pico bench escape: {len(worlds)} rooms in lockstep, profile {named},"
+        f" {os.cpu_count()} cores"
+    )
     columns = ("room", "pockets", "ok", "time_s", "bound_s", "ratio", "coll", "clear_m", "in_m")
     widths = (-28, 7, 3, 7, 7, 6, 4, 7, 5)
     header = " ".join(
         f"{name:{'<' if w < 0 else '>'}{abs(w)}}" for name, w in zip(columns, widths, strict=True)
     )
     progress = Progress(len(worlds))
-    print(progress.blank + header + " trace")
+    say(progress.blank + header + " trace")
     results = []
     bare = [bare_chain_factor(load_world(SEED_ROOMS[0]))]
     for world in worlds:
         trace = workdir / f"{Path(world).stem}.csv"
         try:
             result = run_mission(
-                world, mission="escape", lockstep=True, timeout=timeout, quiet=True, trace=trace
-            )
+                world, mission="escape", lockstep=True, timeout=timeout, quiet=True, trace=trace,
+                profile=profile, config=config,
+            )  # fmt: skip
         except StackError as exc:  # one room that cannot start does not end the suite
             result = {
                 "world": Path(world).stem,
@@ -277,18 +293,18 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         result["pockets"] = len(room.get("pockets", []))
         result["pocket_entry_m"] = pocket_entry(room, trace)
         results.append(result)
-        print(
+        say(
             f"{progress.prefix(len(results))}{result['world']:<28} {result['pockets']:>7} "
             f"{'yes' if result['success'] else 'NO':>3} "
             f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions'] or 0:>4} "
             f"{result['min_clearance_m'] or 0.0:7.3f} {result['pocket_entry_m']:5.2f} "
-            f"{result['trace_digest']}",
-            flush=True,
+            f"{result['trace_digest']}"
         )
     bare.append(bare_chain_factor(load_world(SEED_ROOMS[0])))
     ratios = sorted(r["ratio"] for r in results)
     worst = sorted(results, key=lambda r: -r["ratio"])[:3]
     summary = {
+        "profile": named,
         "rooms": len(results),
         "succeeded": sum(r["success"] for r in results),
         "collisions": sum(r["collisions"] or 0 for r in results),
@@ -301,7 +317,7 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         "digest": suite_digest([r["trace_digest"] for r in results]),
         "speed": speed_line([r.get("realtime_factor") or 0.0 for r in results], bare),
     }
-    print(
+    say(
         f"summary: {summary['succeeded']}/{summary['rooms']} escaped, "
         f"{summary['collisions']} collisions, time/lower bound "
         f"median {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f} "
@@ -309,17 +325,22 @@ def run_escape_bench(rooms: int, seed: int, report: Path, timeout: float = 120.0
         f"pockets entered in {summary['pockets_entered']} rooms "
         f"(deepest {summary['deepest_pocket_entry_m']:.2f} m past the mouth)"
     )
-    print(f"digest: {summary['digest']} (of every trace; the same seeds give the same digest)")
-    print(f"speed: {summary['speed']} (medians; the bare chain before and after the suite)")
-    return finish_suite(report, summary, results, summary["rooms"])
+    say(f"digest: {summary['digest']} (of every trace; the same seeds give the same digest)")
+    say(f"speed: {summary['speed']} (medians; the bare chain before and after the suite)")
+    return finish_suite(report, summary, results, summary["rooms"], quiet)
 
 
 def finish_suite(
-    report: Path, summary: dict[str, Any], results: list[dict[str, Any]], total: int
+    report: Path,
+    summary: dict[str, Any],
+    results: list[dict[str, Any]],
+    total: int,
+    quiet: bool = False,
 ) -> int:
     """Write a mission suite's report; exit code 0 only if every run succeeded untouched."""
     report.write_text(
         json.dumps({"summary": summary, "runs": results}, indent=2, default=str) + "\n"
     )
-    print(f"report written to {report}")
+    if not quiet:
+        print(f"report written to {report}")
     return 0 if summary["succeeded"] == total and summary["collisions"] == 0 else 1

@@ -66,12 +66,18 @@ def saturated(cores: int) -> Iterator[None]:
 
 
 def _mission(
-    world: str, cabinets: list[int], kills: list[Kill], timeout: float, *, lockstep: bool = True
+    world: str,
+    cabinets: list[int],
+    kills: list[Kill],
+    timeout: float,
+    *,
+    lockstep: bool = True,
+    profile: str | None = None,
 ) -> dict[str, Any]:
     try:
         return run_mission(
             world, mission="hospital", cabinets=cabinets, timeout=timeout, quiet=True,
-            kills=kills, lockstep=lockstep, speed=1.0,
+            kills=kills, lockstep=lockstep, speed=1.0, profile=profile,
         )  # fmt: skip
     except StackError as exc:
         return {"success": False, "reason": str(exc), "sim_time_s": 0.0, "cabinets": [],
@@ -79,7 +85,13 @@ def _mission(
 
 
 def run_chaos_bench(
-    runs: int, kills: int, seed: int, report: Path, overload: int = 3, timeout: float = 400.0
+    runs: int,
+    kills: int,
+    seed: int,
+    report: Path,
+    overload: int = 3,
+    timeout: float = 400.0,
+    profile: str | None = None,
 ) -> int:
     workdir = Path(tempfile.mkdtemp(prefix="pico-bench-chaos-"))
     cores = os.cpu_count() or 1
@@ -98,9 +110,9 @@ def run_chaos_bench(
         raw, cabinets = hospital_variant(k)
         path = workdir / f"{raw['name']}.json"
         path.write_text(json.dumps(raw))
-        calm = _mission(str(path), cabinets, [], timeout)
+        calm = _mission(str(path), cabinets, [], timeout, profile=profile)
         plan = chaos_plan(k, calm["sim_time_s"] or 30.0, kills)
-        chaos = _mission(str(path), cabinets, plan, timeout)
+        chaos = _mission(str(path), cabinets, plan, timeout, profile=profile)
         visited = [c["id"] for c in chaos["cabinets"] if c["reached"]]
         expected = [c["id"] for c in calm["cabinets"] if c["reached"]]
         recoveries = [f["recovery_s"] for f in chaos["faults"] if f["scheduled"]]
@@ -116,7 +128,7 @@ def run_chaos_bench(
         }  # fmt: skip
         if len(results) < overload:
             with saturated(cores):
-                loaded = _mission(str(path), cabinets, [], timeout, lockstep=False)
+                loaded = _mission(str(path), cabinets, [], timeout, lockstep=False, profile=profile)
             result["overload"] = _overload(loaded, expected, calm["sim_time_s"])
         results.append(result)
         shown = " ".join(

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from common.world import WorldError, world_from_dict
-from pico import config_file, operator, recording, secure
+from pico import config_file, operator, profiles, recording, secure
 from pico.argtypes import number_up_to
 from pico.operator import IdentityError, NoRouter
 from worlds import DEFAULT_WORLD, load_world, shipped
@@ -73,27 +73,34 @@ def _bench_sim(args: argparse.Namespace) -> int:
 def _bench_escape(args: argparse.Namespace) -> int:
     from pico.bench import run_escape_bench
 
-    return run_escape_bench(args.rooms, args.seed, args.report or Path("bench-escape.json"))
+    report = args.report or Path("bench-escape.json")
+    return run_escape_bench(args.rooms, args.seed, report, profile=args.profile)
 
 
 def _bench_hospital(args: argparse.Namespace) -> int:
     from pico.hospital_bench import run_hospital_bench
 
-    return run_hospital_bench(args.scenarios, args.seed, args.report or Path("bench-hospital.json"))
+    report = args.report or Path("bench-hospital.json")
+    return run_hospital_bench(args.scenarios, args.seed, report, profile=args.profile)
 
 
 def _bench_chaos(args: argparse.Namespace) -> int:
     from pico.chaos_bench import run_chaos_bench
 
     return run_chaos_bench(
-        args.runs, args.kills, args.seed, args.report or Path("bench-chaos.json"), args.overload
+        args.runs,
+        args.kills,
+        args.seed,
+        args.report or Path("bench-chaos.json"),
+        args.overload,
+        profile=args.profile,
     )
 
 
 def _bench_soak(args: argparse.Namespace) -> int:
     from pico.soak_bench import run_soak_bench
 
-    return run_soak_bench(args.hours, args.report or Path("bench-soak.json"))
+    return run_soak_bench(args.hours, args.report or Path("bench-soak.json"), args.profile)
 
 
 def _bench_planner(args: argparse.Namespace) -> int:
@@ -111,7 +118,7 @@ def _bench_mapper(args: argparse.Namespace) -> int:
 def _bench_latency(args: argparse.Namespace) -> int:
     from pico.latency_bench import run_latency_bench
 
-    return run_latency_bench(args.world, args.cabinets, args.runs, args.report)
+    return run_latency_bench(args.world, args.cabinets, args.runs, args.report, args.profile)
 
 
 def _bench_localizer(args: argparse.Namespace) -> int:
@@ -164,6 +171,7 @@ def _add_bench(sub: Any) -> None:
     )  # fmt: skip
     escape.add_argument("--rooms", type=positive, default=50, help="generated rooms (default 50)")
     seed(escape)
+    profiles.add_argument(escape)
     hospital = suite(
         "hospital", "the shipped hospital and generated variants, real processes in lockstep",
         _bench_hospital, " (default: bench-hospital.json)",
@@ -172,6 +180,7 @@ def _add_bench(sub: Any) -> None:
         "--scenarios", type=positive, default=20, help="generated variants (default 20)"
     )
     seed(hospital)
+    profiles.add_argument(hospital)
     chaos = suite(
         "chaos", "hospitals run calm and with kill -9 of each service at random moments",
         _bench_chaos, " (default: bench-chaos.json)",
@@ -185,11 +194,13 @@ def _add_bench(sub: Any) -> None:
         help="the first N hospitals also at --speed 1 with every core kept busy (default 3)",
     )  # fmt: skip
     seed(chaos)
+    profiles.add_argument(chaos)
     soak = suite(
         "soak", "one mission given its cabinets again and again: memory, timeouts, restarts",
         _bench_soak, " (default: bench-soak.json)",
     )  # fmt: skip
     soak.add_argument("--hours", type=hours, default=2.0, help="simulated hours (default 2)")
+    profiles.add_argument(soak)
     localizer = suite(
         "localizer", "scripted drives, random starts, hospitals that differ from their map",
         _bench_localizer,
@@ -226,6 +237,7 @@ def _add_bench(sub: Any) -> None:
         "--cabinets", type=int, nargs="+", default=[0, 3], help="cabinets (default 0 3)"
     )
     latency.add_argument("--runs", type=positive, default=3, help="missions (default 3)")
+    profiles.add_argument(latency)
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -321,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--config", type=Path, help="the stack's config file (a section per service), for all"
     )
+    profiles.add_argument(run)
     run.add_argument(
         "--secure",
         type=Path,
@@ -474,6 +487,7 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")
     up.add_argument("--http", default="127.0.0.1:8080", help="where the viewer serves")
     up.add_argument("--logs", type=Path, help="folder for the services' logs (default: a temp one)")
+    profiles.add_argument(up)
     operator.add_connection_arguments(up, identity=False)
     up.set_defaults(func=operator.up)
     return parser

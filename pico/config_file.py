@@ -74,6 +74,7 @@ def schema() -> dict[str, Any]:
         "title": "PICO stack config file",
         "type": "object",
         "additionalProperties": False,
+        "patternProperties": {"^_": {"description": "a comment: keys starting with _ are ignored"}},
         "properties": properties,
         **shared,
     }

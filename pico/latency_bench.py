@@ -25,12 +25,16 @@ def latency_ticks(p99_ms: float) -> int:
     return max(1, math.ceil(p99_ms / (DT * 1000)))
 
 
-def run_latency_bench(world: str, cabinets: list[int], runs: int, report: Path | None) -> int:
+def run_latency_bench(
+    world: str, cabinets: list[int], runs: int, report: Path | None, profile: str | None = None
+) -> int:
     print(f"pico bench latency: {world}, cabinets {cabinets}, {runs} runs at --speed 1")
     per_service: dict[str, list[dict[str, float]]] = {}
     results = []
     for k in range(runs):
-        result = run_mission(world, cabinets=cabinets, lockstep=False, speed=1.0, quiet=True)
+        result = run_mission(
+            world, cabinets=cabinets, lockstep=False, speed=1.0, quiet=True, profile=profile
+        )
         results.append(result)
         print(f"  run {k + 1}: {result['reason']} in {result['sim_time_s']:.2f} s", flush=True)
         for name, timing in (result.get("handle_ms") or {}).items():

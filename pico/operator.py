@@ -28,6 +28,7 @@ from common.messages import MessageError, unpack_map
 from common.roster import SERVICES
 from common.session import SessionOptions, open_session
 from pico import introspect
+from pico.profiles import ProfileError, profile_path
 from pico.stack import Stack, StackError, alive_services
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -302,7 +303,12 @@ def up(args: argparse.Namespace) -> int:
     log_dir = Path(args.logs or tempfile.mkdtemp(prefix="pico-up-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     services = up_flags(args.world, args.http)
-    with Stack(args.endpoint, args.namespace, log_dir=log_dir) as stack:
+    try:
+        config = None if args.profile is None else profile_path(args.profile)
+    except ProfileError as exc:
+        print(f"pico: {exc}", file=sys.stderr)
+        return 2
+    with Stack(args.endpoint, args.namespace, log_dir=log_dir, config=config) as stack:
         try:
             stack.start_router()
             for name, flags in services.items():

@@ -52,6 +52,7 @@ from pico.evaluation import (
     past_finish,
     recovery_s,
 )
+from pico.profiles import DEFAULT_PROFILE, profile_path, stack_config
 from pico.recording import LiveView, Recorder, host_port, writable
 from pico.secure import run_deployment, run_endpoint
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
@@ -430,6 +431,7 @@ def run_mission(
     record: Path | None = None,
     foxglove: str | None = None,
     config: Path | None = None,
+    profile: str | None = None,
     prefixes: dict[str, list[str]] | None = None,
     secure: Path | None = None,
     start_order: Sequence[str] | None = None,
@@ -490,7 +492,10 @@ def run_mission(
     clock = ["--clock", "lockstep"] if lockstep else ["--clock", "realtime", "--speed", str(speed)]
     if config is not None and not config.is_file():  # (each service checks its section)
         raise ValueError(f"--config: {config}: no such file")
+    if profile is not None:
+        profile_path(profile)  # a profile that is not there stops the run before anything starts
     log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
+    config = stack_config(profile, config, log_dir)
     secure = run_deployment(secure, endpoint, log_dir)  # --secure alone: made for this run
     peers = secure is None and not prefixes and _loopback(endpoint)
     stack = Stack(
@@ -498,7 +503,8 @@ def run_mission(
     )
     with stack:
         pace = "lockstep" if lockstep else f"realtime x{speed}"
-        say(f"pico run: {world.name}, mission {mission}, {pace}, router {endpoint}")
+        shown = "" if profile is None else f", profile {profile}"
+        say(f"pico run: {world.name}, mission {mission}, {pace}{shown}, router {endpoint}")
         stack.start_router()
         # every tick in order, the latency model; the simulator waits for the run's services
         # from tick 0
@@ -609,6 +615,7 @@ def run_mission(
         else _judge_cabinets(world, cabinets or [], rec, supervisor_state),
         "localization": None if mission == "escape" else _localization(rec),
         "escape": {"finish_t": finish_t} if mission == "escape" else None,
+        "profile": profile or DEFAULT_PROFILE,  # extension: the profile the services ran with
         "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
         "restarts": restarts,
@@ -791,6 +798,7 @@ def main_run(args: Any) -> int:
             record=args.record,
             foxglove=args.foxglove,
             config=args.config,
+            profile=args.profile,
             secure=args.secure,
             start_order=None if args.start_order is None else args.start_order.split(","),
             kills=args.kill or (),

@@ -30,14 +30,14 @@ def peak_after(soak: dict[str, Any], name: str) -> float | None:
     return max(known) if known else None
 
 
-def run_soak_bench(hours: float, report: Path) -> int:
+def run_soak_bench(hours: float, report: Path, profile: str | None = None) -> int:
     seconds = hours * 3600
     print(f"pico bench soak: hospital, cabinets {DEFAULT_CABINETS} again and again for"
           f" {seconds:.0f} s of simulated time, lockstep")  # fmt: skip
     try:
         result = run_mission(
             "hospital", cabinets=DEFAULT_CABINETS, timeout=seconds, soak=True, quiet=True,
-            soak_progress=lambda line: print(line, flush=True),
+            soak_progress=lambda line: print(line, flush=True), profile=profile,
         )  # fmt: skip
     except StackError as exc:
         print(f"pico: {exc}", flush=True)
