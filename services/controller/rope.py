@@ -8,12 +8,14 @@ cut, the repulsive field keeps the robot off walls), a short one a fine path.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from common.config import StrictModel
 from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, FloatArray
+from services.controller.potential_field import summed_repulsion
 
 
 class RopeParams(StrictModel):
@@ -27,6 +29,9 @@ class RopeParams(StrictModel):
     repel_speed: float = Field(0.25, gt=0)  # m/s while following the repulsive field
     turn_speed: float = Field(0.6, gt=0)  # rad/s of a turn on the spot (a search's full view)
     turn_clearance: float = Field(0.3, gt=0)  # m: nearer than this, step away before turning
+    # how a recovery's repel moves (``repel_command``): "nearest_point", straight away from the
+    # nearest laser point; "field_gradient", the seed's: along its repulsive field gradient
+    recovery: Literal["nearest_point", "field_gradient"] = "nearest_point"
 
 
 def rope_target(
@@ -85,3 +90,18 @@ def away_from_nearest(points: FloatArray, speed: float) -> tuple[float, float]:
     nearest = points[int(np.argmin(footprint_distance(points)))]
     norm = float(np.hypot(*nearest))
     return (-speed * nearest[0] / norm, -speed * nearest[1] / norm) if norm > 0 else (0.0, 0.0)
+
+
+def repel_command(points: FloatArray, params: RopeParams, influence: float) -> tuple[float, float]:
+    """The robot-frame velocity of a recovery's repel (the supervisor's ``repel`` request).
+
+    - ``"nearest_point"``: ``repel_speed`` straight away from the nearest laser point (one
+      point decides: between two walls, away from the nearer one only);
+    - ``"field_gradient"``: the seed's, "follow its repulsive field gradient": the summed
+      ``1/d^2`` pushes of every point within ``influence`` of the footprint, scaled to length 1
+      (``summed_repulsion``), times ``repel_speed``; nothing within reach: stand still.
+    """
+    if params.recovery == "nearest_point":
+        return away_from_nearest(points, params.repel_speed)
+    field, _ = summed_repulsion(points, influence)
+    return (params.repel_speed * float(field[0]), params.repel_speed * float(field[1]))

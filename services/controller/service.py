@@ -26,8 +26,8 @@ from common.session import SessionOptions
 from services.controller.potential_field import CONTROLLERS, FieldParams
 from services.controller.rope import (
     RopeParams,
-    away_from_nearest,
     blocked_ahead,
+    repel_command,
     rope_target,
     turn_on_spot,
 )
@@ -179,7 +179,7 @@ class ControllerService(ScanService[ControllerConfig]):
         if pose is None:
             return (0.0, 0.0, 0.0)
         if scan.stamp < self.repel_until:
-            vx, vy = away_from_nearest(points, rope.repel_speed)
+            vx, vy = repel_command(points, rope, self.config.field.influence)
             return (vx, vy, 0.0)
         if goal is None:
             return (0.0, 0.0, 0.0)

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from services.controller.rope import RopeParams, turn_on_spot
+from services.controller.rope import RopeParams, away_from_nearest, repel_command, turn_on_spot
 
 
 def test_a_turn_on_the_spot_needs_no_pose_and_steps_away_from_anything_too_near_first():
@@ -18,3 +18,47 @@ def test_a_turn_on_the_spot_needs_no_pose_and_steps_away_from_anything_too_near_
     assert va == 0.0
     assert (vx, vy) == pytest.approx((0.0, -0.25))
     assert math.hypot(vx, vy) == pytest.approx(0.25)
+
+
+# the footprint is 0.2 m long (x) and 0.4 m wide (y): its edges are at x = +-0.1, y = +-0.2
+SEED = RopeParams(recovery="field_gradient", repel_speed=0.25)
+
+
+def test_the_default_repel_is_straight_away_from_the_nearest_point():
+    points = np.array([[0.2, 0.0], [0.0, 0.4]])
+    assert RopeParams().recovery == "nearest_point"
+    assert repel_command(points, RopeParams(repel_speed=0.25), 0.5) == away_from_nearest(
+        points, 0.25
+    )
+    assert repel_command(points, RopeParams(repel_speed=0.25), 0.5) == pytest.approx((-0.25, 0.0))
+
+
+def test_the_seed_repel_pushes_straight_away_from_a_wall_on_one_side():
+    # a wall 0.3 m left of the footprint's side (y = 0.5), from x = -0.3 to 0.3: the points left
+    # and right of x = 0 push as much forward as backward, so only the -y push remains
+    wall = np.array([[x / 10, 0.5] for x in range(-3, 4)])
+    assert repel_command(wall, SEED, 0.5) == pytest.approx((0.0, -0.25), abs=1e-9)
+
+
+def test_the_seed_repel_follows_the_sum_of_two_walls():
+    # a point 0.2 m ahead of the front (x = 0.3) and one 0.2 m left of the side (y = 0.4):
+    # pushes of 1/0.2^2 along -x and -y, their sum along (-1, -1)
+    corner = np.array([[0.3, 0.0], [0.0, 0.4]])
+    s = 0.25 / math.sqrt(2)
+    assert repel_command(corner, SEED, 0.5) == pytest.approx((-s, -s))
+    # 0.1 m ahead (1/0.01 = 100) and 0.2 m left (1/0.04 = 25): along (-4, -1), not just away
+    # from the nearer one as the default does
+    uneven = np.array([[0.2, 0.0], [0.0, 0.4]])
+    assert repel_command(uneven, SEED, 0.5) == pytest.approx(
+        (-0.25 * 4 / math.sqrt(17), -0.25 / math.sqrt(17))
+    )
+
+
+def test_the_seed_repel_stands_still_with_nothing_within_reach():
+    # 0.6 m ahead of the front and 0.6 m right of the side: beyond an influence of 0.5 m ...
+    far = np.array([[0.7, 0.0], [0.0, -0.8]])
+    assert repel_command(far, SEED, 0.5) == (0.0, 0.0)
+    assert repel_command(np.zeros((0, 2)), SEED, 0.5) == (0.0, 0.0)
+    # ... but within the seed's 1.5 m: equal pushes along -x and +y
+    s = 0.25 / math.sqrt(2)
+    assert repel_command(far, SEED, 1.5) == pytest.approx((-s, s))
