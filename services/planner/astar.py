@@ -1,6 +1,6 @@
 """A* on a cost grid, by name: ``ENGINES[name](cost, start, goal)``.
 
-Both engines plan on the same grid of entry costs (``>= 1``, ``inf`` blocked), 8-connected, and
+The engines plan on the same grid of entry costs (``>= 1``, ``inf`` blocked), 8-connected, and
 return the ``(row, col)`` cells from start to goal, or None when the goal cannot be reached.
 
 - ``"python"``: the plain heapq A*, readable in one screen: a move costs the entered cell's
@@ -10,6 +10,17 @@ return the ``(row, col)`` cells from start to goal, or None when the goal cannot
   heuristic, so its raw paths can zig-zag where the Python one goes diagonally; the planner's
   line-of-sight shortcut straightens both. It is some 100x faster, which is what the fine plan's
   5 ms budget on the hospital (53 000 cells) needs.
+- ``"seed"``: the seed's A* as its wiki describes it, literally: ``f(n) = g(n) + h(n) + w(n)``
+  with ``g`` the Euclidean length of the path from the start (steps of 1 or sqrt 2), ``h`` the
+  Euclidean distance to the goal and ``w(n) = cost[n] - 1`` the weighted map's value of the node
+  alone. Each node's ``g`` and ``f`` are computed once, when it is first evaluated as a neighbour
+  of an expanded node (the OPEN list, "such that cost functions of adjacent nodes only have to be
+  computed once"), and expanded nodes go to the CLOSED list, visited once. It differs from the
+  others in two ways, and is not optimal, which is the point of having it: ``w`` is a penalty on
+  the order in which nodes are expanded, not a cost summed along the path (a wide weighted band
+  costs what one of its cells does), and a node keeps the parent it was first reached from even
+  when a shorter way to it turns up later (no re-parenting), so even on a uniform grid a path can
+  be longer than the octile shortest. Ties in ``f`` go to the node evaluated first.
 """
 
 from __future__ import annotations
@@ -89,4 +100,52 @@ def astar_pyastar2d(
     return None if path is None else np.asarray(path, dtype=np.int64)
 
 
-ENGINES: dict[str, Engine] = {"pyastar2d": astar_pyastar2d, "python": astar_python}
+def astar_seed(
+    cost: NDArray[np.float32], start: Cell, goal: Cell, counter: list[int | None] | None = None
+) -> NDArray[np.int64] | None:
+    """The seed's A* (see the module's docstring); ``counter`` (a one-element list), if given,
+    receives the number of nodes expanded (moved to the CLOSED list)."""
+    rows, cols = cost.shape
+    if not (np.isfinite(cost[start]) and np.isfinite(cost[goal])):
+        return None
+
+    def h(r: int, c: int) -> float:
+        return math.hypot(r - goal[0], c - goal[1])
+
+    g = {start: 0.0}  # every node evaluated so far (OPEN or CLOSED), with its g
+    parent: dict[Cell, Cell] = {}
+    closed: set[Cell] = set()
+    evaluated = 0  # insertion order: the tie-break
+    open_list = [(h(*start) + float(cost[start]) - 1.0, evaluated, start)]
+    while open_list:
+        _, _, node = heapq.heappop(open_list)
+        closed.add(node)
+        if node == goal:
+            break
+        r, c = node
+        for dr, dc, length in MOVES:
+            nr, nc = r + dr, c + dc
+            if not (0 <= nr < rows and 0 <= nc < cols) or (nr, nc) in g:
+                continue  # outside, or evaluated before: its cost functions stand
+            w = float(cost[nr, nc]) - 1.0
+            if w == math.inf:
+                continue  # an obstacle: on the CLOSED list from the start
+            g[(nr, nc)] = g[node] + length
+            parent[(nr, nc)] = node
+            evaluated += 1
+            heapq.heappush(open_list, (g[(nr, nc)] + h(nr, nc) + w, evaluated, (nr, nc)))
+    if counter is not None:
+        counter[0] = len(closed)
+    if goal not in closed:
+        return None
+    path = [goal]
+    while path[-1] != start:
+        path.append(parent[path[-1]])
+    return np.array(path[::-1], dtype=np.int64)
+
+
+ENGINES: dict[str, Engine] = {
+    "pyastar2d": astar_pyastar2d,
+    "python": astar_python,
+    "seed": astar_seed,
+}

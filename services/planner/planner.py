@@ -40,7 +40,8 @@ Cells = NDArray[np.int64]
 class PlannerParams(StrictModel):
     """Which engine, which compressions, and how paths are finished (metres)."""
 
-    engine: Literal["pyastar2d", "python"] = "pyastar2d"
+    # "seed": the seed's A* literally (not optimal; see services/planner/astar.py)
+    engine: Literal["pyastar2d", "python", "seed"] = "pyastar2d"
     cost: CostParams = CostParams()
     compressions: tuple[int, ...] = (4, 2, 1)  # tried in this order; 1 is the fine grid
     snap_radius: float = Field(0.35, ge=0)  # a blocked start or goal moves to free space this near
