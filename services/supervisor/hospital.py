@@ -10,7 +10,11 @@ FINISHED; transitions I to X as the seed numbers them:
 - V    EXECUTING -> PLANNING: the planner reports no viable path any more.
 - VI   EXECUTING -> RECOVERING: an emergency stop, or no progress for ``no_progress_s``.
 - VII  RECOVERING -> PLANNING: after a fine replan (the first attempts) or, past
-  ``recovery_attempts``, after following the repulsive field for ``repel_s``.
+  ``recovery_attempts``, after following the repulsive field for ``repel_s`` (and a fine
+  replan). ``recovery_plan: coarse_then_fine`` makes these recovery replans the seed's, "the
+  same approach of first looking for a coarse path and only then a fine path" (the planner
+  still plans fine at once when the robot is within its ``fine_near`` of an obstacle, as it
+  usually is after an emergency stop); the default asks for the fine grid at once.
 - VIII EXECUTING -> POSITIONING: within ``positioning_radius`` of the cabinet's target.
 - IX   POSITIONING -> TASK_MANAGER: within ``position_tolerance`` of the centre of the square in
   front of the cabinet (and inside it by ``square_margin``), facing it within ``yaw_tolerance``:
@@ -70,6 +74,9 @@ class HospitalParams(StrictModel):
     no_progress_s: float = Field(6.0, gt=0)
     progress_m: float = Field(0.15, gt=0)
     recovery_attempts: int = Field(2, ge=0)  # fine replans before the repulsive field
+    # what a recovery's replans ask for: "fine", the fine grid at once; "coarse_then_fine", the
+    # seed's, coarse first and fine when that fails (PLANNING's retries stay fine either way)
+    recovery_plan: Literal["fine", "coarse_then_fine"] = "fine"
     repel_s: float = Field(1.5, gt=0)
     positioning_timeout_s: float = Field(20.0, gt=0)
     turn_after_s: float = Field(1.0, ge=0)  # not tracking this long: turn on the spot
@@ -84,7 +91,8 @@ class Actions:
     speak: str | None = None
     reached: int | None = None  # a cabinet reached: announce, snapshot, event
     visit: int = 0  # which visit of the run that is (0, 1, ...): the announcement's number
-    replan_fine: bool = False
+    replan_fine: bool = False  # replan on the fine grid at once
+    replan_coarse: bool = False  # replan coarse first, fine when that fails
     reset_map: bool = False  # forget what was mapped (a person's trail out of sight, say)
     repel_s: float = 0.0  # follow the repulsive field this long
     turn_s: float = 0.0  # turn on the spot this long (the localizer searching)
@@ -245,13 +253,13 @@ class HospitalFSM:
                     self.repel_until = stamp + self.params.repel_s
                     act.repel_s = self.params.repel_s
                 else:
-                    act.replan_fine = True
+                    self._recovery_replan(act)
         elif self.state == "RECOVERING":
             if stamp >= self.repel_until:
                 self._go(stamp, "PLANNING", "VII")
                 if self.recoveries > self.params.recovery_attempts:
                     self.recoveries = 0
-                    act.replan_fine = True
+                    self._recovery_replan(act)
         elif self.state == "POSITIONING":
             if self.at_target(pose):
                 act.visit = len(self.visited)
@@ -265,6 +273,13 @@ class HospitalFSM:
             elif stamp - self.since > self.params.positioning_timeout_s:
                 self._skip(stamp, act, "could not position in time")
         return act
+
+    def _recovery_replan(self, act: Actions) -> None:
+        """A recovery's replan: fine at once, or coarse first (``recovery_plan``)."""
+        if self.params.recovery_plan == "coarse_then_fine":
+            act.replan_coarse = True
+        else:
+            act.replan_fine = True
 
     def _search_turn(self, stamp: float, act: Actions) -> None:
         """Not tracking: after ``turn_after_s``, keep the robot turning on the spot."""

@@ -376,6 +376,8 @@ class HospitalSupervisor(SupervisorService):
             self.request("mapper", {"cmd": "reset"})
         if act.replan_fine:
             self.request("planner", {"cmd": "replan", "fine": True})
+        if act.replan_coarse:
+            self.request("planner", {"cmd": "replan", "fine": False})
         if act.repel_s:
             self.request("controller", {"cmd": "repel", "seconds": act.repel_s})
         if act.turn_s:

@@ -261,3 +261,45 @@ def test_a_cabinet_being_announced_is_visited_again_after_a_restart_as_the_same_
     assert [(a.reached, a.visit) for a in said] == [(0, 0)]  # the same announcement again
     fsm.announcing = None  # said: the cabinet stays visited
     assert fsm.progress()["queue"] == [3, 1] and fsm.progress()["visited"] == [[0, 6.0]]
+
+
+def test_the_seeds_recovery_replans_coarse_first_and_planning_retries_stay_fine():
+    params = HospitalParams(recovery_attempts=2, repel_s=1.5, recovery_plan="coarse_then_fine")
+    fsm = HospitalFSM(CABINETS, [0], params)
+    run(fsm, [(0.0, FAR, True, None, False), (0.1, FAR, True, PathNews(1, False, 1), False)])
+    path = PathNews(1, False, 1)
+    outcomes = []
+    t = 1.0
+    for _ in range(3):  # the same steps as the fine-first test above
+        act = fsm.update(t, FAR, True, path, True)  # VI on the stop
+        outcomes.append((fsm.state, act.replan_fine, act.replan_coarse, act.repel_s))
+        act = fsm.update(t + 0.1, FAR, True, path, False)  # VII unless repelling
+        t += 2.0
+        if fsm.state == "RECOVERING":
+            outcomes.append(("still", act.replan_fine, act.replan_coarse, act.repel_s))
+            act = fsm.update(t - 0.3, FAR, True, path, False)
+            outcomes.append((fsm.state, act.replan_fine, act.replan_coarse, act.repel_s))
+        act = fsm.update(t - 0.2, FAR, True, path, False)  # IV: the path is there
+    assert outcomes == [
+        ("RECOVERING", False, True, 0.0),
+        ("RECOVERING", False, True, 0.0),
+        ("RECOVERING", False, False, 1.5),
+        ("still", False, False, 0.0),
+        ("PLANNING", False, True, 0.0),
+    ]
+    # PLANNING's retries (empty paths, one counted per 2 s) still ask for the fine grid
+    params = HospitalParams(max_plan_attempts=3, retry_s=2.0, recovery_plan="coarse_then_fine")
+    fsm = HospitalFSM(CABINETS, [5, 0], params)
+    rows = [(0.0, FAR, True, None, False)]
+    rows += [(0.25 * k, FAR, True, PathNews(1, True, k), False) for k in range(1, 18)]
+    _, actions = run(fsm, rows)
+    assert [k for k, a in enumerate(actions) if a.replan_fine] == [8, 16]
+    assert not any(a.replan_coarse for a in actions)
+
+
+def test_by_default_no_replan_asks_for_coarse_first():
+    assert HospitalParams().recovery_plan == "fine"
+    fsm = HospitalFSM(CABINETS, [0], HospitalParams(recovery_attempts=1))
+    run(fsm, [(0.0, FAR, True, None, False), (0.1, FAR, True, PathNews(1, False, 1), False)])
+    first = fsm.update(1.0, FAR, True, PathNews(1, False, 1), True)
+    assert fsm.state == "RECOVERING" and first.replan_fine and not first.replan_coarse
