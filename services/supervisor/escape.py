@@ -310,7 +310,12 @@ def seed_case(a: Line, b: Line, tolerance: float) -> Literal[1, 2] | None:
     aj, ak = slope(a), slope(b)
     if abs(aj - ak) <= tolerance:
         return 1
-    if ak != 0 and math.isfinite(ak) and abs(aj + 1.0 / ak) <= tolerance:
+
+    def minus_inverse(v: float) -> float:  # -1 / v, with 1 / inf = 0 and 1 / 0 = inf
+        return -math.copysign(math.inf, v) if v == 0 else -1.0 / v
+
+    # either way round: a line parallel to the y axis has an infinite slope
+    if abs(aj - minus_inverse(ak)) <= tolerance or abs(ak - minus_inverse(aj)) <= tolerance:
         return 2
     return None
 
@@ -741,10 +746,10 @@ class EscapeFSM:
             else:
                 # aim at the turn's end once it is less than half a turn away (a heading
                 # further than that would be reached the short way round, backwards)
-                if self.turn_goal is None or left > math.pi:
-                    start = pose[2] - self.turned
-                    ahead = start + self.params.scan_turn if left <= math.pi else pose[2] + 1.5
-                    self.turn_goal = wrap_angle(ahead)
+                if left > math.pi:
+                    return Target(pose[0], pose[1], wrap_angle(pose[2] + 1.5))
+                if self.turn_goal is None:
+                    self.turn_goal = wrap_angle(pose[2] - self.turned + self.params.scan_turn)
                 return Target(pose[0], pose[1], self.turn_goal)
         if self.params.explore == "straight":
             return self._explore_straight(pose)

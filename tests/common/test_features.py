@@ -107,3 +107,27 @@ def test_the_running_sums_fit_the_same_line_as_a_direct_fit(seed):
     summed = _PrefixSums(points).fit(first, last)
     np.testing.assert_allclose(summed.point, direct.point, atol=1e-9)
     assert abs(float(summed.direction @ direct.direction)) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_the_seeds_y_ax_b_fit_is_ordinary_least_squares_and_fails_on_a_wall_ahead():
+    rng = np.random.default_rng(4)
+    x = np.linspace(0.5, 3.0, 40)
+    y = 0.5 * x + 1.0 + rng.normal(0.0, 0.01, len(x))
+    line = fit_line(np.column_stack([x, y]), "y_ax_b")
+    a, b = np.polyfit(x, y, 1)  # the textbook least-squares line, computed independently
+    assert line.direction[1] / line.direction[0] == pytest.approx(a, rel=1e-9)
+    assert line.point[1] - a * line.point[0] == pytest.approx(b, abs=1e-9)
+    # a wall straight ahead, x = 2, with 1 cm of noise: y = ax + b has no slope for it
+    wall = np.column_stack([2.0 + rng.normal(0.0, 0.01, 40), np.linspace(-1.0, 1.0, 40)])
+    tls, ols = fit_line(wall), fit_line(wall, "y_ax_b")
+    assert abs(tls.direction[0]) < math.sin(math.radians(2))  # within 2 degrees of the wall
+    assert abs(ols.direction[0]) > math.sin(math.radians(5))  # the seed's fit is off
+
+
+def test_split_and_merge_fits_each_segment_as_asked():
+    x = np.linspace(1.0, 3.0, 30)
+    points = np.column_stack([x, 0.3 * x - 0.5])
+    beams = np.arange(len(points))
+    for fit in ("total_least_squares", "y_ax_b"):
+        (segment,) = split_and_merge(points, beams, FeatureParams(fit=fit))
+        assert segment.line.direction[1] / segment.line.direction[0] == pytest.approx(0.3)

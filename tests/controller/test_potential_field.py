@@ -3,6 +3,7 @@ import math
 import numpy as np
 import pytest
 
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
 from services.controller.potential_field import (
     MAX_VA,
     MAX_VX,
@@ -11,6 +12,7 @@ from services.controller.potential_field import (
     combine,
     look_error,
     repulsive_field,
+    summed_repulsion,
 )
 
 AHEAD = np.array([1.0, 0.0])
@@ -107,3 +109,35 @@ def test_looking_aside_on_the_way_keeps_the_translation_towards_the_goal():
     looking, _ = PotentialField().step(0.0, (0.0, 0.0, 0.0), goal, nothing, look=1.0)
     assert plain[2] == pytest.approx(0.0) and looking[2] > 0  # turns left to look
     assert looking[:2] == pytest.approx(plain[:2])  # and still drives straight at the goal
+
+
+def test_the_seeds_summed_repulsion_is_the_sum_of_inverse_square_pushes_scaled_to_1():
+    side = FOOTPRINT_HALF_WIDTH + 0.1  # 0.1 m left of the footprint ...
+    front = FOOTPRINT_HALF_LENGTH + 0.2  # ... and 0.2 m ahead of it
+    rep, d_min = summed_repulsion(np.array([[0.0, side], [front, 0.0]]), influence=1.5)
+    # pushes (0, -1) / 0.1^2 and (-1, 0) / 0.2^2: (-25, -100), scaled to length 1
+    np.testing.assert_allclose(rep, np.array([-25.0, -100.0]) / math.hypot(25.0, 100.0))
+    assert d_min == pytest.approx(0.1)
+    # a wall 1 m away pushes as hard as one 0.1 m away: the sum is always scaled to 1
+    far, _ = summed_repulsion(np.array([[front + 0.8, 0.0]]), influence=1.5)
+    np.testing.assert_allclose(far, [-1.0, 0.0])
+
+
+def test_the_seeds_repulsion_ignores_points_beyond_its_reach_and_cancels_between_twins():
+    behind = -(FOOTPRINT_HALF_LENGTH + 0.3)
+    rep, d_min = summed_repulsion(np.array([[behind, 0.0]]), influence=0.2)
+    assert rep.tolist() == [0.0, 0.0] and d_min == pytest.approx(0.3)  # Dmin in any direction
+    side = FOOTPRINT_HALF_WIDTH + 0.2
+    rep, _ = summed_repulsion(np.array([[0.0, side], [0.0, -side]]), influence=1.5)
+    assert rep.tolist() == [0.0, 0.0]
+
+
+def test_the_seed_field_drives_at_the_goal_until_the_walls_repulsion_cancels_it():
+    params = FieldParams(repulsion="seed_sum", influence=1.5)
+    wall = np.column_stack([np.full(41, 1.2), np.linspace(-2, 2, 41)])  # 1.2 m ahead
+    (vx, vy, _), fields = PotentialField(params=params).step(
+        0.0, (0.0, 0.0, 0.0), (3.0, 0.0, 0.0), wall
+    )
+    # a wall straight ahead within reach pushes straight back with length 1: a + r = 0
+    np.testing.assert_allclose(fields.repulsive, [-1.0, 0.0], atol=1e-9)
+    assert abs(vx) < 1e-9 and abs(vy) < 1e-9
