@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from common.config import did_you_mean
 from common.world import WorldError, world_from_dict
 from pico import config_file, operator, profiles, recording, secure
 from pico.argtypes import number_up_to
@@ -82,6 +83,33 @@ def _bench_hospital(args: argparse.Namespace) -> int:
 
     report = args.report or Path("bench-hospital.json")
     return run_hospital_bench(args.scenarios, args.seed, report, profile=args.profile)
+
+
+def _bench_ablation(args: argparse.Namespace) -> int:
+    from pico.ablation import IMPROVEMENTS, run_ablation
+    from pico.bench import run_escape_bench
+    from pico.hospital_bench import run_hospital_bench
+
+    known = [i.name for i in IMPROVEMENTS]
+    only = tuple(args.only.split(",")) if args.only else ()
+    for name in only:
+        if name not in known:
+            hint = did_you_mean(name, known)
+            print(f"pico: --only: no improvement '{name}'{hint}; they: {', '.join(known)}",
+                  file=sys.stderr)  # fmt: skip
+            return 2
+
+    def suite(mission: str, config: Path, report: Path) -> dict[str, Any]:
+        if mission == "escape":
+            run_escape_bench(args.rooms, args.seed, report, config=config, quiet=True)
+        else:
+            run_hospital_bench(args.scenarios, args.seed, report, config=config, quiet=True)
+        summary: dict[str, Any] = json.loads(report.read_text())["summary"]
+        return summary
+
+    missions = tuple(args.missions.split(","))
+    run_ablation(suite, only, missions, args.report or Path("bench-ablation.json"))
+    return 0
 
 
 def _bench_chaos(args: argparse.Namespace) -> int:
@@ -181,6 +209,24 @@ def _add_bench(sub: Any) -> None:
     )
     seed(hospital)
     profiles.add_argument(hospital)
+    ablation = suite(
+        "ablation", "the seed profile with each improvement on, the default with each off",
+        _bench_ablation, " (default: bench-ablation.json)",
+    )  # fmt: skip
+    ablation.add_argument(
+        "--rooms", type=positive, default=50, help="generated escape rooms (default 50)"
+    )
+    ablation.add_argument(
+        "--scenarios", type=positive, default=20, help="generated hospitals (default 20)"
+    )
+    ablation.add_argument(
+        "--only", metavar="NAMES", help="these improvements only, comma-separated (default all)"
+    )
+    ablation.add_argument(
+        "--missions", choices=["escape", "hospital", "escape,hospital"],
+        default="escape,hospital", help="which benches (default both)",
+    )  # fmt: skip
+    seed(ablation)
     chaos = suite(
         "chaos", "hospitals run calm and with kill -9 of each service at random moments",
         _bench_chaos, " (default: bench-chaos.json)",
