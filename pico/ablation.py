@@ -21,6 +21,10 @@ from typing import Any
 from pico.profiles import get_key, read_profile, with_key
 
 Mission = str  # "escape" or "hospital"
+# a run whose robot stands still this long (s, simulated) has failed: the seed's field holds
+# it in an equilibrium for good, and the suites need not wait for their timeouts
+ABLATION_STILL_S = 20.0
+ABLATION_HOSPITAL_TIMEOUT_S = 300.0  # s simulated (the hospital bench's: 400; its slowest 157)
 
 
 @dataclass(frozen=True)

@@ -241,9 +241,11 @@ def run_escape_bench(
     profile: str | None = None,
     config: Path | None = None,
     quiet: bool = False,
+    give_up_still_s: float | None = None,
 ) -> int:
     """The seed's three rooms plus ``rooms`` generated ones, each a real lockstep ``pico run``
-    with ``profile`` and ``config``; ``quiet``: only the summary line, no row per room."""
+    with ``profile`` and ``config``; ``quiet``: nothing printed (the report has it all);
+    ``give_up_still_s``: a run whose robot stands still this long fails then."""
     from pico.run import run_mission
     from worlds.escape import random_escape_room
 
@@ -273,7 +275,7 @@ def run_escape_bench(
         try:
             result = run_mission(
                 world, mission="escape", lockstep=True, timeout=timeout, quiet=True, trace=trace,
-                profile=profile, config=config,
+                profile=profile, config=config, give_up_still_s=give_up_still_s,
             )  # fmt: skip
         except StackError as exc:  # one room that cannot start does not end the suite
             result = {

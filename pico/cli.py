@@ -86,7 +86,12 @@ def _bench_hospital(args: argparse.Namespace) -> int:
 
 
 def _bench_ablation(args: argparse.Namespace) -> int:
-    from pico.ablation import IMPROVEMENTS, run_ablation
+    from pico.ablation import (
+        ABLATION_HOSPITAL_TIMEOUT_S,
+        ABLATION_STILL_S,
+        IMPROVEMENTS,
+        run_ablation,
+    )
     from pico.bench import run_escape_bench
     from pico.hospital_bench import run_hospital_bench
 
@@ -101,9 +106,15 @@ def _bench_ablation(args: argparse.Namespace) -> int:
 
     def suite(mission: str, config: Path, report: Path) -> dict[str, Any]:
         if mission == "escape":
-            run_escape_bench(args.rooms, args.seed, report, config=config, quiet=True)
+            run_escape_bench(
+                args.rooms, args.seed, report, config=config, quiet=True,
+                give_up_still_s=ABLATION_STILL_S,
+            )  # fmt: skip
         else:
-            run_hospital_bench(args.scenarios, args.seed, report, config=config, quiet=True)
+            run_hospital_bench(
+                args.scenarios, args.seed, report, ABLATION_HOSPITAL_TIMEOUT_S, config=config,
+                quiet=True, give_up_still_s=ABLATION_STILL_S,
+            )  # fmt: skip
         summary: dict[str, Any] = json.loads(report.read_text())["summary"]
         return summary
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -173,3 +174,24 @@ def recovery_s(
         if state == "FINISHED" or (state in UNDER_WAY and moved):
             return round((tick - fault_tick) / rate_hz, 3)
     return None
+
+
+@dataclass
+class StandStill:
+    """Whether the robot has stood still (moved less than ``move_m``, turned less than
+    ``turn_rad``) for ``seconds`` of simulated time: a robot held by an equilibrium of its field
+    never gets out, and a bench need not wait for its timeout."""
+
+    seconds: float
+    move_m: float = 0.1
+    turn_rad: float = 0.2
+    anchor: tuple[float, float, float, float] | None = None  # (t, x, y, a) where it last moved
+
+    def update(self, t: float, pose: tuple[float, float, float]) -> bool:
+        if self.anchor is None:
+            self.anchor = (t, *pose)
+        _, x, y, a = self.anchor
+        moved = math.hypot(pose[0] - x, pose[1] - y) >= self.move_m
+        if moved or abs(wrap_angle(pose[2] - a)) >= self.turn_rad:
+            self.anchor = (t, *pose)
+        return t - self.anchor[0] >= self.seconds

@@ -29,6 +29,7 @@ def run_hospital_bench(
     profile: str | None = None,
     config: Path | None = None,
     quiet: bool = False,
+    give_up_still_s: float | None = None,
 ) -> int:
     """The shipped hospital and ``scenarios`` variants from ``seed`` on, with ``profile`` and
     ``config``; ``quiet``: nothing printed (the report has it all)."""
@@ -68,6 +69,7 @@ def run_hospital_bench(
                 trace=trace,
                 profile=profile,
                 config=config,
+                give_up_still_s=give_up_still_s,
             )
         except StackError as exc:
             result = {

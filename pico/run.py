@@ -46,6 +46,7 @@ from common.roster import mission_services
 from common.tick import RATE_HZ
 from common.world import World
 from pico.evaluation import (
+    StandStill,
     cabinet_legs,
     escape_lower_bound,
     hospital_lower_bound,
@@ -354,6 +355,7 @@ def _follow(
     session: Any,
     kills: Sequence[Kill] = (),
     faults: list[Fault] | None = None,
+    still: StandStill | None = None,
 ) -> tuple[bool, str, float | None]:
     """Watch the truth until ``done``, the timeout, a stall or a service dying for good (a
     service or the router that exits is started again, up to ``MAX_RESTARTS`` times; the
@@ -394,9 +396,13 @@ def _follow(
         for i, truth in enumerate(truths):
             rec.truths.append(truth)
             ended = done(truth)
-            if ended or truth.stamp >= timeout:
+            stuck = still is not None and still.update(truth.stamp, (truth.x, truth.y, truth.a))
+            if ended or truth.stamp >= timeout or stuck:
                 rec.new_truths[:0] = truths[i + 1 :]  # read on by ``_drain``
-                return (True, "finished", truth.stamp) if ended else (False, "timeout", None)
+                if ended:
+                    return True, "finished", truth.stamp
+                why = f"stood still for {still.seconds:g} s" if still and stuck else "timeout"
+                return False, why, None
             if truth.stamp >= next_progress:
                 state = rec.state[max(rec.state)] if rec.state else "?"
                 say(f"  t={truth.stamp:6.1f} s  {state:<12} x={truth.x:6.2f} y={truth.y:6.2f}")
@@ -432,6 +438,7 @@ def run_mission(
     foxglove: str | None = None,
     config: Path | None = None,
     profile: str | None = None,
+    give_up_still_s: float | None = None,
     prefixes: dict[str, list[str]] | None = None,
     secure: Path | None = None,
     start_order: Sequence[str] | None = None,
@@ -443,7 +450,8 @@ def run_mission(
     """Run one mission and return its report (also written to ``report`` if given).
     ``prefixes`` run processes by name under a command (``Stack``'s); ``start_order`` names
     the simulator and the mission's services in the order to start them; a soak says a line
-    per round to ``soak_progress``, also when ``quiet``."""
+    per round to ``soak_progress``, also when ``quiet``. ``give_up_still_s``: a robot that has
+    stood still this long (``StandStill``) fails the run then, not at the timeout."""
     world: World = load_world(world_name)
     try:
         live_at = None if foxglove is None else host_port(foxglove)
@@ -557,8 +565,9 @@ def run_mission(
                         return False
                     return rec.last_state == "FINISHED"
 
+                still = None if give_up_still_s is None else StandStill(give_up_still_s)
                 success, reason, finish_t = _follow(
-                    done, stack, rec, timeout, say, session, schedule, faults
+                    done, stack, rec, timeout, say, session, schedule, faults, still
                 )
                 _query(session, keys.sim_control, pack({"cmd": "pause"}))
                 if success and mission == "hospital":
@@ -615,7 +624,8 @@ def run_mission(
         else _judge_cabinets(world, cabinets or [], rec, supervisor_state),
         "localization": None if mission == "escape" else _localization(rec),
         "escape": {"finish_t": finish_t} if mission == "escape" else None,
-        "profile": profile or DEFAULT_PROFILE,  # extension: the profile the services ran with
+        # extension: the profile the services ran with (a --config file alone: its name)
+        "profile": profile or (DEFAULT_PROFILE if config is None else f"config {config.name}"),
         "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
         "restarts": restarts,

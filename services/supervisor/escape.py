@@ -768,10 +768,18 @@ class EscapeFSM:
         self, stamp: float, pose: tuple[float, float, float], mouths: list[Mouth], walls: bool
     ) -> Target | None:
         """The seed's EXECUTING (``targeting = "detected"``): the attractive field on the
-        nearest target detected now, on the last one while none is; None outside EXECUTING."""
+        target detected now, on the last one while none is; None outside EXECUTING. The wiki
+        does not say which of several: the one most nearly ahead (the robot turns to face its
+        target, so that is the one it heads for), the nearer of two as nearly ahead."""
         position = np.array(pose[:2])
+
+        def off_ahead(m: Mouth) -> tuple[float, float]:
+            to = m.mid - position
+            bearing = abs(wrap_angle(math.atan2(to[1], to[0]) - pose[2]))
+            return round(bearing, 2), float(np.linalg.norm(to))
+
         if mouths and self.state != "REACHED":
-            self.mouth = min(mouths, key=lambda m: float(np.linalg.norm(m.mid - position)))
+            self.mouth = min(mouths, key=off_ahead)
             if self.state != "EXECUTING":
                 self._go(stamp, "EXECUTING")
         if self.state != "EXECUTING" or self.mouth is None:
