@@ -22,8 +22,9 @@ from pico.profiles import get_key, read_profile, with_key
 
 Mission = str  # "escape" or "hospital"
 # a run whose robot stands still this long (s, simulated) has failed: the seed's field holds
-# it in an equilibrium for good, and the suites need not wait for their timeouts
-ABLATION_STILL_S = 20.0
+# it in an equilibrium for good, and the suites need not wait for their timeouts (a hospital
+# robot may wait for a plan a while)
+ABLATION_STILL_S = {"escape": 10.0, "hospital": 30.0}
 ABLATION_HOSPITAL_TIMEOUT_S = 300.0  # s simulated (the hospital bench's: 400; its slowest 157)
 
 

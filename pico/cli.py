@@ -108,12 +108,12 @@ def _bench_ablation(args: argparse.Namespace) -> int:
         if mission == "escape":
             run_escape_bench(
                 args.rooms, args.seed, report, config=config, quiet=True,
-                give_up_still_s=ABLATION_STILL_S,
+                give_up_still_s=ABLATION_STILL_S["escape"],
             )  # fmt: skip
         else:
             run_hospital_bench(
                 args.scenarios, args.seed, report, ABLATION_HOSPITAL_TIMEOUT_S, config=config,
-                quiet=True, give_up_still_s=ABLATION_STILL_S,
+                quiet=True, give_up_still_s=ABLATION_STILL_S["hospital"],
             )  # fmt: skip
         summary: dict[str, Any] = json.loads(report.read_text())["summary"]
         return summary
@@ -145,7 +145,7 @@ def _bench_soak(args: argparse.Namespace) -> int:
 def _bench_planner(args: argparse.Namespace) -> int:
     from pico.nav_bench import run_planner_bench
 
-    return run_planner_bench(args.world, args.repeats, args.report)
+    return run_planner_bench(args.world, args.repeats, args.report, args.profile)
 
 
 def _bench_mapper(args: argparse.Namespace) -> int:
@@ -285,6 +285,7 @@ def _add_bench(sub: Any) -> None:
     planner = suite("planner", "the planner's plan times, engine by engine", _bench_planner)
     world(planner)
     repeats(planner)
+    profiles.add_argument(planner)
     latency = suite(
         "latency", "per-service time per scan at real time (the lockstep defaults)",
         _bench_latency,
@@ -565,7 +566,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         code: int = args.func(args)
-    except (WorldError, IdentityError) as exc:
+    except (WorldError, IdentityError, profiles.ProfileError) as exc:
         print(f"pico: {exc}", file=sys.stderr)
         return 2
     except NoRouter as exc:

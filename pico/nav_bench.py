@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from common.world import World
+from pico.profiles import DEFAULT_PROFILE, profile_section
 from pico.route import HOSPITAL_ROUTE, RouteFollower
 from services.mapper.grid import (
     GridGeometry,
@@ -85,15 +86,20 @@ def _time_pair(
     }
 
 
-def run_planner_bench(world_name: str, repeats: int, report: Path | None) -> int:
+def run_planner_bench(
+    world_name: str, repeats: int, report: Path | None, profile: str | None = None
+) -> int:
+    """Plan times on the prior grid; the plans use ``profile``'s planner section (its
+    ``engine``, say), the bare engines are the two fast ones whatever it says."""
     world = load_world(world_name)
-    params = PlannerParams()
+    params = profile_section(profile, "planner", PlannerParams)
     grid = prior_cost_grid(world, params)
     rows, cols = grid.cost.shape
     build = _median_ms(lambda: prior_cost_grid(world, params), repeats)
     print(
         f"pico bench planner: {world.name}, {cols} x {rows} cells of {grid.resolution} m;"
-        f" cost maps from a grid {build:.2f} ms; medians of {repeats}"
+        f" cost maps from a grid {build:.2f} ms; medians of {repeats};"
+        f" profile {profile or DEFAULT_PROFILE} (engine {params.engine})"
     )
     print(
         "pair | coarse ms (x) | fine ms | pyastar2d ms | python A* ms | fine/pyastar2d | length m"

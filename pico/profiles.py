@@ -12,9 +12,10 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
-from common.config import did_you_mean, parse_config_object, read_text
+from common.config import StrictModel, did_you_mean, parse_config_object, read_text
+from common.service import ConfigError, load_config
 
 PROFILES_DIR = Path(__file__).resolve().parent.parent / "deploy" / "profiles"
 DEFAULT_PROFILE = "default"
@@ -96,6 +97,20 @@ def stack_config(profile: str | None, config: Path | None, into: Path) -> Path |
     merged = into / "config.json"
     merged.write_text(json.dumps(merge(read_profile(profile), own), indent=1) + "\n")
     return merged
+
+
+M = TypeVar("M", bound=StrictModel)
+
+
+def profile_section(profile: str | None, section: str, model: type[M]) -> M:
+    """One section of profile ``profile`` as its model (the defaults without a profile), for a
+    bench that runs a service's pure code in its own process."""
+    if profile is None:
+        return model()
+    try:
+        return load_config(profile_path(profile), section, model)[1]
+    except ConfigError as exc:
+        raise ProfileError(str(exc)) from None
 
 
 def add_argument(parser: argparse.ArgumentParser) -> None:

@@ -89,3 +89,8 @@ def test_more_kills_of_a_service_than_it_is_restarted_are_refused(tmp_path):
 def test_a_recording_into_a_missing_folder_is_refused_before_anything_starts(tmp_path):
     line = run_refused(tmp_path, "hospital", "--record", str(tmp_path / "no" / "run.mcap"))
     assert "--record" in line and "no such folder" in line
+
+
+def test_an_unknown_profile_is_refused_with_a_did_you_mean(tmp_path):
+    line = run_refused(tmp_path, "hospital", "--profile", "sed")
+    assert "--profile: no profile 'sed'" in line and "did you mean 'seed'" in line

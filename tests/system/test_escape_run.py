@@ -43,3 +43,21 @@ def test_pico_run_refuses_a_bad_world_with_one_line(tmp_path):
     bad.write_text('{"points": [], "walls": [], "sim": {"finsh": [[0, 0], [1, 0]]}}')
     line = refused(["-m", "pico.cli", "run", str(bad)])
     assert str(bad) in line and "did you mean 'finish'" in line
+
+
+def test_the_seed_profile_reaches_every_service_and_its_field_holds_the_robot_off(tmp_path):
+    # the seed's repulsive field, scaled to length 1 whenever any point is in reach, cancels the
+    # attraction in front of the exit's wall: the robot stops a metre or more from every wall
+    # (the default profile passes within 5 cm of the jambs, the test above)
+    report = tmp_path / "report.json"
+    result = subprocess.run(
+        [sys.executable, "-m", "pico.cli", "run", "escape_small_exit", "--profile", "seed",
+         "--timeout", "20", "--report", str(report)],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert result.returncode == 1, result.stdout + result.stderr  # it does not get out
+    assert "profile seed" in result.stdout
+    data = json.loads(report.read_text())
+    assert data["profile"] == "seed" and data["reason"] == "timeout"
+    assert data["collisions"] == 0 and data["min_clearance_m"] > 0.5
+    assert data["path_length_m"] > 0.5  # it did set off towards the exit
