@@ -79,22 +79,23 @@ def rows(
     """The seed, the seed plus each improvement, the default, the default minus each; a row
     runs the missions its improvement acts in (of ``missions``). KeyError names a key that a
     profile does not set."""
+
+    def switched(base: dict[str, Any], other: dict[str, Any], imp: Improvement) -> dict[str, Any]:
+        for key in imp.keys:
+            base = with_key(base, key, get_key(other, key))
+        return base
+
     out = [Row("seed", seed, missions)]
-    for imp in improvements:
-        config = seed
-        for key in imp.keys:
-            config = with_key(config, key, get_key(default, key))
-        acts = tuple(m for m in missions if m in imp.missions)
-        if acts:
-            out.append(Row(f"seed + {imp.name} ({imp.what})", config, acts))
+    acting = [(imp, tuple(m for m in missions if m in imp.missions)) for imp in improvements]
+    acting = [(imp, acts) for imp, acts in acting if acts]
+    out += [
+        Row(f"seed + {imp.name} ({imp.what})", switched(seed, default, imp), acts)
+        for imp, acts in acting
+    ]
     out.append(Row("default", default, missions))
-    for imp in improvements:
-        config = default
-        for key in imp.keys:
-            config = with_key(config, key, get_key(seed, key))
-        acts = tuple(m for m in missions if m in imp.missions)
-        if acts:
-            out.append(Row(f"default - {imp.name}", config, acts))
+    out += [
+        Row(f"default - {imp.name}", switched(default, seed, imp), acts) for imp, acts in acting
+    ]
     return out
 
 

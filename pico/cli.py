@@ -196,6 +196,16 @@ def _add_bench(sub: Any) -> None:
             "--repeats", type=positive, default=7, help="runs per figure; medians are quoted"
         )
 
+    def worlds(parser: argparse.ArgumentParser, rooms: bool, scenarios: bool) -> None:
+        if rooms:
+            parser.add_argument(
+                "--rooms", type=positive, default=50, help="generated escape rooms (default 50)"
+            )
+        if scenarios:
+            parser.add_argument(
+                "--scenarios", type=positive, default=20, help="generated hospitals (default 20)"
+            )
+
     def seed(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(
             "--seed", type=int, default=0, help="seed of the first generated world (default 0)"
@@ -208,28 +218,21 @@ def _add_bench(sub: Any) -> None:
         "escape", "the seed's rooms and generated ones, real processes in lockstep",
         _bench_escape, " (default: bench-escape.json)",
     )  # fmt: skip
-    escape.add_argument("--rooms", type=positive, default=50, help="generated rooms (default 50)")
+    worlds(escape, rooms=True, scenarios=False)
     seed(escape)
     profiles.add_argument(escape)
     hospital = suite(
         "hospital", "the shipped hospital and generated variants, real processes in lockstep",
         _bench_hospital, " (default: bench-hospital.json)",
     )  # fmt: skip
-    hospital.add_argument(
-        "--scenarios", type=positive, default=20, help="generated variants (default 20)"
-    )
+    worlds(hospital, rooms=False, scenarios=True)
     seed(hospital)
     profiles.add_argument(hospital)
     ablation = suite(
         "ablation", "the seed profile with each improvement on, the default with each off",
         _bench_ablation, " (default: bench-ablation.json)",
     )  # fmt: skip
-    ablation.add_argument(
-        "--rooms", type=positive, default=50, help="generated escape rooms (default 50)"
-    )
-    ablation.add_argument(
-        "--scenarios", type=positive, default=20, help="generated hospitals (default 20)"
-    )
+    worlds(ablation, rooms=True, scenarios=True)
     ablation.add_argument(
         "--only", metavar="NAMES", help="these improvements only, comma-separated (default all)"
     )
