@@ -90,7 +90,7 @@ def test_a_config_file_wins_over_the_profile_key_by_key(tmp_path):
 
 
 def test_an_unknown_profile_names_the_ones_there_are():
-    with pytest.raises(ProfileError, match="no profile 'sed'.*did you mean 'seed'.*default"):
+    with pytest.raises(ProfileError, match=r"no profile 'sed'.*did you mean 'seed'.*default"):
         profile_path("sed")
 
 

@@ -51,3 +51,45 @@ def test_a_pocket_facing_the_start_with_the_exit_behind_is_seen_through_and_esca
     # the odometry frame starts at the start pose, facing the pocket 2 m ahead: remembered there
     assert any(np.linalg.norm(m.mid - np.array([2.0, 0.0])) < 0.15 for m in fsm.dead_ends)
     assert [b for _, _, b in fsm.transitions] == ["EXECUTING"]  # straight for the real exit
+
+
+def seed_loop(world, repulsion, timeout):
+    """The seed profile's escape (``deploy/profiles/seed.json``) in the closed loop, with the
+    field's repulsion ``repulsion``: when it got out (inf: never), and the stack's collisions."""
+    from common.features import FeatureParams
+    from pico.profiles import read_profile
+    from services.controller.potential_field import FieldParams
+    from services.supervisor.escape import EscapeParams, ExitParams
+
+    seed = read_profile("seed")
+    sup, field = seed["supervisor"], dict(seed["controller"]["field"])
+    field["influence"] = field.pop("escape_influence")  # as the controller does in the escape
+    features, exits = FeatureParams(**sup["features"]), ExitParams(**sup["exits"])
+    core = SimCore(world)
+    controller = PotentialField(params=FieldParams(**{**field, "repulsion": repulsion}))
+    fsm = EscapeFSM(params=EscapeParams(**sup["escape"]))
+    tick = core.observe()
+    while tick.stamp < timeout:
+        scan = Beams.of(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)
+        target = decide(fsm, tick.stamp, tick.odom, scan, features, exits)
+        command, _ = controller.step(
+            tick.stamp, tick.odom, (target.x, target.y, target.a), scan.points, target.look
+        )
+        core.set_command(*command)
+        tick = core.step()
+        if past_finish(world, tick.truth):
+            return tick.stamp, core.collisions
+    return np.inf, core.collisions
+
+
+@pytest.mark.parametrize(
+    "name", ["escape_large_parallel_exit", "escape_small_exit", "escape_block_walls"]
+)
+def test_the_seeds_escape_leaves_its_rooms_once_its_field_is_a_weighted_mean(name):
+    # with the seed's own field the robot stands metres before the exit (the push of the
+    # exit's wall, scaled to length 1, cancels the attraction: tests/system/test_escape_run.py
+    # and the ablation bench's "seed" row); the rest of the seed's algorithm gets out
+    world = load_world(name)
+    finish_t, collisions = seed_loop(world, "mean", timeout=60.0)
+    assert collisions == 0
+    assert finish_t <= 1.15 * escape_lower_bound(world)
