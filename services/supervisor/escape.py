@@ -40,8 +40,11 @@ from common.geometry import (
 )
 
 State = Literal["INITIALIZING", "EXPLORING", "EXECUTING", "REACHED"]
-TRAIL_SCANS = 10  # the positions kept: the way the robot moved over the last 1/3 s
 Verdict = Literal["exit", "dead_end", "unknown"]
+TRAIL_SCANS = 10  # the positions kept: the way the robot moved over the last 1/3 s
+# rad: the most a turn goal may lie ahead of the heading (one further than half a turn would
+# be reached the short way round, backwards)
+MAX_TURN_AHEAD = math.pi - 0.1
 
 
 class ExitParams(StrictModel):
@@ -548,7 +551,6 @@ class EscapeFSM:
     turned: float = 0.0  # rad turned so far in INITIALIZING
     heading: float | None = None  # the heading of the last scan
     trail: list[FloatArray] = field(default_factory=list)  # the last positions, oldest first
-    target: Target | None = None  # the last target given
     _progress: tuple[float, float] = (0.0, math.inf)  # (when, how far from the goal) last gained
 
     def _dead(self, mouth: Mouth) -> bool:
@@ -667,20 +669,6 @@ class EscapeFSM:
         laser has not looked yet (``look_heading``). Inside the corridor, ``middle`` (where the
         laser sees its middle, ``corridor_middle``) re-centres the chosen mouth. ``walls``:
         whether the scan shows a wall ahead (``reached = "no_walls"``)."""
-        self.target = self._update(stamp, pose, mouths, centroid, blocked, verdict, middle, walls)
-        return self.target
-
-    def _update(
-        self,
-        stamp: float,
-        pose: tuple[float, float, float],
-        mouths: list[Mouth],
-        centroid: FloatArray | None,
-        blocked: bool,
-        verdict: Verdict,
-        middle: float | None,
-        walls: bool,
-    ) -> Target:
         position = np.array(pose[:2])
         if len(self.seen) != self.params.look_bins:
             self.seen = np.zeros(self.params.look_bins, dtype=bool)
@@ -744,9 +732,8 @@ class EscapeFSM:
             if left < 0.1:
                 self._go(stamp, "EXPLORING")
             else:
-                # aim at the turn's end once it is less than half a turn away (a heading
-                # further than that would be reached the short way round, backwards)
-                if left > math.pi:
+                # aim at the turn's end once it is less than half a turn away
+                if left > MAX_TURN_AHEAD:
                     return Target(pose[0], pose[1], wrap_angle(pose[2] + 1.5))
                 if self.turn_goal is None:
                     self.turn_goal = wrap_angle(pose[2] - self.turned + self.params.scan_turn)
@@ -815,7 +802,7 @@ class EscapeFSM:
                 return Target(float(place[0]), float(place[1]), travel)
         self.explore = None
         if centroid is None or float(np.linalg.norm(centroid - position)) < 0.3:
-            self.turn_goal = wrap_angle(pose[2] + min(self.params.scan_turn, 2.4))
+            self.turn_goal = wrap_angle(pose[2] + min(self.params.scan_turn, MAX_TURN_AHEAD))
             return Target(pose[0], pose[1], self.turn_goal)
         # with no mouth in mind, look all round before setting off (what is behind may be it)
         look = self._look(position, centroid, math.pi)
