@@ -105,3 +105,39 @@ def repel_command(points: FloatArray, params: RopeParams, influence: float) -> t
         return away_from_nearest(points, params.repel_speed)
     field, _ = summed_repulsion(points, influence)
     return (params.repel_speed * float(field[0]), params.repel_speed * float(field[1]))
+
+
+Mode = Literal["turn", "stand", "repel", "follow"]
+
+
+def hospital_mode(
+    stamp: float, tracked: bool, turn_until: float, repel_until: float, has_goal: bool
+) -> Mode:
+    """What the hospital controller does on the scan at ``stamp`` (s), safety first: turn on
+    the spot while asked to and the localizer does not track (``turn_on_spot``); stand without
+    a fresh tracked pose; follow the repulsive field while a recovery asks (``repel_command``);
+    stand without a goal; else follow the path."""
+    if stamp < turn_until and not tracked:
+        return "turn"
+    if not tracked:
+        return "stand"
+    if stamp < repel_until:
+        return "repel"
+    return "follow" if has_goal else "stand"
+
+
+def follow_target(
+    position: FloatArray,
+    goal: tuple[float, float, float],
+    path: FloatArray | None,
+    fine: bool,
+    params: RopeParams,
+) -> tuple[float, float, float] | None:
+    """Where the field pulls (world frame): the goal and its heading within ``direct_radius``
+    of it, else the rope's target on ``path`` (the planner's path for this goal, the fine or the
+    coarse rope); None, to stand, when there is no such path of two points or more."""
+    if math.hypot(goal[0] - position[0], goal[1] - position[1]) <= params.direct_radius:
+        return goal
+    if path is None or len(path) < 2:
+        return None
+    return rope_target(path, position, params.fine_length if fine else params.coarse_length)

@@ -27,8 +27,9 @@ from services.controller.potential_field import CONTROLLERS, FieldParams
 from services.controller.rope import (
     RopeParams,
     blocked_ahead,
+    follow_target,
+    hospital_mode,
     repel_command,
-    rope_target,
     turn_on_spot,
 )
 
@@ -174,23 +175,27 @@ class ControllerService(ScanService[ControllerConfig]):
     ) -> tuple[float, float, float]:
         rope = self.config.rope
         pose = self._pose_now(scan, odom)
-        if scan.stamp < self.turn_until and pose is None:
+        mode = hospital_mode(
+            scan.stamp, pose is not None, self.turn_until, self.repel_until, goal is not None
+        )
+        if mode == "turn":
             return turn_on_spot(points, rope)
-        if pose is None:
-            return (0.0, 0.0, 0.0)
-        if scan.stamp < self.repel_until:
+        if mode == "repel":
             vx, vy = repel_command(points, rope, self.config.field.influence)
             return (vx, vy, 0.0)
-        if goal is None:
+        if mode == "stand" or pose is None or goal is None:
             return (0.0, 0.0, 0.0)
-        if math.hypot(goal.x - pose[0], goal.y - pose[1]) <= rope.direct_radius:
-            target = (goal.x, goal.y, goal.a)
-        else:
-            path = self.paths.get()
-            if path is None or path.goal_id != goal.id or len(path.points) < 2:
-                return (0.0, 0.0, 0.0)
-            length = rope.fine_length if path.fine else rope.coarse_length
-            target = rope_target(path.points, np.array(pose[:2]), length)
+        path = self.paths.get()
+        ours = path is not None and path.goal_id == goal.id
+        target = follow_target(
+            np.array(pose[:2]),
+            (goal.x, goal.y, goal.a),
+            path.points if ours and path is not None else None,
+            ours and path is not None and path.fine,
+            rope,
+        )
+        if target is None:
+            return (0.0, 0.0, 0.0)
         command = self._field(scan, pose, target, points)
         if blocked_ahead(points, (command[0] / MAX_VX, command[1] / MAX_VY), rope.stop_distance):
             self.emergency_stops += 1

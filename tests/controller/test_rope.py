@@ -3,7 +3,14 @@ import math
 import numpy as np
 import pytest
 
-from services.controller.rope import RopeParams, away_from_nearest, repel_command, turn_on_spot
+from services.controller.rope import (
+    RopeParams,
+    away_from_nearest,
+    follow_target,
+    hospital_mode,
+    repel_command,
+    turn_on_spot,
+)
 
 
 def test_a_turn_on_the_spot_needs_no_pose_and_steps_away_from_anything_too_near_first():
@@ -62,3 +69,40 @@ def test_the_seed_repel_stands_still_with_nothing_within_reach():
     # ... but within the seed's 1.5 m: equal pushes along -x and +y
     s = 0.25 / math.sqrt(2)
     assert repel_command(far, SEED, 1.5) == pytest.approx((-s, s))
+
+
+@pytest.mark.parametrize(
+    "stamp, tracked, has_goal, mode",
+    [
+        (1.0, False, True, "turn"),  # asked to turn, the localizer searching
+        (3.0, False, True, "stand"),  # the turn is over, still no pose: stand
+        (1.0, True, True, "repel"),  # tracking again: a recovery's repel goes before the turn
+        (2.5, True, True, "follow"),
+        (2.5, True, False, "stand"),  # no goal: stand
+        (1.0, True, False, "repel"),  # a repel needs no goal
+    ],
+)
+def test_the_hospital_controller_puts_safety_first(stamp, tracked, has_goal, mode):
+    assert hospital_mode(stamp, tracked, turn_until=2.0, repel_until=2.0, has_goal=has_goal) == mode
+
+
+def test_the_field_pulls_at_the_goal_near_it_else_at_the_ropes_target_on_the_path():
+    params = RopeParams()
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
+    goal = (2.0, 2.0, 1.0)
+    # on the first leg at x = 0.5: the rope's length further along the path
+    assert follow_target(np.array([0.5, 0.1]), goal, path, False, params) == pytest.approx(
+        (0.5 + params.coarse_length, 0.0, 0.0)
+    )
+    # 1.9 m along: a fine rope of 0.35 m turns the corner, 0.25 m up the second leg
+    fine = follow_target(np.array([1.9, 0.0]), goal, path, True, params)
+    assert fine == pytest.approx((2.0, 0.25, math.pi / 2))
+    # within direct_radius of the goal: the goal itself, with its heading, path or not
+    assert follow_target(np.array([2.0, 1.7]), goal, None, False, params) == goal
+
+
+def test_without_a_path_of_its_own_goal_the_robot_stands():
+    params = RopeParams()
+    goal = (3.0, 0.0, 0.0)
+    assert follow_target(np.zeros(2), goal, None, False, params) is None
+    assert follow_target(np.zeros(2), goal, np.array([[0.0, 0.0]]), False, params) is None
