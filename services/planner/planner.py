@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -259,3 +260,36 @@ def plan(
         attempts=attempts,
         expanded=expanded,
     )
+
+
+PlanWhy = Literal["new goal", "asked", "no path yet", "blocked"]
+
+
+def plan_now(
+    new_goal: bool,
+    asked: bool | None,
+    new_grid: bool,
+    has_goal: bool,
+    had_path: bool,
+    path_clear: Callable[[], bool],
+) -> tuple[PlanWhy, bool] | None:
+    """Whether the planner plans on this scan, why, and whether on the fine grid only: for a
+    new goal (coarse first); when asked (``asked``: fine or not); on a new grid, when the goal
+    has no path yet or its path is blocked now (``path_clear`` is asked only then); else None."""
+    if new_goal:
+        return "new goal", False
+    if asked is not None:
+        return "asked", asked
+    if new_grid and has_goal:
+        if not had_path:
+            return "no path yet", False
+        if not path_clear():
+            return "blocked", False
+    return None
+
+
+def path_ahead(cells: Cells, here: tuple[int, int]) -> Cells:
+    """The path's cells from the robot's cell ``here`` on: ``here``, then the path from its cell
+    nearest to it (in steps, the city-block distance) to the end."""
+    nearest = int(np.argmin(np.abs(cells - np.array(here)).sum(axis=1)))
+    return np.asarray(np.vstack([[here], cells[nearest:]]), dtype=np.int64)

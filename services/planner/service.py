@@ -7,13 +7,19 @@ from __future__ import annotations
 import argparse
 from typing import Any, Literal
 
-import numpy as np
-
 from common.config import StrictModel
 from common.messages import Goal, Grid, Odometry, Path, PoseEstimate, Scan
 from common.service import ScanService, Service
 from common.session import SessionOptions
-from services.planner.planner import CostGrid, Plan, PlannerParams, path_valid, plan
+from services.planner.planner import (
+    CostGrid,
+    Plan,
+    PlannerParams,
+    path_ahead,
+    path_valid,
+    plan,
+    plan_now,
+)
 
 
 class ControlRequest(StrictModel):
@@ -74,26 +80,28 @@ class PlannerService(ScanService[PlannerParams]):
             self.cost = CostGrid.from_occupancy(
                 grid.occupancy, (grid.origin_x, grid.origin_y), grid.resolution, self.config.cost
             )
-        if goal is not None and (self.goal is None or goal.id != self.goal.id):
+        new_goal = goal is not None and (self.goal is None or goal.id != self.goal.id)
+        if new_goal:
             self.goal = goal
-            self._plan(fine=False)
-        elif self.pending_fine is not None:
-            fine, self.pending_fine = self.pending_fine, None
-            self._plan(fine=fine)
-        elif grid is not None and self.goal is not None:
-            had_path = self.last is not None and len(self.last.points) > 0
-            if not had_path or not self._path_clear():
-                self.replans_blocked += had_path
-                self._plan(fine=False)
+        had_path = self.last is not None and len(self.last.points) > 0
+        asked = None if new_goal else self.pending_fine  # (a request waits for the next scan)
+        decision = plan_now(
+            new_goal, asked, grid is not None, self.goal is not None, had_path, self._path_clear
+        )
+        if decision is None:
+            return
+        why, fine = decision
+        if why == "asked":
+            self.pending_fine = None
+        self.replans_blocked += why == "blocked"
+        self._plan(fine=fine)
 
     def _path_clear(self) -> bool:
         assert self.cost is not None and self.last is not None
         cells = self.last.cells
         pose = self.poses.get()
         if pose is not None:
-            here = np.array(self.cost.cell((pose.x, pose.y)))
-            cells = cells[int(np.argmin(np.abs(cells - here).sum(axis=1))) :]
-            cells = np.vstack([[here], cells])
+            cells = path_ahead(cells, self.cost.cell((pose.x, pose.y)))
         return path_valid(self.cost.blocked, cells)
 
     def _plan(self, fine: bool) -> None:

@@ -12,7 +12,15 @@ from common.geometry import polygon_segments, segment_distances
 from services.mapper.grid import GridGeometry, GridParams, occupancy_percent, prior
 from services.planner.astar import ENGINES, astar_python
 from services.planner.costmap import CostParams, blocking, clearance, compress, decompress, weights
-from services.planner.planner import CostGrid, PlannerParams, path_valid, plan, shortcut
+from services.planner.planner import (
+    CostGrid,
+    PlannerParams,
+    path_ahead,
+    path_valid,
+    plan,
+    plan_now,
+    shortcut,
+)
 from worlds import load_world
 
 HOSPITAL = load_world("hospital")
@@ -212,3 +220,32 @@ def test_every_path_plan_returns_is_valid_on_the_fine_grid(seed):
             returned += 1
             assert path_valid(grid.blocked, result.cells), result.attempts
     assert returned > 0
+
+
+def test_the_planner_plans_for_a_new_goal_when_asked_and_when_a_new_grid_blocks_its_path():
+    asked_clear = []
+
+    def clear(answer):
+        def ask():
+            asked_clear.append(answer)
+            return answer
+
+        return ask
+
+    # a new goal: coarse first, whatever else came (a request waits for the next scan)
+    assert plan_now(True, True, True, True, True, clear(True)) == ("new goal", False)
+    assert plan_now(False, True, False, True, True, clear(True)) == ("asked", True)
+    assert plan_now(False, False, True, True, True, clear(False)) == ("asked", False)
+    # a new grid: at once if the path is blocked now or there is none yet
+    assert plan_now(False, None, True, True, True, clear(False)) == ("blocked", False)
+    assert plan_now(False, None, True, True, False, clear(True)) == ("no path yet", False)
+    assert plan_now(False, None, True, True, True, clear(True)) is None
+    assert plan_now(False, None, False, True, True, clear(False)) is None  # no new grid
+    assert plan_now(False, None, True, False, False, clear(False)) is None  # no goal
+    assert asked_clear == [False, True]  # the path is checked only when a new grid may block it
+
+
+def test_the_path_ahead_starts_at_the_robot_and_runs_on_from_its_nearest_cell():
+    cells = np.array([[0, 0], [0, 5], [5, 5], [5, 10]])
+    np.testing.assert_array_equal(path_ahead(cells, (1, 4)), [[1, 4], [0, 5], [5, 5], [5, 10]])
+    np.testing.assert_array_equal(path_ahead(cells, (6, 9)), [[6, 9], [5, 10]])
