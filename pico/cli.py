@@ -237,8 +237,8 @@ def _add_bench(sub: Any) -> None:
         "--only", metavar="NAMES", help="these improvements only, comma-separated (default all)"
     )
     ablation.add_argument(
-        "--missions", choices=["escape", "hospital", "escape,hospital"],
-        default="escape,hospital", help="which benches (default both)",
+        "--missions", choices=["escape", "hospital", "escape,hospital"], metavar="M",
+        default="escape,hospital", help="escape, hospital or escape,hospital (the default)",
     )  # fmt: skip
     seed(ablation)
     chaos = suite(
