@@ -25,7 +25,7 @@ from common.session import SessionOptions, open_session
 from common.tick import RATE_HZ
 from common.world import World
 from pico.evaluation import pocket_depth_reached
-from pico.profiles import DEFAULT_PROFILE
+from pico.profiles import profile_label
 from pico.progress import Progress
 from pico.stack import StackError, free_port
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
@@ -256,7 +256,7 @@ def run_escape_bench(
         path.write_text(json.dumps(random_escape_room(k)))
         worlds.append(str(path))
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
-    named = profile or DEFAULT_PROFILE
+    named = profile_label(profile, config)
     say(
         f"pico bench escape: {len(worlds)} rooms in lockstep, profile {named},"
         f" {os.cpu_count()} cores"

@@ -13,7 +13,7 @@ from typing import Any
 
 from pico.bench import bare_chain_factor, finish_suite, speed_line, suite_digest, trace_digest
 from pico.evaluation import cabinet_legs
-from pico.profiles import DEFAULT_PROFILE
+from pico.profiles import profile_label
 from pico.progress import Progress
 from pico.run import DEFAULT_CABINETS, run_mission
 from pico.stack import StackError
@@ -34,7 +34,7 @@ def run_hospital_bench(
     """The shipped hospital and ``scenarios`` variants from ``seed`` on, with ``profile`` and
     ``config``; ``quiet``: nothing printed (the report has it all)."""
     say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
-    named = profile or DEFAULT_PROFILE
+    named = profile_label(profile, config)
     workdir = Path(tempfile.mkdtemp(prefix="pico-bench-hospital-"))
     runs: list[tuple[str, list[int]]] = [("hospital", DEFAULT_CABINETS)]
     for k in range(seed, seed + scenarios):

@@ -25,6 +25,14 @@ class ProfileError(ValueError):
     """A profile that cannot be used: one line naming it."""
 
 
+def profile_label(profile: str | None, config: Path | None) -> str:
+    """What a run or a bench names its configuration by: the profile, ``default`` without
+    one, or ``config NAME`` for a config file alone."""
+    if profile is not None:
+        return profile
+    return DEFAULT_PROFILE if config is None else f"config {config.name}"
+
+
 def profile_names() -> list[str]:
     """The shipped profiles, by name (the file names without ``.json``)."""
     return sorted(p.stem for p in PROFILES_DIR.glob("*.json"))

@@ -53,7 +53,7 @@ from pico.evaluation import (
     past_finish,
     recovery_s,
 )
-from pico.profiles import DEFAULT_PROFILE, profile_path, stack_config
+from pico.profiles import profile_label, profile_path, stack_config
 from pico.recording import LiveView, Recorder, host_port, writable
 from pico.secure import run_deployment, run_endpoint
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
@@ -503,7 +503,7 @@ def run_mission(
     if profile is not None:
         profile_path(profile)  # a profile that is not there stops the run before anything starts
     log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
-    config = stack_config(profile, config, log_dir)
+    user_config, config = config, stack_config(profile, config, log_dir)
     secure = run_deployment(secure, endpoint, log_dir)  # --secure alone: made for this run
     peers = secure is None and not prefixes and _loopback(endpoint)
     stack = Stack(
@@ -625,7 +625,7 @@ def run_mission(
         "localization": None if mission == "escape" else _localization(rec),
         "escape": {"finish_t": finish_t} if mission == "escape" else None,
         # extension: the profile the services ran with (a --config file alone: its name)
-        "profile": profile or (DEFAULT_PROFILE if config is None else f"config {config.name}"),
+        "profile": profile_label(profile, user_config),
         "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
         "restarts": restarts,

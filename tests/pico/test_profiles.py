@@ -102,3 +102,13 @@ def test_keys_by_dotted_name():
     assert merge(data, {"a": {"b": {"c": 5}}}) == {"a": {"b": {"c": 5}}, "d": 2}
     with pytest.raises(KeyError):
         get_key(data, "a.x")
+
+
+def test_a_run_names_its_profile_or_its_config_file(tmp_path):
+    from pathlib import Path
+
+    from pico.profiles import profile_label
+
+    assert profile_label("seed", None) == "seed"
+    assert profile_label(None, None) == "default"
+    assert profile_label(None, Path("/x/mine.json")) == "config mine.json"
