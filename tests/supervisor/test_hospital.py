@@ -303,3 +303,40 @@ def test_by_default_no_replan_asks_for_coarse_first():
     run(fsm, [(0.0, FAR, True, None, False), (0.1, FAR, True, PathNews(1, False, 1), False)])
     first = fsm.update(1.0, FAR, True, PathNews(1, False, 1), True)
     assert fsm.state == "RECOVERING" and first.replan_fine and not first.replan_coarse
+
+
+def test_an_empty_path_while_executing_plans_again_and_a_push_off_the_target_too():
+    fsm = HospitalFSM(CABINETS, [0])
+    labels, _ = run(
+        fsm,
+        [
+            (0.0, FAR, True, None, False),  # I, II, III
+            (0.1, FAR, True, PathNews(1, False, 1), False),  # IV
+            (0.2, FAR, True, PathNews(1, True, 2), False),  # V: the planner has no path now
+            (0.3, FAR, True, PathNews(1, False, 3), False),  # IV: a path again
+            (5.0, at(0, dy=0.3), True, PathNews(1, False, 3), False),  # VIII
+            (5.5, at(0, dy=0.9), True, PathNews(1, False, 3), False),  # pushed 0.9 m off: V
+        ],
+    )
+    assert labels == ["I", "II", "III", "IV", "V", "IV", "VIII", "V"]
+    assert fsm.state == "PLANNING" and fsm.visited == []
+
+
+def test_a_cabinet_not_positioned_in_time_is_skipped_with_its_reason():
+    params = HospitalParams(positioning_timeout_s=5.0)
+    fsm = HospitalFSM(CABINETS, [0, 3], params)
+    near = at(0, dx=0.1)  # within the positioning radius, never inside the tolerance
+    labels, actions = run(
+        fsm,
+        [
+            (0.0, FAR, True, None, False),
+            (0.1, FAR, True, PathNews(1, False, 1), False),
+            (1.0, near, True, PathNews(1, False, 1), False),  # VIII at t = 1
+            (5.9, near, True, PathNews(1, False, 1), False),  # 4.9 s: still trying
+            (6.1, near, True, PathNews(1, False, 1), False),  # 5.1 s: skipped, cabinet 3 next
+        ],
+    )
+    assert labels[-3:] == ["VIII", "skip", "III"]
+    assert fsm.skipped == [(0, "could not position in time")]
+    assert actions[-1].skipped == (0, "could not position in time")
+    assert actions[-1].goal is not None and actions[-1].goal[1].id == 3
