@@ -249,3 +249,18 @@ def test_the_path_ahead_starts_at_the_robot_and_runs_on_from_its_nearest_cell():
     cells = np.array([[0, 0], [0, 5], [5, 5], [5, 10]])
     np.testing.assert_array_equal(path_ahead(cells, (1, 4)), [[1, 4], [0, 5], [5, 5], [5, 10]])
     np.testing.assert_array_equal(path_ahead(cells, (6, 9)), [[6, 9], [5, 10]])
+
+
+def test_plan_refuses_a_coarse_path_that_cuts_an_obstacle_between_its_nodes():
+    # a 2 m square with a 10 cm post at (1.3, 0.85) m: the start's 4 x 4 block may be entered
+    # although the post's blocked ring reaches into it, and the coarse path's first segment,
+    # from the start to the next block's centre, cuts that ring
+    occupancy = np.zeros((40, 40), dtype=np.uint8)
+    occupancy[16:18, 25:27] = 100
+    params = PlannerParams(fine_near=0.0)  # coarse first, near the post too
+    grid = CostGrid.from_occupancy(occupancy, (0.0, 0.0), 0.05, params.cost)
+    start, goal = (grid.centres(np.array([cell]))[0] for cell in ([15, 31], [5, 23]))
+    result = plan(grid, tuple(start), tuple(goal), params)
+    assert result.attempts[0].startswith("x4: blocked between nodes")
+    assert result.compression == 2  # the next grid's path is valid
+    assert path_valid(grid.blocked, result.cells)
