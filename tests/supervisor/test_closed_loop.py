@@ -3,24 +3,29 @@
 import numpy as np
 import pytest
 
+from common.features import FeatureParams
 from common.world import world_from_dict
 from pico.evaluation import escape_lower_bound, past_finish
-from services.controller.potential_field import PotentialField
+from pico.profiles import read_profile
+from services.controller.potential_field import FieldParams, PotentialField
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
-from services.supervisor.escape import Beams, EscapeFSM, decide
+from services.supervisor.escape import Beams, EscapeFSM, EscapeParams, ExitParams, decide
 from worlds import load_world
 from worlds.escape import Pocket, escape_room
 
 
-def escape(world, timeout=60.0, fsm=None):
-    core, controller = SimCore(world), PotentialField()
+def escape(world, timeout=60.0, fsm=None, controller=None, features=None, exits=None):
+    """The FSM and the controller on the simulator core: when the robot got out (inf: never)
+    and the collisions; the look heading goes to the controller, as the services pass it."""
+    core, controller = SimCore(world), controller or PotentialField()
     fsm = fsm or EscapeFSM()
+    features, exits = features or FeatureParams(), exits or ExitParams()
     tick = core.observe()
     while tick.stamp < timeout:
         scan = Beams.of(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)
-        target = decide(fsm, tick.stamp, tick.odom, scan)
+        target = decide(fsm, tick.stamp, tick.odom, scan, features, exits)
         goal = (target.x, target.y, target.a)
-        command, _ = controller.step(tick.stamp, tick.odom, goal, scan.points)
+        command, _ = controller.step(tick.stamp, tick.odom, goal, scan.points, target.look)
         core.set_command(*command)
         tick = core.step()
         if past_finish(world, tick.truth):
@@ -55,31 +60,18 @@ def test_a_pocket_facing_the_start_with_the_exit_behind_is_seen_through_and_esca
 
 def seed_loop(world, repulsion, timeout):
     """The seed profile's escape (``deploy/profiles/seed.json``) in the closed loop, with the
-    field's repulsion ``repulsion``: when it got out (inf: never), and the stack's collisions."""
-    from common.features import FeatureParams
-    from pico.profiles import read_profile
-    from services.controller.potential_field import FieldParams
-    from services.supervisor.escape import EscapeParams, ExitParams
-
+    field's repulsion ``repulsion``."""
     seed = read_profile("seed")
     sup, field = seed["supervisor"], dict(seed["controller"]["field"])
     field["influence"] = field.pop("escape_influence")  # as the controller does in the escape
-    features, exits = FeatureParams(**sup["features"]), ExitParams(**sup["exits"])
-    core = SimCore(world)
-    controller = PotentialField(params=FieldParams(**{**field, "repulsion": repulsion}))
-    fsm = EscapeFSM(params=EscapeParams(**sup["escape"]))
-    tick = core.observe()
-    while tick.stamp < timeout:
-        scan = Beams.of(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)
-        target = decide(fsm, tick.stamp, tick.odom, scan, features, exits)
-        command, _ = controller.step(
-            tick.stamp, tick.odom, (target.x, target.y, target.a), scan.points, target.look
-        )
-        core.set_command(*command)
-        tick = core.step()
-        if past_finish(world, tick.truth):
-            return tick.stamp, core.collisions
-    return np.inf, core.collisions
+    return escape(
+        world,
+        timeout,
+        EscapeFSM(params=EscapeParams(**sup["escape"])),
+        PotentialField(params=FieldParams(**{**field, "repulsion": repulsion})),
+        FeatureParams(**sup["features"]),
+        ExitParams(**sup["exits"]),
+    )
 
 
 @pytest.mark.parametrize(
