@@ -17,6 +17,7 @@ from common.messages import (
     Clock,
     DueTock,
     Event,
+    Odometry,
     Scan,
     Tock,
     Twist,
@@ -27,7 +28,7 @@ from common.messages import (
 )
 from common.session import SessionOptions
 from pico.stack import alive_services
-from services.sim.service import SimService
+from services.sim.service import SimConfig, SimService
 from tests.conftest import door_room, square_room, wait_until
 
 KEYS = Keys()
@@ -179,3 +180,27 @@ def test_open_door_over_zenoh_opens_the_door_within_reach(client, start_sim):
     assert event.data == {"door": 0}
     assert sim_state(client)["doors"] == ["opening"]
     wait_until(lambda: sim.core.doors[0].state == "open", timeout=10.0, what="door open")
+
+
+def test_a_lossy_link_leaves_out_the_scans_its_seed_says_and_holds_odometry_back(client, start_sim):
+    config = SimConfig(drop_scans=0.4, odom_delay_s=0.1, link_seed=3)
+    start_sim(square_room(4.0), config=config, clock="realtime", speed=1.0)
+    scans, _scan_sub = collect_scans(client)
+    odometry: queue.Queue[Odometry] = queue.Queue()
+    _odom_sub = client.declare_subscriber(
+        KEYS.odom, lambda s: odometry.put(decode(s.payload.to_bytes(), Odometry))
+    )
+    ticks = 60
+    last = control(client, cmd="step", n=ticks)["seq"]
+    assert last == ticks  # ticks 1 to 60 are published (tick 0 is the paused start)
+    # the link's own generator, drawn once per tick in order: which scans it keeps
+    draws = np.random.default_rng(3).random(ticks)
+    kept = [seq for seq in range(1, ticks + 1) if draws[seq - 1] >= 0.4]
+    delay = 3  # 0.1 s of odometry held back: three ticks of 1/30 s
+    wait_until(lambda: odometry.qsize() >= ticks - delay, what="odometry")
+    wait_until(lambda: scans.qsize() >= len(kept), what="scans")
+    time.sleep(0.2)  # nothing more is on its way: the simulator is paused
+    assert sorted(scans.get().seq for _ in range(scans.qsize())) == kept
+    assert [odometry.get().seq for _ in range(odometry.qsize())] == list(
+        range(1, ticks + 1 - delay)
+    )
