@@ -75,27 +75,31 @@ def rows(
     default: dict[str, Any],
     improvements: tuple[Improvement, ...] = IMPROVEMENTS,
     missions: tuple[Mission, ...] = ("escape", "hospital"),
+    sides: tuple[str, ...] = ("seed", "default"),
 ) -> list[Row]:
-    """The seed, the seed plus each improvement, the default, the default minus each; a row
-    runs the missions its improvement acts in (of ``missions``). KeyError names a key that a
-    profile does not set."""
+    """The seed, the seed plus each improvement, the default, the default minus each (of
+    ``sides``: either half alone if asked); a row runs the missions its improvement acts in
+    (of ``missions``). KeyError names a key that a profile does not set."""
 
     def switched(base: dict[str, Any], other: dict[str, Any], imp: Improvement) -> dict[str, Any]:
         for key in imp.keys:
             base = with_key(base, key, get_key(other, key))
         return base
 
-    out = [Row("seed", seed, missions)]
     acting = [(imp, tuple(m for m in missions if m in imp.missions)) for imp in improvements]
     acting = [(imp, acts) for imp, acts in acting if acts]
-    out += [
-        Row(f"seed + {imp.name} ({imp.what})", switched(seed, default, imp), acts)
-        for imp, acts in acting
-    ]
-    out.append(Row("default", default, missions))
-    out += [
-        Row(f"default - {imp.name}", switched(default, seed, imp), acts) for imp, acts in acting
-    ]
+    out: list[Row] = []
+    if "seed" in sides:
+        out.append(Row("seed", seed, missions))
+        out += [
+            Row(f"seed + {imp.name} ({imp.what})", switched(seed, default, imp), acts)
+            for imp, acts in acting
+        ]
+    if "default" in sides:
+        out.append(Row("default", default, missions))
+        out += [
+            Row(f"default - {imp.name}", switched(default, seed, imp), acts) for imp, acts in acting
+        ]
     return out
 
 
@@ -130,11 +134,12 @@ def run_ablation(
     only: tuple[str, ...] = (),
     missions: tuple[Mission, ...] = ("escape", "hospital"),
     report: Path | None = None,
+    sides: tuple[str, ...] = ("seed", "default"),
 ) -> list[dict[str, Any]]:
     """Every row (``only``: those improvements), each mission through ``suite``; prints the
     table as it goes (markdown, for the README) and returns its rows."""
     chosen = tuple(i for i in IMPROVEMENTS if not only or i.name in only)
-    table = rows(read_profile("seed"), read_profile("default"), chosen, missions)
+    table = rows(read_profile("seed"), read_profile("default"), chosen, missions, sides)
     workdir = Path(tempfile.mkdtemp(prefix="pico-bench-ablation-"))
     runs = sum(len(r.missions) for r in table)
     print(f"pico bench ablation: {len(table)} configurations, {runs} suites", flush=True)

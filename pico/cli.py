@@ -119,7 +119,8 @@ def _bench_ablation(args: argparse.Namespace) -> int:
         return summary
 
     missions = tuple(args.missions.split(","))
-    run_ablation(suite, only, missions, args.report or Path("bench-ablation.json"))
+    sides = ("seed", "default") if args.side == "both" else (args.side,)
+    run_ablation(suite, only, missions, args.report or Path("bench-ablation.json"), sides)
     return 0
 
 
@@ -233,6 +234,11 @@ def _add_bench(sub: Any) -> None:
         _bench_ablation, " (default: bench-ablation.json)",
     )  # fmt: skip
     worlds(ablation, rooms=True, scenarios=True)
+    ablation.add_argument(
+        "--side", choices=["seed", "default", "both"], default="both",
+        help="the seed's rows (the seed + each improvement), the default's (the default - each)"
+        " or both (the default); split a long run in two",
+    )  # fmt: skip
     ablation.add_argument(
         "--only", metavar="NAMES", help="these improvements only, comma-separated (default all)"
     )

@@ -112,3 +112,11 @@ def test_a_run_names_its_profile_or_its_config_file(tmp_path):
     assert profile_label("seed", None) == "seed"
     assert profile_label(None, None) == "default"
     assert profile_label(None, Path("/x/mine.json")) == "config mine.json"
+
+
+def test_either_half_of_the_ablation_alone():
+    seed, default = read_profile("seed"), read_profile("default")
+    whole = rows(seed, default)
+    halves = rows(seed, default, sides=("seed",)) + rows(seed, default, sides=("default",))
+    assert [r.label for r in halves] == [r.label for r in whole]
+    assert {r.label.split()[0] for r in rows(seed, default, sides=("default",))} == {"default"}
