@@ -857,10 +857,13 @@ def perceive(
     features: FeatureParams = FeatureParams(),
     exits: ExitParams = ExitParams(),
     scan: Beams | None = None,
+    segments: list[Segment] | None = None,
 ) -> tuple[list[Mouth], FloatArray | None]:
     """Exits seen in one scan and the centroid of its points, both in the frame ``pose`` is in;
-    with the whole ``scan``, each mouth with what a look through it shows."""
-    segments = split_and_merge(points, beams, features)
+    with the whole ``scan``, each mouth with what a look through it shows. ``segments``: the
+    scan's, if the caller has them already."""
+    if segments is None:
+        segments = split_and_merge(points, beams, features)
     found = find_exits(segments, exits, points)
     if scan is not None:
         found = [
@@ -891,7 +894,8 @@ def decide(
     the exits seen and what a look through each shows, whether the chosen mouth is closed or a
     dead end, and the target that follows."""
     points = scan.points
-    mouths, centroid = perceive(points, scan.indices, pose, features, exits, scan)
+    segments = split_and_merge(points, scan.indices, features)
+    mouths, centroid = perceive(points, scan.indices, pose, features, exits, scan, segments)
     chosen = None if fsm.mouth is None else fsm.mouth.into_frame(pose)
     blocked = chosen is not None and mouth_blocked(points, chosen)
     verdict: Verdict = (
@@ -901,9 +905,7 @@ def decide(
     )
     inside = chosen is not None and float(-chosen.mid @ chosen.normal) > fsm.params.in_mouth
     middle = corridor_middle(points, chosen) if chosen is not None and inside else None
-    walls = fsm.params.reached != "no_walls" or walls_ahead(
-        split_and_merge(points, scan.indices, features)
-    )
+    walls = fsm.params.reached != "no_walls" or walls_ahead(segments)
     return fsm.update(stamp, pose, mouths, centroid, blocked, verdict, middle, walls)
 
 
