@@ -26,7 +26,7 @@ from common.tick import RATE_HZ
 from common.world import World
 from pico.evaluation import pocket_depth_reached
 from pico.profiles import profile_label
-from pico.progress import Progress
+from pico.progress import Progress, sayer
 from pico.stack import StackError, free_port
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
 from services.sim.service import SimService
@@ -246,7 +246,7 @@ def run_escape_bench(
     """The seed's three rooms plus ``rooms`` generated ones, each a real lockstep ``pico run``
     with ``profile`` and ``config``; ``quiet``: nothing printed (the report has it all);
     ``give_up_still_s``: a run whose robot stands still this long fails then."""
-    from pico.run import run_mission
+    from pico.run import MissionOptions, run_mission
     from worlds.escape import random_escape_room
 
     workdir = Path(tempfile.mkdtemp(prefix="pico-bench-escape-"))
@@ -255,7 +255,7 @@ def run_escape_bench(
         path = workdir / f"escape_random_{k}.json"
         path.write_text(json.dumps(random_escape_room(k)))
         worlds.append(str(path))
-    say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
+    say = sayer(quiet)
     named = profile_label(profile, config)
     say(
         f"pico bench escape: {len(worlds)} rooms in lockstep, profile {named},"
@@ -274,9 +274,18 @@ def run_escape_bench(
         trace = workdir / f"{Path(world).stem}.csv"
         try:
             result = run_mission(
-                world, mission="escape", lockstep=True, timeout=timeout, quiet=True, trace=trace,
-                profile=profile, config=config, give_up_still_s=give_up_still_s,
-            )  # fmt: skip
+                MissionOptions(
+                    world=world,
+                    mission="escape",
+                    lockstep=True,
+                    timeout=timeout,
+                    quiet=True,
+                    trace=trace,
+                    profile=profile,
+                    config=config,
+                    give_up_still_s=give_up_still_s,
+                )
+            )
         except StackError as exc:  # one room that cannot start does not end the suite
             result = {
                 "world": Path(world).stem,

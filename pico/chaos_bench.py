@@ -23,7 +23,7 @@ import numpy as np
 from common.roster import mission_services
 from pico.bench import finish_suite
 from pico.progress import Progress
-from pico.run import Kill, run_mission
+from pico.run import Kill, MissionOptions, run_mission
 from pico.stack import StackError
 from worlds.hospital_variants import hospital_variant
 
@@ -76,9 +76,18 @@ def _mission(
 ) -> dict[str, Any]:
     try:
         return run_mission(
-            world, mission="hospital", cabinets=cabinets, timeout=timeout, quiet=True,
-            kills=kills, lockstep=lockstep, speed=1.0, profile=profile,
-        )  # fmt: skip
+            MissionOptions(
+                world=world,
+                mission="hospital",
+                cabinets=cabinets,
+                timeout=timeout,
+                quiet=True,
+                kills=kills,
+                lockstep=lockstep,
+                speed=1.0,
+                profile=profile,
+            )
+        )
     except StackError as exc:
         return {"success": False, "reason": str(exc), "sim_time_s": 0.0, "cabinets": [],
                 "collisions": None, "faults": []}  # fmt: skip

@@ -174,66 +174,65 @@ def _bench_localizer(args: argparse.Namespace) -> int:
     return code
 
 
-def _add_bench(sub: Any) -> None:
-    """``pico bench <suite>``: one subcommand per suite, each with only its own flags."""
-    bench = sub.add_parser(
-        "bench",
-        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape, hospital "
-        "(the missions), latency (per-service time per scan at real time)",
+def _suite(
+    suites: Any, name: str, text: str, func: Any, report: str = ""
+) -> argparse.ArgumentParser:
+    """A ``pico bench`` suite with its ``--report`` flag (``report``: the default said)."""
+    parser: argparse.ArgumentParser = suites.add_parser(name, help=text, description=text)
+    parser.add_argument("--report", type=Path, help=f"write the figures as JSON{report}")
+    parser.set_defaults(func=func)
+    return parser
+
+
+def _world_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--world", default=DEFAULT_WORLD, help="the world (default: hospital)")
+
+
+def _repeats_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--repeats", type=positive, default=7, help="runs per figure; medians are quoted"
     )
-    suites = bench.add_subparsers(dest="suite", required=True, metavar="SUITE")
 
-    def suite(name: str, text: str, func: Any, report: str = "") -> argparse.ArgumentParser:
-        parser: argparse.ArgumentParser = suites.add_parser(name, help=text, description=text)
-        parser.add_argument("--report", type=Path, help=f"write the figures as JSON{report}")
-        parser.set_defaults(func=func)
-        return parser
 
-    def world(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--world", default=DEFAULT_WORLD, help="the world (default: hospital)")
-
-    def repeats(parser: argparse.ArgumentParser) -> None:
+def _worlds_flags(parser: argparse.ArgumentParser, rooms: bool, scenarios: bool) -> None:
+    if rooms:
         parser.add_argument(
-            "--repeats", type=positive, default=7, help="runs per figure; medians are quoted"
+            "--rooms", type=positive, default=50, help="generated escape rooms (default 50)"
+        )
+    if scenarios:
+        parser.add_argument(
+            "--scenarios", type=positive, default=20, help="generated hospitals (default 20)"
         )
 
-    def worlds(parser: argparse.ArgumentParser, rooms: bool, scenarios: bool) -> None:
-        if rooms:
-            parser.add_argument(
-                "--rooms", type=positive, default=50, help="generated escape rooms (default 50)"
-            )
-        if scenarios:
-            parser.add_argument(
-                "--scenarios", type=positive, default=20, help="generated hospitals (default 20)"
-            )
 
-    def seed(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument(
-            "--seed", type=int, default=0, help="seed of the first generated world (default 0)"
-        )
+def _seed_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the first generated world (default 0)"
+    )
 
-    sim = suite("sim", "ray casting and tick rate, and the bare chain over Zenoh", _bench_sim)
-    world(sim)
-    repeats(sim)
-    escape = suite(
-        "escape", "the seed's rooms and generated ones, real processes in lockstep",
+
+def _add_bench_missions(suites: Any) -> None:
+    """The mission suites: escape, hospital and the ablation between the seed and today."""
+    escape = _suite(
+        suites, "escape", "the seed's rooms and generated ones, real processes in lockstep",
         _bench_escape, " (default: bench-escape.json)",
     )  # fmt: skip
-    worlds(escape, rooms=True, scenarios=False)
-    seed(escape)
+    _worlds_flags(escape, rooms=True, scenarios=False)
+    _seed_flag(escape)
     profiles.add_argument(escape)
-    hospital = suite(
-        "hospital", "the shipped hospital and generated variants, real processes in lockstep",
+    hospital = _suite(
+        suites, "hospital",
+        "the shipped hospital and generated variants, real processes in lockstep",
         _bench_hospital, " (default: bench-hospital.json)",
     )  # fmt: skip
-    worlds(hospital, rooms=False, scenarios=True)
-    seed(hospital)
+    _worlds_flags(hospital, rooms=False, scenarios=True)
+    _seed_flag(hospital)
     profiles.add_argument(hospital)
-    ablation = suite(
-        "ablation", "the seed profile with each improvement on, the default with each off",
+    ablation = _suite(
+        suites, "ablation", "the seed profile with each improvement on, the default with each off",
         _bench_ablation, " (default: bench-ablation.json)",
     )  # fmt: skip
-    worlds(ablation, rooms=True, scenarios=True)
+    _worlds_flags(ablation, rooms=True, scenarios=True)
     ablation.add_argument(
         "--side", choices=["seed", "default", "both"], default="both",
         help="the seed's rows (the seed + each improvement), the default's (the default - each)"
@@ -246,9 +245,13 @@ def _add_bench(sub: Any) -> None:
         "--missions", choices=["escape", "hospital", "escape,hospital"], metavar="M",
         default="escape,hospital", help="escape, hospital or escape,hospital (the default)",
     )  # fmt: skip
-    seed(ablation)
-    chaos = suite(
-        "chaos", "hospitals run calm and with kill -9 of each service at random moments",
+    _seed_flag(ablation)
+
+
+def _add_bench_faults(suites: Any) -> None:
+    """The suites of faults and long runs: chaos and soak."""
+    chaos = _suite(
+        suites, "chaos", "hospitals run calm and with kill -9 of each service at random moments",
         _bench_chaos, " (default: bench-chaos.json)",
     )  # fmt: skip
     chaos.add_argument("--runs", type=positive, default=20, help="generated hospitals (default 20)")
@@ -259,19 +262,23 @@ def _add_bench(sub: Any) -> None:
         "--overload", type=int, default=3, metavar="N",
         help="the first N hospitals also at --speed 1 with every core kept busy (default 3)",
     )  # fmt: skip
-    seed(chaos)
+    _seed_flag(chaos)
     profiles.add_argument(chaos)
-    soak = suite(
-        "soak", "one mission given its cabinets again and again: memory, timeouts, restarts",
+    soak = _suite(
+        suites, "soak",
+        "one mission given its cabinets again and again: memory, timeouts, restarts",
         _bench_soak, " (default: bench-soak.json)",
     )  # fmt: skip
     soak.add_argument("--hours", type=hours, default=2.0, help="simulated hours (default 2)")
     profiles.add_argument(soak)
-    localizer = suite(
-        "localizer", "scripted drives, random starts, hospitals that differ from their map",
+
+
+def _add_bench_localizer(suites: Any) -> None:
+    localizer = _suite(
+        suites, "localizer", "scripted drives, random starts, hospitals that differ from their map",
         _bench_localizer,
     )  # fmt: skip
-    world(localizer)
+    _world_flag(localizer)
     localizer.add_argument(
         "--runs", type=count, default=3, help="scripted drives (default 3; 0 leaves them out)"
     )
@@ -288,23 +295,50 @@ def _add_bench(sub: Any) -> None:
     localizer.add_argument(
         "--kidnaps", type=count, default=1, help="kidnappings per hospital (default 1)"
     )
-    seed(localizer)
-    mapper = suite("mapper", "the mapper's update time and what it folds in", _bench_mapper)
-    world(mapper)
-    planner = suite("planner", "the planner's plan times, engine by engine", _bench_planner)
-    world(planner)
-    repeats(planner)
+    _seed_flag(localizer)
+
+
+def _add_bench_services(suites: Any) -> None:
+    """The suites of one service each: mapper, planner, latency (the localizer's apart)."""
+    mapper = _suite(
+        suites, "mapper", "the mapper's update time and what it folds in", _bench_mapper
+    )
+    _world_flag(mapper)
+    planner = _suite(
+        suites, "planner", "the planner's plan times, engine by engine", _bench_planner
+    )
+    _world_flag(planner)
+    _repeats_flag(planner)
     profiles.add_argument(planner)
-    latency = suite(
-        "latency", "per-service time per scan at real time (the lockstep defaults)",
+    latency = _suite(
+        suites, "latency", "per-service time per scan at real time (the lockstep defaults)",
         _bench_latency,
     )  # fmt: skip
-    world(latency)
+    _world_flag(latency)
     latency.add_argument(
         "--cabinets", type=int, nargs="+", default=[0, 3], help="cabinets (default 0 3)"
     )
     latency.add_argument("--runs", type=positive, default=3, help="missions (default 3)")
     profiles.add_argument(latency)
+
+
+def _add_bench(sub: Any) -> None:
+    """``pico bench <suite>``: one subcommand per suite, each with only its own flags."""
+    bench = sub.add_parser(
+        "bench",
+        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape, hospital "
+        "(the missions), latency (per-service time per scan at real time)",
+    )
+    suites = bench.add_subparsers(dest="suite", required=True, metavar="SUITE")
+    sim = _suite(
+        suites, "sim", "ray casting and tick rate, and the bare chain over Zenoh", _bench_sim
+    )
+    _world_flag(sim)
+    _repeats_flag(sim)
+    _add_bench_missions(suites)
+    _add_bench_faults(suites)
+    _add_bench_localizer(suites)
+    _add_bench_services(suites)
 
 
 def _world_check(args: argparse.Namespace) -> int:
@@ -336,11 +370,8 @@ def _version() -> str:
         return "(not installed)"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pico", description="PICO navigation stack over Zenoh.")
-    parser.add_argument("--version", action="version", version=f"pico {_version()}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_demo(sub: Any) -> None:
+    """``pico demo``: the router and the simulator, a square driven."""
     demo = sub.add_parser(
         "demo", help="router + simulator, drive a square, print scan rate and drift"
     )
@@ -358,7 +389,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--timeout", type=float, default=120.0, help="give up after S sim seconds")
     demo.set_defaults(func=_demo)
 
-    run = sub.add_parser("run", help="run one mission end to end, every service its own process")
+
+def _add_run_mission(run: argparse.ArgumentParser) -> None:
+    """``pico run``'s world, mission, pace and identity flags."""
     run.add_argument("world", nargs="?", default=DEFAULT_WORLD, help="world file or shipped name")
     run.add_argument(
         "--mission",
@@ -384,6 +417,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=os.environ.get("PICO_ENDPOINT"),
         help="where the run's router listens (default: $PICO_ENDPOINT, else a free port)",
     )
+
+
+def _add_run_outputs(run: argparse.ArgumentParser) -> None:
+    """``pico run``'s outputs, config, security, start order and faults."""
     run.add_argument(
         "--snapshots", type=Path, help="both views at each cabinet as PNGs, in this folder"
     )
@@ -426,10 +463,10 @@ def build_parser() -> argparse.ArgumentParser:
         " the first announcement (SERVICE@reached); repeatable; it is started again, and the"
         " report lists it under 'faults'",
     )
-    run.set_defaults(func=_run)
 
-    _add_bench(sub)
 
+def _add_world(sub: Any) -> None:
+    """``pico world check|generate``."""
     world = sub.add_parser("world", help="check or generate world files")
     world_sub = world.add_subparsers(dest="world_command", required=True, metavar="ACTION")
     check = world_sub.add_parser(
@@ -449,6 +486,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     generate.set_defaults(func=_world_generate)
 
+
+def _add_introspection(sub: Any) -> None:
+    """``pico state``, ``echo``, ``list``, ``hz`` and ``tasks``: a running stack."""
     state = sub.add_parser("state", help="a table of every service's state and liveliness")
     state.add_argument("service", nargs="?", help="one service's whole state instead")
     operator.add_connection_arguments(state)
@@ -488,6 +528,9 @@ def build_parser() -> argparse.ArgumentParser:
     operator.add_connection_arguments(tasks)
     tasks.set_defaults(func=operator.tasks)
 
+
+def _add_recording(sub: Any) -> None:
+    """``pico record``, ``info``, ``foxglove`` and ``replay``."""
     record = sub.add_parser(
         "record", help="PICO's messages to an MCAP file, with Foxglove's channels beside them"
     )
@@ -535,6 +578,9 @@ def build_parser() -> argparse.ArgumentParser:
     operator.add_connection_arguments(replay)
     replay.set_defaults(func=recording.replay)
 
+
+def _add_config(sub: Any) -> None:
+    """``pico config dump|schema``."""
     config = sub.add_parser("config", help="the stack's config file: every default, its schema")
     config_sub = config.add_subparsers(dest="config_command", required=True, metavar="ACTION")
     dump = config_sub.add_parser(
@@ -548,8 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     config_schema.set_defaults(func=config_file.print_schema)
 
-    secure.add_arguments(sub)
 
+def _add_up(sub: Any) -> None:
+    """``pico up``: the whole stack in the foreground."""
     up = sub.add_parser("up", help="the router and every service in the foreground; Ctrl-C stops")
     up.add_argument("--world", default=DEFAULT_WORLD, help="world file or shipped name")
     up.add_argument("--http", default="127.0.0.1:8080", help="where the viewer serves")
@@ -557,6 +604,25 @@ def build_parser() -> argparse.ArgumentParser:
     profiles.add_argument(up)
     operator.add_connection_arguments(up, identity=False)
     up.set_defaults(func=operator.up)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Every ``pico`` command, in the order ``pico --help`` lists them."""
+    parser = argparse.ArgumentParser(prog="pico", description="PICO navigation stack over Zenoh.")
+    parser.add_argument("--version", action="version", version=f"pico {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_demo(sub)
+    run = sub.add_parser("run", help="run one mission end to end, every service its own process")
+    _add_run_mission(run)
+    _add_run_outputs(run)
+    run.set_defaults(func=_run)
+    _add_bench(sub)
+    _add_world(sub)
+    _add_introspection(sub)
+    _add_recording(sub)
+    _add_config(sub)
+    secure.add_arguments(sub)
+    _add_up(sub)
     return parser
 
 

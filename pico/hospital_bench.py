@@ -14,8 +14,8 @@ from typing import Any
 from pico.bench import bare_chain_factor, finish_suite, speed_line, suite_digest, trace_digest
 from pico.evaluation import cabinet_legs
 from pico.profiles import profile_label
-from pico.progress import Progress
-from pico.run import DEFAULT_CABINETS, run_mission
+from pico.progress import Progress, sayer
+from pico.run import DEFAULT_CABINETS, MissionOptions, run_mission
 from pico.stack import StackError
 from worlds import load_world
 from worlds.hospital_variants import hospital_variant
@@ -33,7 +33,7 @@ def run_hospital_bench(
 ) -> int:
     """The shipped hospital and ``scenarios`` variants from ``seed`` on, with ``profile`` and
     ``config``; ``quiet``: nothing printed (the report has it all)."""
-    say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
+    say = sayer(quiet)
     named = profile_label(profile, config)
     workdir = Path(tempfile.mkdtemp(prefix="pico-bench-hospital-"))
     runs: list[tuple[str, list[int]]] = [("hospital", DEFAULT_CABINETS)]
@@ -61,15 +61,17 @@ def run_hospital_bench(
         reachable = [c for c, leg in zip(cabinets, legs, strict=True) if math.isfinite(leg)]
         try:
             result = run_mission(
-                world_path,
-                mission="hospital",
-                cabinets=cabinets,
-                timeout=timeout,
-                quiet=True,
-                trace=trace,
-                profile=profile,
-                config=config,
-                give_up_still_s=give_up_still_s,
+                MissionOptions(
+                    world=world_path,
+                    mission="hospital",
+                    cabinets=cabinets,
+                    timeout=timeout,
+                    quiet=True,
+                    trace=trace,
+                    profile=profile,
+                    config=config,
+                    give_up_still_s=give_up_still_s,
+                )
             )
         except StackError as exc:
             result = {

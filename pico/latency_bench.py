@@ -17,7 +17,7 @@ from typing import Any
 
 from common.lockstep import LockstepConfig
 from common.tick import DT
-from pico.run import run_mission
+from pico.run import MissionOptions, run_mission
 
 
 def latency_ticks(p99_ms: float) -> int:
@@ -33,7 +33,14 @@ def run_latency_bench(
     results = []
     for k in range(runs):
         result = run_mission(
-            world, cabinets=cabinets, lockstep=False, speed=1.0, quiet=True, profile=profile
+            MissionOptions(
+                world=world,
+                cabinets=cabinets,
+                lockstep=False,
+                speed=1.0,
+                quiet=True,
+                profile=profile,
+            )
         )
         results.append(result)
         print(f"  run {k + 1}: {result['reason']} in {result['sim_time_s']:.2f} s", flush=True)

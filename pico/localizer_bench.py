@@ -14,7 +14,7 @@ import statistics
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -140,6 +140,15 @@ def initialize(world: World, start: XYA, seed: int, timeout: float = 3.0) -> tup
         tick = core.step()
 
 
+class Initialization(TypedDict):
+    """One global initialization: where it started, how long it took (s), its errors (m, rad)."""
+
+    start: XYA
+    seconds: float
+    error_xy_m: float
+    error_yaw_rad: float
+
+
 def run_localizer_bench(world_name: str, runs: int, starts: int, report: Path | None) -> int:
     world = load_world(world_name)
     print(f"pico bench localizer: {world.name}, scripted drive of {len(HOSPITAL_ROUTE)} waypoints")
@@ -159,7 +168,7 @@ def run_localizer_bench(world_name: str, runs: int, starts: int, report: Path | 
             f" {s['corrected_share'] * 100:8.0f}% | {s['scan_ms_mean']:12.2f} | {s['collisions']}",
             flush=True,
         )
-    inits = []
+    inits: list[Initialization] = []
     for j, start in enumerate(random_starts(world, starts, seed=2026)):
         took, pose = initialize(world, start, seed=j)
         inits.append(

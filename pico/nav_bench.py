@@ -158,7 +158,7 @@ def run_mapper_bench(world_name: str, report: Path | None) -> int:
     params = GridParams()
     geometry = GridGeometry.around(world, params.resolution, params.margin)
     logodds = prior(world, geometry, params)
-    angles = ANGLE_MIN + np.arange(BEAMS) * ANGLE_INCREMENT
+    angles = (ANGLE_MIN + np.arange(BEAMS) * ANGLE_INCREMENT).astype(np.float64)
     core, follower = SimCore(world, seed=1), RouteFollower(HOSPITAL_ROUTE)
     tick = core.observe()
     times, baseline = [], []

@@ -15,6 +15,16 @@ def clock_text(seconds: float) -> str:
     return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
 
 
+def sayer(quiet: bool) -> Callable[[str], None]:
+    """Where a run's lines go: standard output, flushed, or nowhere when ``quiet``."""
+
+    def say(text: str) -> None:
+        if not quiet:
+            print(text, flush=True)
+
+    return say
+
+
 class Progress:
     """The prefix of each row of a bench of ``total`` rows; ``blank`` pads the header."""
 

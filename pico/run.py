@@ -18,7 +18,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar, get_args
@@ -27,7 +27,6 @@ import zenoh
 from pydantic import BaseModel
 
 from common.config import did_you_mean
-from common.geometry import wrap_angle
 from common.keys import DATA_KEYS, Keys
 from common.messages import (
     Event,
@@ -47,19 +46,20 @@ from common.tick import RATE_HZ
 from common.world import World
 from pico.evaluation import (
     StandStill,
-    cabinet_legs,
     escape_lower_bound,
     hospital_lower_bound,
     past_finish,
     recovery_s,
 )
 from pico.profiles import profile_label, profile_path, stack_config
+from pico.progress import sayer
 from pico.recording import LiveView, Recorder, host_port, writable
 from pico.secure import run_deployment, run_endpoint
 from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
+from pico.verdict import first_tick_of, judge_cabinets, localization, tick_of, verdict_failure
 from services.supervisor.escape import State as EscapeState
 from services.supervisor.hospital import State as HospitalState
-from worlds import load_world
+from worlds import DEFAULT_WORLD, load_world
 
 M = TypeVar("M", bound=BaseModel)
 TRACE_HEADER = [
@@ -198,7 +198,8 @@ class Soak:
         for name, process in stack.processes.items():
             self.rss.setdefault(name, [None]).append(rss_mb(process.pid))
         for name, state in states.items():
-            lockstep = state.get("lockstep") if isinstance(state.get("lockstep"), dict) else {}
+            found = state.get("lockstep")
+            lockstep: dict[str, Any] = found if isinstance(found, dict) else {}
             self.counters[name] = {
                 "rejected": state.get("rejected_total", 0),
                 "lockstep_timeouts": state.get("lockstep_timeouts", lockstep.get("timeouts", 0)),
@@ -273,7 +274,7 @@ def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool, lockstep: 
 
     feeds: list[tuple[str, Callable[[Any], None]]] = [
         (keys.truth, _decoded(Pose, rec.new_truths.append)),
-        (keys.pose, _decoded(PoseEstimate, lambda p: rec.pose.__setitem__(_tick(p.stamp), p))),
+        (keys.pose, _decoded(PoseEstimate, lambda p: rec.pose.__setitem__(tick_of(p.stamp), p))),
         (keys.event("reached"), _decoded(Event, rec.reached.append)),
         (keys.lockstep("supervisor"), _decoded(Tock, on_tock))
         if lockstep
@@ -287,10 +288,6 @@ def _listen(session: Any, keys: Keys, rec: Recording, *, trace: bool, lockstep: 
     for key, handle in feeds:
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(FEED_FIFO))
         rec.feeds.append((subscriber, handle))
-
-
-def _tick(stamp: float) -> int:
-    return round(stamp * RATE_HZ)
 
 
 def _live_view(
@@ -311,7 +308,7 @@ def _write_trace(path: Path, rec: Recording) -> None:
         writer.writerow(TRACE_HEADER)
         state = ""
         for truth in rec.truths:
-            seq = _tick(truth.stamp)
+            seq = tick_of(truth.stamp)
             odom, twist, pose = rec.odom.get(seq), rec.twist.get(seq), rec.pose.get(seq)
             state = rec.state.get(seq, state)  # the supervisor may skip a scan: its state holds
             writer.writerow(
@@ -372,14 +369,14 @@ def _follow(
             pending.remove(kill)
             stack.kill(kill.service)
             killed.add(kill.service)
-            faults.append(Fault(kill.service, stamp, _tick(stamp), scheduled=True))
+            faults.append(Fault(kill.service, stamp, tick_of(stamp), scheduled=True))
             say(f"  t={stamp:6.1f} s  kill -9 {kill.service}")
         restarted, failure = stack.revive(fixed=("sim",))
         for name in restarted:
             if name in killed:
                 killed.discard(name)
             else:  # it went down on its own, or was killed from outside
-                faults.append(Fault(name, stamp, _tick(stamp), scheduled=False))
+                faults.append(Fault(name, stamp, tick_of(stamp), scheduled=False))
         for name in restarted:
             text = f"{name} exited and was started again ({stack.restarts[name]} of {MAX_RESTARTS})"
             say(f"  t={stamp:6.1f} s  {text}")
@@ -419,66 +416,79 @@ def checked_start_order(names: Sequence[str], run: list[str]) -> list[str]:
     return list(names)
 
 
-def run_mission(
-    world_name: str,
-    *,
-    mission: str | None = None,
-    cabinets: list[int] | None = None,
-    lockstep: bool = True,
-    speed: float = 1.0,
-    timeout: float = 120.0,
-    seed: int | None = None,
-    endpoint: str | None = None,
-    report: Path | None = None,
-    trace: Path | None = None,
-    snapshots: Path | None = None,
-    video: Path | None = None,
-    http: str | None = None,
-    record: Path | None = None,
-    foxglove: str | None = None,
-    config: Path | None = None,
-    profile: str | None = None,
-    give_up_still_s: float | None = None,
-    prefixes: dict[str, list[str]] | None = None,
-    secure: Path | None = None,
-    start_order: Sequence[str] | None = None,
-    kills: Sequence[Kill | str] = (),
-    soak: bool = False,
-    quiet: bool = False,
-    soak_progress: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
-    """Run one mission and return its report (also written to ``report`` if given).
-    ``prefixes`` run processes by name under a command (``Stack``'s); ``start_order`` names
-    the simulator and the mission's services in the order to start them; a soak says a line
-    per round to ``soak_progress``, also when ``quiet``. ``give_up_still_s``: a robot that has
-    stood still this long (``StandStill``) fails the run then, not at the timeout."""
-    world: World = load_world(world_name)
-    try:
-        live_at = None if foxglove is None else host_port(foxglove)
-    except ValueError as exc:
-        raise ValueError(f"--foxglove: {exc}") from None
-    mission = mission or ("escape" if world.sim.finish is not None else "hospital")
+@dataclass(frozen=True, kw_only=True)
+class MissionOptions:
+    """One mission as ``pico run`` and the benches ask for it; the defaults are ``pico run``'s.
+
+    ``world`` is a shipped world's name or a world file; ``mission`` None takes the escape for
+    a world with a finish line, else the hospital; ``cabinets`` None: ``DEFAULT_CABINETS``.
+    Times are simulated seconds. ``prefixes`` run processes by name under a command (``Stack``'s);
+    ``start_order`` names the simulator and the mission's services in the order to start them;
+    ``kills`` are ``--kill`` texts or Kills; a soak gives the cabinets again each time they are
+    done and says a line per round to ``soak_progress``, also when ``quiet``;
+    ``give_up_still_s``: a robot that has stood still this long (``StandStill``) fails the run
+    then, not at the timeout."""
+
+    world: str = DEFAULT_WORLD
+    mission: str | None = None
+    cabinets: Sequence[int] | None = None
+    lockstep: bool = True
+    speed: float = 1.0  # real time's multiple, without lockstep
+    timeout: float = 120.0
+    seed: int | None = None
+    endpoint: str | None = None
+    report: Path | None = None
+    trace: Path | None = None
+    snapshots: Path | None = None
+    video: Path | None = None
+    http: str | None = None
+    record: Path | None = None
+    foxglove: str | None = None
+    config: Path | None = None
+    profile: str | None = None
+    give_up_still_s: float | None = None
+    prefixes: Mapping[str, Sequence[str]] | None = None
+    secure: Path | None = None
+    start_order: Sequence[str] | None = None
+    kills: Sequence[Kill | str] = ()
+    soak: bool = False
+    quiet: bool = False
+    soak_progress: Callable[[str], None] | None = None
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    """A run's options checked and resolved, before anything starts."""
+
+    world: World
+    mission: str  # "escape" or "hospital"
+    cabinets: list[int]  # none for the escape
+    services: list[str]  # the mission's, besides the simulator
+    kills: list[Kill]
+    order: list[str] | None  # the start order, None: the roster's
+    live_at: tuple[str, int] | None  # Foxglove's host and port
+
+
+def _mission_cabinets(world: World, mission: str, asked: Sequence[int] | None) -> list[int]:
+    """The cabinets to visit (none for the escape); ValueError naming the option."""
     if mission == "escape":
-        if cabinets:
+        if asked:
             raise ValueError("--cabinets: the escape mission has no cabinets")
         if world.sim.finish is None:
             raise ValueError(f"{world.source}: sim.finish: an escape world needs a finish line")
-    else:
-        cabinets = (
-            list(cabinets)
-            if cabinets
-            else [c for c in DEFAULT_CABINETS if c in {k.id for k in world.cabinets}]
-        )
-        known = [c.id for c in world.cabinets]
-        unknown = [c for c in cabinets if c not in known]
-        if unknown:
-            raise ValueError(
-                f"--cabinets: {world.source} has no cabinet {unknown[0]} (it has {known})"
-            )
-        if not cabinets:
-            raise ValueError(f"{world.source}: cabinets: the hospital mission needs cabinets")
-    ours = mission_services(mission)
-    killable = [*ours, "router"]
+        return []
+    known = [c.id for c in world.cabinets]
+    cabinets = list(asked) if asked else [c for c in DEFAULT_CABINETS if c in known]
+    unknown = [c for c in cabinets if c not in known]
+    if unknown:
+        raise ValueError(f"--cabinets: {world.source} has no cabinet {unknown[0]} (it has {known})")
+    if not cabinets:
+        raise ValueError(f"{world.source}: cabinets: the hospital mission needs cabinets")
+    return cabinets
+
+
+def _kill_schedule(kills: Sequence[Kill | str], killable: list[str]) -> list[Kill]:
+    """``--kill`` texts and Kills as Kills of ``killable``; ValueError naming the text."""
     schedule = [parse_kill(k, killable) if isinstance(k, str) else k for k in kills]
     for kill in schedule:
         parse_kill(f"{kill.service}@0", killable)  # (a Kill given as such names one too)
@@ -486,184 +496,286 @@ def run_mission(
             raise ValueError(
                 f"--kill: {kill.service} is started again at most {MAX_RESTARTS} times a run"
             )
-    if record is not None:
-        writable(record, "--record")
-    order = None if start_order is None else checked_start_order(start_order, ["sim", *ours])
-    endpoint = endpoint or run_endpoint(secure, free_port())
-    keys = Keys()
-    say = (lambda *_: None) if quiet else (lambda text: print(text, flush=True))
-    rec = Recording()
-    faults: list[Fault] = []
-    if soak and mission != "hospital":
+    return schedule
+
+
+def plan_mission(options: MissionOptions) -> MissionPlan:
+    """The mission ``options`` ask for, every option checked before anything starts;
+    ValueError with one line naming the option and the value."""
+    world: World = load_world(options.world)
+    try:
+        live_at = None if options.foxglove is None else host_port(options.foxglove)
+    except ValueError as exc:
+        raise ValueError(f"--foxglove: {exc}") from None
+    mission = options.mission or ("escape" if world.sim.finish is not None else "hospital")
+    cabinets = _mission_cabinets(world, mission, options.cabinets)
+    services = mission_services(mission)
+    kills = _kill_schedule(options.kills, [*services, "router"])
+    if options.record is not None:
+        writable(options.record, "--record")
+    order = options.start_order
+    checked = None if order is None else checked_start_order(order, ["sim", *services])
+    if options.soak and mission != "hospital":
         raise ValueError("a soak gives the hospital mission its cabinets again and again")
-    soaking = Soak(cabinets or [], warm_s=min(SOAK_WARM_S, timeout / 3), say=soak_progress)
-    clock = ["--clock", "lockstep"] if lockstep else ["--clock", "realtime", "--speed", str(speed)]
-    if config is not None and not config.is_file():  # (each service checks its section)
-        raise ValueError(f"--config: {config}: no such file")
-    if profile is not None:
-        profile_path(profile)  # a profile that is not there stops the run before anything starts
-    log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
-    user_config, config = config, stack_config(profile, config, log_dir)
-    secure = run_deployment(secure, endpoint, log_dir)  # --secure alone: made for this run
-    peers = secure is None and not prefixes and _loopback(endpoint)
-    stack = Stack(
-        endpoint, log_dir=log_dir, config=config, prefixes=prefixes, secure=secure, peers=peers
-    )
-    with stack:
-        pace = "lockstep" if lockstep else f"realtime x{speed}"
-        shown = "" if profile is None else f", profile {profile}"
-        say(f"pico run: {world.name}, mission {mission}, {pace}{shown}, router {endpoint}")
-        stack.start_router()
-        # every tick in order, the latency model; the simulator waits for the run's services
-        # from tick 0
-        exact = ["--lockstep", ",".join(sorted(ours))] if lockstep else []
-        flags: dict[str, list[str]] = {"sim": ["--world", str(world.source), *clock, "--paused"]}
-        flags["sim"] += [*exact, *(["--seed", str(seed)] if seed is not None else [])]
-        if mission == "hospital":
-            for name in ("localizer", "mapper"):
-                flags[name] = ["--world", str(world.source), *exact]
-            flags["localizer"] += ["--pose-file", str(stack.log_dir / "localizer-pose.json")]
-            flags["planner"] = list(exact)
-        flags["controller"] = ["--mission", mission, *exact]
-        flags["supervisor"] = ["--mission", mission, *exact]
-        if mission == "hospital":
-            assert cabinets is not None
-            flags["supervisor"] += ["--world", str(world.source), "--cabinets", *map(str, cabinets)]
-            flags["supervisor"] += ["--progress", str(stack.log_dir / "supervisor-progress.json")]
-        for name in order or flags:
-            stack.start_service(name, *flags[name])
-        viewer = snapshots is not None or video is not None or http is not None
-        if viewer:
-            address = http or f"127.0.0.1:{free_port()}"
-            flags = ["--world", str(world.source), "--http", address]
-            flags += ["--snapshots", str(snapshots)] if snapshots is not None else []
-            flags += ["--video", str(video)] if video is not None else []
-            stack.start_service("viewer", *flags)
-            if http is not None:
-                say(f"pico run: the live view is at http://{address}/")
-        with contextlib.closing(stack.session(peer=True)) as session:
-            stack.wait_linked(session)
-            _listen(session, keys, rec, trace=trace is not None, lockstep=lockstep)
-            live = None if live_at is None else _live_view(session, keys, world, live_at, say)
-            # with the viewer, the services compute their debug data anyway: keep it, so that
-            # a replay draws the same views
-            wanted = (*DATA_KEYS, "debug/**") if viewer else DATA_KEYS
-            recorder = (
-                None
-                if record is None
-                else Recorder(session, keys.namespace, record, world=world, keys=wanted)
-            )
-            try:
-                wall_start = time.monotonic()
-                _query(session, keys.sim_control, pack({"cmd": "resume"}))
+    if options.config is not None and not options.config.is_file():  # (a service: its section)
+        raise ValueError(f"--config: {options.config}: no such file")
+    if options.profile is not None:
+        profile_path(options.profile)  # a profile that is not there stops the run here
+    return MissionPlan(world, mission, cabinets, services, kills, checked, live_at)
 
-                def done(truth: Pose) -> bool:
-                    if mission == "escape":
-                        return past_finish(world, (truth.x, truth.y, truth.a))
-                    if soak:
-                        soaking.step(truth.stamp, rec.last_state, session, keys, stack)
-                        return False
-                    return rec.last_state == "FINISHED"
 
-                still = None if give_up_still_s is None else StandStill(give_up_still_s)
-                success, reason, finish_t = _follow(
-                    done, stack, rec, timeout, say, session, schedule, faults, still
-                )
-                _query(session, keys.sim_control, pack({"cmd": "pause"}))
-                if success and mission == "hospital":
-                    finish_t = _first_tick_of(rec.state, "FINISHED") / RATE_HZ
-                if rec.truths:  # what is still on its way up to the last tick, and no later
-                    _drain(
-                        rec, finish_t if success and finish_t is not None else rec.truths[-1].stamp
-                    )
-                wall = time.monotonic() - wall_start
-                restarts = dict(stack.restarts)
-                sim_state = _query(session, keys.state("sim"))
-                handle_ms = {
-                    name: _query(session, keys.state(name)).get("handle_ms") for name in ours
-                }
-                end = _tick(rec.truths[-1].stamp) if rec.truths else 0
-                metrics = _query(session, keys.sim_control, pack({"cmd": "metrics", "at": end}))
-                if metrics.get("ok"):  # as they were at the run's last tick, not at the pause
-                    sim_state.update({k: metrics[k] for k in _METRICS})
-                supervisor_state = _query(session, keys.state("supervisor"))
-                if soak:
-                    names = ["sim", *ours]
-                    soaking.finish(stack, {n: _query(session, keys.state(n)) for n in names})
-                if viewer and snapshots is not None:
-                    _wait_for_snapshots(session, keys, len(rec.reached))
-            finally:
-                for subscriber, _ in rec.feeds:
-                    subscriber.undeclare()
-                if recorder is not None:
-                    say(f"pico run: {recorder.stop()} messages recorded in {record}")
-                if live is not None:
-                    live.stop()
+def service_flags(
+    plan: MissionPlan, options: MissionOptions, log_dir: Path
+) -> dict[str, list[str]]:
+    """Each process's command-line flags, in the roster's start order (the simulator first);
+    the localizer's pose and the supervisor's progress are kept in ``log_dir``."""
+    source = str(plan.world.source)
+    clock = ["--clock", "lockstep"] if options.lockstep else ["--clock", "realtime"]
+    clock += [] if options.lockstep else ["--speed", str(options.speed)]
+    # every tick in order, the latency model; the simulator waits for the run's services from
+    # tick 0
+    exact = ["--lockstep", ",".join(sorted(plan.services))] if options.lockstep else []
+    seed = [] if options.seed is None else ["--seed", str(options.seed)]
+    flags: dict[str, list[str]] = {"sim": ["--world", source, *clock, "--paused", *exact, *seed]}
+    if plan.mission == "hospital":
+        flags["localizer"] = ["--world", source, *exact]
+        flags["localizer"] += ["--pose-file", str(log_dir / "localizer-pose.json")]
+        flags["mapper"] = ["--world", source, *exact]
+        flags["planner"] = list(exact)
+    flags["controller"] = ["--mission", plan.mission, *exact]
+    flags["supervisor"] = ["--mission", plan.mission, *exact]
+    if plan.mission == "hospital":
+        flags["supervisor"] += ["--world", source, "--cabinets", *map(str, plan.cabinets)]
+        flags["supervisor"] += ["--progress", str(log_dir / "supervisor-progress.json")]
+    return flags
+
+
+def _start_viewer(
+    stack: Stack, world: World, options: MissionOptions, say: Callable[[str], None]
+) -> bool:
+    """The viewer, if the run keeps snapshots, a video or serves the live page."""
+    if options.snapshots is None and options.video is None and options.http is None:
+        return False
+    address = options.http or f"127.0.0.1:{free_port()}"
+    flags = ["--world", str(world.source), "--http", address]
+    flags += ["--snapshots", str(options.snapshots)] if options.snapshots is not None else []
+    flags += ["--video", str(options.video)] if options.video is not None else []
+    stack.start_service("viewer", *flags)
+    if options.http is not None:
+        say(f"pico run: the live view is at http://{address}/")
+    return True
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How a run ended, and what the services said of it once the simulator was paused."""
+
+    success: bool
+    reason: str
+    finish_t: float | None  # s simulated: past the finish line, or FINISHED
+    wall_s: float
+    restarts: dict[str, int]
+    sim_state: dict[str, Any]
+    handle_ms: dict[str, Any]
+    supervisor_state: dict[str, Any]
+
+
+_METRICS = ("collisions", "min_clearance_m", "distance_m")
+
+
+def _ask_states(session: Any, keys: Keys, rec: Recording, services: list[str]) -> tuple[
+    dict[str, Any], dict[str, Any], dict[str, Any]
+]:  # fmt: skip
+    """The simulator's state with its metrics as at the run's last tick (not at the pause),
+    each service's time per scan, and the supervisor's state."""
+    sim_state = _query(session, keys.state("sim"))
+    handle_ms = {name: _query(session, keys.state(name)).get("handle_ms") for name in services}
+    end = tick_of(rec.truths[-1].stamp) if rec.truths else 0
+    metrics = _query(session, keys.sim_control, pack({"cmd": "metrics", "at": end}))
+    if metrics.get("ok"):
+        sim_state.update({k: metrics[k] for k in _METRICS})
+    return sim_state, handle_ms, _query(session, keys.state("supervisor"))
+
+
+@dataclass
+class Watch:
+    """What a run's loop keeps an eye on besides the truth: the stack, its faults, a soak."""
+
+    stack: Stack
+    session: Any
+    rec: Recording
+    faults: list[Fault]
+    soaking: Soak
+    say: Callable[[str], None]
+
+    def done(self, plan: MissionPlan, options: MissionOptions) -> Callable[[Pose], bool]:
+        """Whether the mission is over at a truth: past the finish line, or FINISHED (a soak
+        gives the cabinets again instead)."""
+        keys = Keys()
+
+        def done(truth: Pose) -> bool:
+            if plan.mission == "escape":
+                return past_finish(plan.world, (truth.x, truth.y, truth.a))
+            if options.soak:
+                self.soaking.step(truth.stamp, self.rec.last_state, self.session, keys, self.stack)
+                return False
+            return self.rec.last_state == "FINISHED"
+
+        return done
+
+
+def _observe(watch: Watch, plan: MissionPlan, options: MissionOptions, viewer: bool) -> Outcome:
+    """Resume the simulator, follow the run to its end, pause, and ask the services."""
+    keys, session, rec = Keys(), watch.session, watch.rec
+    wall_start = time.monotonic()
+    _query(session, keys.sim_control, pack({"cmd": "resume"}))
+    still = None if options.give_up_still_s is None else StandStill(options.give_up_still_s)
+    success, reason, finish_t = _follow(
+        watch.done(plan, options), watch.stack, rec, options.timeout, watch.say, session,
+        plan.kills, watch.faults, still,
+    )  # fmt: skip
+    _query(session, keys.sim_control, pack({"cmd": "pause"}))
+    if success and plan.mission == "hospital":
+        finish_t = first_tick_of(rec.state, "FINISHED") / RATE_HZ
+    if rec.truths:  # what is still on its way up to the last tick, and no later
+        _drain(rec, finish_t if success and finish_t is not None else rec.truths[-1].stamp)
+    wall = time.monotonic() - wall_start
+    restarts = dict(watch.stack.restarts)
+    sim_state, handle_ms, supervisor_state = _ask_states(session, keys, rec, plan.services)
+    if options.soak:
+        names = ["sim", *plan.services]
+        watch.soaking.finish(watch.stack, {n: _query(session, keys.state(n)) for n in names})
+    if viewer and options.snapshots is not None:
+        _wait_for_snapshots(session, keys, len(rec.reached))
     if not sim_state:
         success, reason = False, "the simulator did not report its state"
+    return Outcome(
+        success, reason, finish_t, wall, restarts, sim_state, handle_ms, supervisor_state
+    )
+
+
+def _run_stack(
+    stack: Stack,
+    plan: MissionPlan,
+    options: MissionOptions,
+    rec: Recording,
+    faults: list[Fault],
+    soaking: Soak,
+) -> Outcome:
+    """Start the processes, then watch the run through a client session of its own."""
+    say = sayer(options.quiet)
+    pace = "lockstep" if options.lockstep else f"realtime x{options.speed}"
+    shown = "" if options.profile is None else f", profile {options.profile}"
+    named = f"{plan.world.name}, mission {plan.mission}"
+    say(f"pico run: {named}, {pace}{shown}, router {stack.endpoint}")
+    stack.start_router()
+    flags = service_flags(plan, options, stack.log_dir)
+    for name in plan.order or flags:
+        stack.start_service(name, *flags[name])
+    viewer = _start_viewer(stack, plan.world, options, say)
+    keys = Keys()
+    with contextlib.closing(stack.session(peer=True)) as session:
+        stack.wait_linked(session)
+        watch = Watch(stack, session, rec, faults, soaking, say)
+        _listen(session, keys, rec, trace=options.trace is not None, lockstep=options.lockstep)
+        live = (
+            None
+            if plan.live_at is None
+            else _live_view(session, keys, plan.world, plan.live_at, say)
+        )
+        # with the viewer, the services compute their debug data anyway: keep it, so that a
+        # replay draws the same views
+        wanted = (*DATA_KEYS, "debug/**") if viewer else DATA_KEYS
+        recorder = None
+        if options.record is not None:
+            recorder = Recorder(
+                session, keys.namespace, options.record, world=plan.world, keys=wanted
+            )
+        try:
+            return _observe(watch, plan, options, viewer)
+        finally:
+            for subscriber, _ in rec.feeds:
+                subscriber.undeclare()
+            if recorder is not None:
+                say(f"pico run: {recorder.stop()} messages recorded in {options.record}")
+            if live is not None:
+                live.stop()
+
+
+def _faults_report(faults: list[Fault], rec: Recording) -> list[dict[str, Any]]:
+    """Each service that went down, when, and how long until under way again."""
+    positions = {tick_of(t.stamp): (t.x, t.y, t.a) for t in rec.truths}
+    return [
+        {
+            "service": f.service,
+            "at_s": round(f.at_s, 3),
+            "scheduled": f.scheduled,
+            "recovery_s": recovery_s(f.tick, rec.state, positions, RATE_HZ),
+        }
+        for f in faults
+    ]
+
+
+def mission_report(
+    plan: MissionPlan, options: MissionOptions, rec: Recording, out: Outcome, faults: list[Fault]
+) -> dict[str, Any]:
+    """The run's report (contract section 6, with its extensions), before the verdict."""
     sim_time = rec.truths[-1].stamp if rec.truths else 0.0
-    positions = {_tick(t.stamp): (t.x, t.y, t.a) for t in rec.truths}
-    result = {
-        "world": world.name,
-        "mission": mission,
-        "success": success,
-        "reason": reason,
+    escape = plan.mission == "escape"
+    skipped = {int(c): str(r) for c, r in out.supervisor_state.get("skipped", [])}
+    bound = (
+        escape_lower_bound(plan.world)
+        if escape
+        else hospital_lower_bound(plan.world, plan.cabinets)
+    )
+    state = out.sim_state
+    return {
+        "world": plan.world.name,
+        "mission": plan.mission,
+        "success": out.success,
+        "reason": out.reason,
         "sim_time_s": sim_time,
-        "wall_time_s": round(wall, 3),
-        "collisions": sim_state.get("collisions"),
-        "min_clearance_m": sim_state.get("min_clearance_m"),
-        "path_length_m": sim_state.get("distance_m"),
-        "lower_bound_s": round(
-            escape_lower_bound(world)
-            if mission == "escape"
-            else hospital_lower_bound(world, cabinets or []),
-            3,
-        ),
+        "wall_time_s": round(out.wall_s, 3),
+        "collisions": state.get("collisions"),
+        "min_clearance_m": state.get("min_clearance_m"),
+        "path_length_m": state.get("distance_m"),
+        "lower_bound_s": round(bound, 3),
         "cabinets": []
-        if mission == "escape"
-        else _judge_cabinets(world, cabinets or [], rec, supervisor_state),
-        "localization": None if mission == "escape" else _localization(rec),
-        "escape": {"finish_t": finish_t} if mission == "escape" else None,
+        if escape
+        else judge_cabinets(plan.world, plan.cabinets, rec.truths, rec.reached, skipped),
+        "localization": None if escape else localization(rec.truths, rec.pose),
+        "escape": {"finish_t": out.finish_t} if escape else None,
         # extension: the profile the services ran with (a --config file alone: its name)
-        "profile": profile_label(profile, user_config),
-        "realtime_factor": round(sim_time / wall, 3) if wall > 0 else None,
-        "latency_ms": {k: v for k, v in sim_state.get("latency_ms", {}).items() if k != "count"},
-        "restarts": restarts,
+        "profile": profile_label(options.profile, options.config),
+        "realtime_factor": round(sim_time / out.wall_s, 3) if out.wall_s > 0 else None,
+        "latency_ms": {k: v for k, v in state.get("latency_ms", {}).items() if k != "count"},
+        "restarts": out.restarts,
         # extension: each service that went down, when, and how long until under way again
-        "faults": [
-            {
-                "service": f.service,
-                "at_s": round(f.at_s, 3),
-                "scheduled": f.scheduled,
-                "recovery_s": recovery_s(f.tick, rec.state, positions, RATE_HZ),
-            }
-            for f in faults
-        ],
-        "handle_ms": handle_ms,  # extension: wall time per scan, per service (p50, p99, max)
+        "faults": _faults_report(faults, rec),
+        "handle_ms": out.handle_ms,  # extension: wall time per scan, per service (p50, p99, max)
         "link": {
-            "dropped_scans": sim_state.get("dropped_scans", 0),
-            "odom_delay_s": sim_state.get("odom_delay_s", 0.0),
+            "dropped_scans": state.get("dropped_scans", 0),
+            "odom_delay_s": state.get("odom_delay_s", 0.0),
         },
     }
-    if report is not None:
-        report.write_text(json.dumps(result, indent=2) + "\n")
-    if trace is not None:
-        _write_trace(trace, rec)
-    if soak:  # the same cabinets again and again: the soak's own figures, not the verdict
+
+
+def judge(result: dict[str, Any], plan: MissionPlan, soaking: Soak | None) -> None:
+    """The verdict, in ``result``: a soak's own figures (``soaking``), else the strict
+    verdict (``verdict_failure``) on a run that finished."""
+    if soaking is not None:  # the same cabinets again and again: not the mission's verdict
         result["soak"] = soaking.summary()
-        result["success"] = success = reason == "timeout" and soaking.laps > 0
-        result["reason"] = reason = f"soaked {sim_time:.0f} s, {soaking.laps} rounds"
+        result["success"] = result["reason"] == "timeout" and soaking.laps > 0
+        result["reason"] = f"soaked {result['sim_time_s']:.0f} s, {soaking.laps} rounds"
         result["cabinets"] = []
-    failure = verdict_failure(result, world, cabinets or []) if success and not soak else None
+        return
+    failure = verdict_failure(result, plan.world, plan.cabinets) if result["success"] else None
     if failure is not None:
-        result["success"], success = False, False
-        result["reason"] = reason = failure
-        if report is not None:
-            report.write_text(json.dumps(result, indent=2) + "\n")
-    if success and not supervisor_state.get("skipped"):
-        shutil.rmtree(stack.log_dir, ignore_errors=True)
-    else:  # every failed run, and one with a skip, keeps its logs
-        say(f"pico run: the services' logs are in {stack.log_dir}")
+        result["success"], result["reason"] = False, failure
+
+
+def say_summary(result: dict[str, Any], say: Callable[[str], None]) -> None:
+    """Each cabinet, each fault, and the verdict's line."""
     for c in result["cabinets"]:
         if c["reached"]:
             say(
@@ -676,143 +788,80 @@ def run_mission(
         how = "killed" if f["scheduled"] else "went down"
         back = "never" if f["recovery_s"] is None else f"after {f['recovery_s']:.2f} s"
         say(f"  fault: {f['service']} {how} at t={f['at_s']:.1f} s, under way again {back}")
-    verdict = "SUCCESS" if success else "FAILED"
-    ratio = sim_time / result["lower_bound_s"] if success and result["lower_bound_s"] else math.nan
+    success, sim_time, bound = result["success"], result["sim_time_s"], result["lower_bound_s"]
+    ratio = sim_time / bound if success and bound else math.nan
     say(
-        f"pico run: {verdict} ({reason}) in {sim_time:.2f} s sim / {wall:.1f} s wall; lower bound "
-        f"{result['lower_bound_s']:.2f} s (ratio {ratio:.2f}); collisions {result['collisions']}; "
-        f"min clearance {result['min_clearance_m'] or 0:.3f} m"
-        + "".join(f"; {name} restarted {n}x" for name, n in restarts.items())
+        f"pico run: {'SUCCESS' if success else 'FAILED'} ({result['reason']}) in {sim_time:.2f} s"
+        f" sim / {result['wall_time_s']:.1f} s wall; lower bound {bound:.2f} s (ratio"
+        f" {ratio:.2f}); collisions {result['collisions']}; min clearance"
+        f" {result['min_clearance_m'] or 0:.3f} m"
+        + "".join(f"; {name} restarted {n}x" for name, n in result["restarts"].items())
     )
-    if report is not None:
-        say(f"report written to {report}")
-    if trace is not None:
-        say(f"trace written to {trace}")
+
+
+def run_mission(options: MissionOptions) -> dict[str, Any]:
+    """Run one mission and return its report (also written to ``options.report`` if given):
+    plan it, start the stack, follow the run, judge it and say how it went. ValueError names
+    a bad option before anything starts; StackError, a stack that could not run."""
+    plan = plan_mission(options)
+    say = sayer(options.quiet)
+    endpoint = options.endpoint or run_endpoint(options.secure, free_port())
+    rec, faults = Recording(), list[Fault]()
+    soaking = Soak(plan.cabinets, min(SOAK_WARM_S, options.timeout / 3), say=options.soak_progress)
+    log_dir = Path(tempfile.mkdtemp(prefix="pico-run-"))
+    config = stack_config(options.profile, options.config, log_dir)
+    secure = run_deployment(options.secure, endpoint, log_dir)  # --secure alone: made for the run
+    prefixes = options.prefixes
+    peers = secure is None and not prefixes and _loopback(endpoint)
+    stack = Stack(
+        endpoint, log_dir=log_dir, config=config, prefixes=prefixes, secure=secure, peers=peers
+    )
+    with stack:
+        outcome = _run_stack(stack, plan, options, rec, faults, soaking)
+    result = mission_report(plan, options, rec, outcome, faults)
+    judge(result, plan, soaking if options.soak else None)
+    if options.report is not None:
+        options.report.write_text(json.dumps(result, indent=2) + "\n")
+    if options.trace is not None:
+        _write_trace(options.trace, rec)
+    if result["success"] and not outcome.supervisor_state.get("skipped"):
+        shutil.rmtree(stack.log_dir, ignore_errors=True)
+    else:  # every failed run, and one with a skip, keeps its logs
+        say(f"pico run: the services' logs are in {stack.log_dir}")
+    say_summary(result, say)
+    if options.report is not None:
+        say(f"report written to {options.report}")
+    if options.trace is not None:
+        say(f"trace written to {options.trace}")
     return result
 
 
-_METRICS = ("collisions", "min_clearance_m", "distance_m")
-
-
-def _first_tick_of(states: dict[int, str], state: str) -> int:
-    """The first tick at which the supervisor was in ``state`` (its later ticks repeat it)."""
-    return min((seq for seq, s in states.items() if s == state), default=max(states, default=0))
-
-
-def verdict_failure(result: dict[str, Any], world: World, cabinets: list[int]) -> str | None:
-    """Why a run that finished still failed, or None: a collision, a cabinet announced where
-    the truth says it was not reached, one never reached, or one skipped that the robot could
-    have reached in the true world (closed doors and objects included)."""
-    if result.get("collisions"):
-        return f"{result['collisions']} collision(s)"
-    if result["mission"] != "hospital":
-        return None
-    entries = result["cabinets"]
-    missed = [c["id"] for c in entries if c["t"] is not None and not c["reached"]]
-    if missed:
-        return f"cabinets {missed} announced but not reached by the truth"
-    doubled = [c["id"] for c in entries if c.get("announced", 0) > cabinets.count(c["id"])]
-    if doubled:
-        return f"cabinets {doubled} announced more often than asked for"
-    times = [c["t"] for c in entries if c["reached"]]
-    if times != sorted(times):
-        return "cabinets visited out of order"
-    legs = dict(zip(cabinets, cabinet_legs(world, cabinets), strict=True))
-    for c in entries:
-        if c["reached"]:
-            continue
-        if "skipped" not in c:
-            return f"cabinet {c['id']} was never reached"
-        if math.isfinite(legs[c["id"]]):
-            return f"cabinet {c['id']} was skipped ({c['skipped']}) but is reachable"
-    return None
-
-
-def announcements(reached: list[Event]) -> tuple[dict[int, float], dict[int, set[int]]]:
-    """Per cabinet, the stamp of its first announcement, and the visits announced (the
-    ``visit`` of each ``reached`` event). A supervisor that restarts while announcing says it
-    again with the same visit, so that nothing is lost: that repeat is the same announcement,
-    a second visit is not."""
-    first: dict[int, float] = {}
-    visits: dict[int, set[int]] = {}
-    for event in reached:
-        cabinet = int(event.data.get("cabinet", -1))
-        first.setdefault(cabinet, event.stamp)
-        seen = visits.setdefault(cabinet, set())
-        seen.add(int(event.data.get("visit", len(seen))))  # without one, each is a new visit
-    return first, visits
-
-
-def _judge_cabinets(
-    world: World, cabinets: list[int], rec: Recording, supervisor: dict[str, Any]
-) -> list[dict[str, Any]]:
-    """Each requested cabinet: reached by the contract's test on the truth of the tick at which
-    the robot announced it, with the position and heading errors from its target."""
-    by_id = {c.id: c for c in world.cabinets}
-    truths = {_tick(t.stamp): t for t in rec.truths}
-    announced, visits = announcements(rec.reached)
-    skipped = {int(c): str(r) for c, r in supervisor.get("skipped", [])}
-    out = []
-    for cabinet in cabinets:
-        entry: dict[str, Any] = {"id": cabinet, "reached": False, "t": None}
-        entry["announced"] = len(visits.get(cabinet, ()))
-        stamp = announced.get(cabinet)
-        truth = None if stamp is None else truths.get(_tick(stamp))
-        if truth is not None:
-            tx, ty, ta = by_id[cabinet].target
-            entry.update(
-                reached=by_id[cabinet].reached((truth.x, truth.y, truth.a)),
-                t=round(truth.stamp, 3),
-                pos_err_m=round(math.hypot(truth.x - tx, truth.y - ty), 4),
-                yaw_err_rad=round(abs(wrap_angle(truth.a - ta)), 4),
-            )
-        if cabinet in skipped:
-            entry["skipped"] = skipped[cabinet]
-        out.append(entry)
-    return out
-
-
-def _localization(rec: Recording) -> dict[str, float] | None:
-    """RMS and max of the tracking poses' errors against the truth of the same tick."""
-    truths = {_tick(t.stamp): t for t in rec.truths}
-    pairs = [
-        (p, truths[seq]) for seq, p in rec.pose.items() if p.status == "tracking" and seq in truths
-    ]
-    if not pairs:
-        return None
-    xy = [math.hypot(p.x - t.x, p.y - t.y) for p, t in pairs]
-    yaw = [wrap_angle(p.a - t.a) for p, t in pairs]
-    return {
-        "rms_xy_m": round(math.sqrt(sum(e * e for e in xy) / len(xy)), 4),
-        "max_xy_m": round(max(xy), 4),
-        "rms_yaw_rad": round(math.sqrt(sum(e * e for e in yaw) / len(yaw)), 5),
-    }
-
-
 def main_run(args: Any) -> int:
+    """``pico run``: exit 0 on SUCCESS, 1 on a failed run, 2 on a bad option or stack."""
+    options = MissionOptions(
+        world=args.world,
+        mission=args.mission,
+        cabinets=args.cabinets,
+        lockstep=args.speed is None,
+        speed=args.speed or 1.0,
+        timeout=args.timeout,
+        seed=args.seed,
+        endpoint=args.endpoint,
+        report=args.report,
+        trace=args.trace,
+        snapshots=args.snapshots,
+        video=args.video,
+        http=args.http,
+        record=args.record,
+        foxglove=args.foxglove,
+        config=args.config,
+        profile=args.profile,
+        secure=args.secure,
+        start_order=None if args.start_order is None else args.start_order.split(","),
+        kills=args.kill or (),
+    )
     try:
-        result = run_mission(
-            args.world,
-            mission=args.mission,
-            cabinets=args.cabinets,
-            lockstep=args.speed is None,
-            speed=args.speed or 1.0,
-            timeout=args.timeout,
-            seed=args.seed,
-            endpoint=args.endpoint,
-            report=args.report,
-            trace=args.trace,
-            snapshots=args.snapshots,
-            video=args.video,
-            http=args.http,
-            record=args.record,
-            foxglove=args.foxglove,
-            config=args.config,
-            profile=args.profile,
-            secure=args.secure,
-            start_order=None if args.start_order is None else args.start_order.split(","),
-            kills=args.kill or (),
-        )
+        result = run_mission(options)
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)
         return 2

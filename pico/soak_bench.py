@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from pico.run import DEFAULT_CABINETS, run_mission
+from pico.run import DEFAULT_CABINETS, MissionOptions, run_mission
 from pico.stack import StackError
 
 TARGET_GROWTH = 0.10  # RSS growth per process after the first 10 minutes
@@ -36,9 +36,16 @@ def run_soak_bench(hours: float, report: Path, profile: str | None = None) -> in
           f" {seconds:.0f} s of simulated time, lockstep")  # fmt: skip
     try:
         result = run_mission(
-            "hospital", cabinets=DEFAULT_CABINETS, timeout=seconds, soak=True, quiet=True,
-            soak_progress=lambda line: print(line, flush=True), profile=profile,
-        )  # fmt: skip
+            MissionOptions(
+                world="hospital",
+                cabinets=DEFAULT_CABINETS,
+                timeout=seconds,
+                soak=True,
+                quiet=True,
+                soak_progress=lambda line: print(line, flush=True),
+                profile=profile,
+            )
+        )
     except StackError as exc:
         print(f"pico: {exc}", flush=True)
         return 1

@@ -11,7 +11,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -81,7 +81,7 @@ class Stack:
         namespace: str = "pico",
         log_dir: Path | None = None,
         config: Path | None = None,
-        prefixes: dict[str, Sequence[str]] | None = None,
+        prefixes: Mapping[str, Sequence[str]] | None = None,
         secure: Path | None = None,
         peers: bool = False,
     ) -> None:

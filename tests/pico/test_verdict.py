@@ -11,7 +11,7 @@ import pytest
 
 from common.world import World, world_from_dict
 from pico.evaluation import cabinet_legs
-from pico.run import verdict_failure
+from pico.verdict import verdict_failure
 from worlds import load_world, resolve
 
 
@@ -86,7 +86,7 @@ def test_cabinets_out_of_order_fail_the_run():
 
 def test_a_cabinet_announced_on_two_visits_fails_but_a_repeated_announcement_does_not():
     from common.messages import Event
-    from pico.run import announcements
+    from pico.verdict import announcements
 
     def said(stamp: float, cabinet: int, visit: int) -> Event:
         return Event(

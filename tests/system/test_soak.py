@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from pico.run import run_mission
+from pico.run import MissionOptions, run_mission
 from pico.soak_bench import growth
 
 
@@ -15,7 +15,9 @@ def test_growth_by_hand():
 
 
 def test_a_short_soak_gives_the_cabinet_again_and_reports_every_process():
-    result = run_mission("hospital", cabinets=[0], timeout=35.0, soak=True, quiet=True)
+    result = run_mission(
+        MissionOptions(world="hospital", cabinets=[0], timeout=35.0, soak=True, quiet=True)
+    )
     soak = result["soak"]
     assert result["success"], result["reason"]
     assert soak["rounds"] >= 2  # cabinet 0 takes about 10 s: given again after each round
@@ -29,4 +31,4 @@ def test_a_short_soak_gives_the_cabinet_again_and_reports_every_process():
             assert process["rejected"] == 0 and process["lockstep_timeouts"] == 0, name
     assert result["collisions"] == 0 and result["restarts"] == {}
     with pytest.raises(ValueError, match="hospital"):
-        run_mission("escape_small_exit", timeout=5.0, soak=True, quiet=True)
+        run_mission(MissionOptions(world="escape_small_exit", timeout=5.0, soak=True, quiet=True))

@@ -11,7 +11,7 @@ import uuid
 
 import pytest
 
-from pico.run import run_mission
+from pico.run import MissionOptions, run_mission
 from tests.conftest import processes_on, wait_until
 
 HOST_A, HOST_B = "10.199.77.1", "10.199.77.2"
@@ -55,12 +55,14 @@ def test_the_mission_runs_with_router_and_sim_on_another_host(host_a):
     def mission() -> None:
         result.update(
             run_mission(
-                "hospital",
-                cabinets=[0],
-                endpoint=endpoint,
-                prefixes={"router": on_a, "sim": on_a},
-                timeout=60,
-                quiet=True,
+                MissionOptions(
+                    world="hospital",
+                    cabinets=[0],
+                    endpoint=endpoint,
+                    prefixes={"router": on_a, "sim": on_a},
+                    timeout=60,
+                    quiet=True,
+                )
             )
         )
 
