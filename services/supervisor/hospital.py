@@ -203,6 +203,25 @@ class HospitalFSM:
         """One step: the time, the pose (if any) and whether the localizer tracks, the newest
         path for the current goal, whether the controller stopped for an obstacle."""
         act = Actions()
+        self._follow_tracking(stamp, tracking, act)
+        if pose is None or not tracking or self.state in ("FINISHED", "INITIALIZING"):
+            return act
+        assert self.current is not None
+        new, usable = self._path_news(path)
+        if self.state == "PLANNING":
+            self._planning(stamp, pose, new, usable, act)
+        elif self.state == "EXECUTING":
+            self._executing(stamp, pose, new, usable, emergency_stop, act)
+        elif self.state == "RECOVERING":
+            self._recovering(stamp, act)
+        elif self.state == "POSITIONING":
+            self._positioning(stamp, pose, act)
+        return act
+
+    def _follow_tracking(self, stamp: float, tracking: bool, act: Actions) -> None:
+        """Transitions I to III and the localizer's ups and downs, before the pose is used:
+        start, search while not tracking, shift the clocks once tracking again, and take the
+        next task when there is none."""
         if self.state == "IDLE":
             self._go(stamp, "INITIALIZING", "I")
         if not tracking and self.state != "FINISHED":
@@ -213,66 +232,101 @@ class HospitalFSM:
             self._go(stamp, "TASK_MANAGER", "II")
         if self.state == "TASK_MANAGER":
             self._next_task(stamp, act)
-        if pose is None or not tracking or self.state in ("FINISHED", "INITIALIZING"):
-            return act
-        assert self.current is not None
-        target = self.cabinets[self.current].target
-        distance = math.hypot(pose[0] - target[0], pose[1] - target[1])
+
+    def _path_news(self, path: PathNews | None) -> tuple[bool, bool]:
+        """Whether ``path`` is a new path for the current goal (not the one seen last time), and
+        whether it is for the current goal and has points; remembers it as seen."""
         ours = path is not None and path.goal_id == self.goal_id
         new = ours and path is not None and path.count != self.seen_paths
         if path is not None:
             self.seen_paths = path.count
         usable = ours and path is not None and not path.empty
-        if self.state == "PLANNING":
-            if usable:
-                self._go(stamp, "EXECUTING", "IV")
-                self.anchor = (pose[0], pose[1], stamp)
-            elif (new and stamp - self.since >= self.params.retry_s) or (
-                stamp - self.since > self.params.plan_timeout_s
-            ):
-                self.plan_attempts += 1
-                if self.plan_attempts >= self.params.max_plan_attempts:
-                    reason = "no path" if new else "no path in time"
-                    self._skip(stamp, act, f"{reason} after {self.plan_attempts} attempts")
-                else:
-                    self.since = stamp
-                    act.replan_fine = True
-                    act.reset_map = self.plan_attempts == self.params.reset_map_at
-                    if self.plan_attempts >= self.params.reset_map_at:
-                        # a person waits while the robot stands near: step away from it
-                        act.repel_s = self.params.repel_s
-        elif self.state == "EXECUTING":
-            if distance <= self.params.positioning_radius:
-                self._go(stamp, "POSITIONING", "VIII")
-            elif new and not usable:
-                self._go(stamp, "PLANNING", "V")
-            elif emergency_stop or self._stalled(stamp, pose):
-                self._go(stamp, "RECOVERING", "VI")
-                self.recoveries += 1
-                if self.recoveries > self.params.recovery_attempts:
-                    self.repel_until = stamp + self.params.repel_s
-                    act.repel_s = self.params.repel_s
-                else:
-                    self._recovery_replan(act)
-        elif self.state == "RECOVERING":
-            if stamp >= self.repel_until:
-                self._go(stamp, "PLANNING", "VII")
-                if self.recoveries > self.params.recovery_attempts:
-                    self.recoveries = 0
-                    self._recovery_replan(act)
-        elif self.state == "POSITIONING":
-            if self.at_target(pose):
-                act.visit = len(self.visited)
-                self.visited.append((self.current, stamp))
-                act.reached = self.current
-                act.speak = f"I arrived at cabinet {self.current}"
-                self._go(stamp, "TASK_MANAGER", "IX")
-                self._next_task(stamp, act)
-            elif distance > 2 * self.params.positioning_radius:
-                self._go(stamp, "PLANNING", "V")  # pushed away (a person): plan again
-            elif stamp - self.since > self.params.positioning_timeout_s:
-                self._skip(stamp, act, "could not position in time")
-        return act
+        return new, usable
+
+    def _distance(self, pose: XYA) -> float:
+        """How far (m) ``pose`` is from the current cabinet's target."""
+        assert self.current is not None
+        target = self.cabinets[self.current].target
+        return math.hypot(pose[0] - target[0], pose[1] - target[1])
+
+    def _planning(self, stamp: float, pose: XYA, new: bool, usable: bool, act: Actions) -> None:
+        """PLANNING: IV on a usable path; an empty one (once per ``retry_s``) or none within
+        ``plan_timeout_s`` is a failed attempt (``_plan_failed``)."""
+        if usable:
+            self._go(stamp, "EXECUTING", "IV")
+            self.anchor = (pose[0], pose[1], stamp)
+        elif (new and stamp - self.since >= self.params.retry_s) or (
+            stamp - self.since > self.params.plan_timeout_s
+        ):
+            self._plan_failed(stamp, new, act)
+
+    def _plan_failed(self, stamp: float, new: bool, act: Actions) -> None:
+        """One more failed attempt to plan: skip the cabinet after ``max_plan_attempts``, else
+        replan fine (resetting the map at ``reset_map_at``, stepping away from then on)."""
+        self.plan_attempts += 1
+        if self.plan_attempts >= self.params.max_plan_attempts:
+            reason = "no path" if new else "no path in time"
+            self._skip(stamp, act, f"{reason} after {self.plan_attempts} attempts")
+        else:
+            self.since = stamp
+            act.replan_fine = True
+            act.reset_map = self.plan_attempts == self.params.reset_map_at
+            if self.plan_attempts >= self.params.reset_map_at:
+                # a person waits while the robot stands near: step away from it
+                act.repel_s = self.params.repel_s
+
+    def _executing(
+        self,
+        stamp: float,
+        pose: XYA,
+        new: bool,
+        usable: bool,
+        emergency_stop: bool,
+        act: Actions,
+    ) -> None:
+        """EXECUTING: VIII near the target, V when the planner finds no path any more, VI on
+        an emergency stop or no progress (``_recover``)."""
+        if self._distance(pose) <= self.params.positioning_radius:
+            self._go(stamp, "POSITIONING", "VIII")
+        elif new and not usable:
+            self._go(stamp, "PLANNING", "V")
+        elif emergency_stop or self._stalled(stamp, pose):
+            self._recover(stamp, act)
+
+    def _recover(self, stamp: float, act: Actions) -> None:
+        """VI: a fine replan for the first ``recovery_attempts``, then the repulsive field for
+        ``repel_s``."""
+        self._go(stamp, "RECOVERING", "VI")
+        self.recoveries += 1
+        if self.recoveries > self.params.recovery_attempts:
+            self.repel_until = stamp + self.params.repel_s
+            act.repel_s = self.params.repel_s
+        else:
+            self._recovery_replan(act)
+
+    def _recovering(self, stamp: float, act: Actions) -> None:
+        """RECOVERING: VII once the repulsive field's time is over (and after it, a replan)."""
+        if stamp >= self.repel_until:
+            self._go(stamp, "PLANNING", "VII")
+            if self.recoveries > self.params.recovery_attempts:
+                self.recoveries = 0
+                self._recovery_replan(act)
+
+    def _positioning(self, stamp: float, pose: XYA, act: Actions) -> None:
+        """POSITIONING: IX at the target (announce, next task); V when pushed away; a skip
+        after ``positioning_timeout_s``."""
+        assert self.current is not None
+        if self.at_target(pose):
+            act.visit = len(self.visited)
+            self.visited.append((self.current, stamp))
+            act.reached = self.current
+            act.speak = f"I arrived at cabinet {self.current}"
+            self._go(stamp, "TASK_MANAGER", "IX")
+            self._next_task(stamp, act)
+        elif self._distance(pose) > 2 * self.params.positioning_radius:
+            self._go(stamp, "PLANNING", "V")  # pushed away (a person): plan again
+        elif stamp - self.since > self.params.positioning_timeout_s:
+            self._skip(stamp, act, "could not position in time")
 
     def _recovery_replan(self, act: Actions) -> None:
         """A recovery's replan: fine at once, or coarse first (``recovery_plan``)."""
