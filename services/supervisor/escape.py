@@ -670,6 +670,22 @@ class EscapeFSM:
         laser sees its middle, ``corridor_middle``) re-centres the chosen mouth. ``walls``:
         whether the scan shows a wall ahead (``reached = "no_walls"``)."""
         position = np.array(pose[:2])
+        self._observe(pose, position)
+        if self.params.targeting == "detected":
+            chosen = self._detected(stamp, pose, mouths, walls)
+            if chosen is not None:
+                return chosen
+            return self._not_executing(stamp, pose, centroid)
+        mouths = self._weigh_mouths(stamp, position, mouths, verdict, blocked)
+        if self.state == "EXECUTING" and self.mouth is not None:
+            target = self._executing(stamp, pose, position, mouths, middle, walls)
+            if target is not None:
+                return target
+        return self._not_executing(stamp, pose, centroid)
+
+    def _observe(self, pose: tuple[float, float, float], position: FloatArray) -> None:
+        """Note what this scan's pose tells, whatever the state: the headings the laser has now
+        looked along, the turn so far (INITIALIZING, rad) and the trail of positions."""
         if len(self.seen) != self.params.look_bins:
             self.seen = np.zeros(self.params.look_bins, dtype=bool)
         looked_along(self.seen, pose[2], self.params.field_of_view - self.params.look_margin)
@@ -677,11 +693,17 @@ class EscapeFSM:
             self.turned += abs(wrap_angle(pose[2] - self.heading))
         self.heading = pose[2]
         self.trail = [*self.trail[-TRAIL_SCANS + 1 :], position]
-        if self.params.targeting == "detected":
-            chosen = self._detected(stamp, pose, mouths, walls)
-            if chosen is not None:
-                return chosen
-            return self._not_executing(stamp, pose, centroid)
+
+    def _weigh_mouths(
+        self,
+        stamp: float,
+        position: FloatArray,
+        mouths: list[Mouth],
+        verdict: Verdict,
+        blocked: bool,
+    ) -> list[Mouth]:
+        """Check the chosen mouth, remember the dead ends seen now, and choose a mouth (or swap
+        the chosen one for a better one); returns the mouths still worth taking, best first."""
         if self.state == "EXECUTING" and self.mouth is not None:
             self._check(stamp, position, verdict, blocked)
         self.dead_ends += [m for m in mouths if m.verdict == "dead_end" and not self._dead(m)]
@@ -691,35 +713,60 @@ class EscapeFSM:
             self._choose(stamp, mouths[0])
         elif self.state == "EXECUTING" and self.mouth is not None and self.mouth.verdict != "exit":
             self._prefer(stamp, mouths)
-        if self.state == "EXECUTING" and self.mouth is not None:
-            depth = float((position - self.mouth.mid) @ self.mouth.normal)
-            if depth < self.params.update_until:
-                near = [m for m in mouths if self._refines(m, self.mouth)]
-                if near:  # a refined estimate; once seen to be an exit, it stays one
-                    verified = self.mouth.verdict == "exit"
-                    self.mouth = replace(near[0], verdict="exit") if verified else near[0]
-            if depth > self.params.in_mouth and middle is not None:
-                shift = self.mouth.tangent * middle
-                self.mouth = replace(
-                    self.mouth, near=self.mouth.near + shift, far=self.mouth.far + shift
-                )
-            final = self.mouth.mid + self.mouth.normal * self.params.deep
-            if self._reached(position, final, walls):
-                self._go(stamp, "REACHED")
-            else:
-                # a mouth not seen to run on is approached from in front, where a look settles
-                # it, and looked round from on the way
-                unsettled = self.mouth.verdict != "exit"
-                before = self.params.view_from if unsettled else None
-                goal, heading, self.entering = escape_target(
-                    pose, self.mouth, self.entering, self.params, before
-                )
-                far = float(np.linalg.norm(goal - position)) > self.params.look_until
-                look = (
-                    self._look(position, goal) if unsettled and not self.entering and far else None
-                )
-                return Target(float(goal[0]), float(goal[1]), heading, look)
-        return self._not_executing(stamp, pose, centroid)
+        return mouths
+
+    def _executing(
+        self,
+        stamp: float,
+        pose: tuple[float, float, float],
+        position: FloatArray,
+        mouths: list[Mouth],
+        middle: float | None,
+        walls: bool,
+    ) -> Target | None:
+        """EXECUTING: refine the chosen mouth, then the target on the way through it; None once
+        the robot is out (REACHED)."""
+        assert self.mouth is not None
+        self._refine_mouth(position, mouths, middle)
+        final = self.mouth.mid + self.mouth.normal * self.params.deep
+        if self._reached(position, final, walls):
+            self._go(stamp, "REACHED")
+            return None
+        return self._through_mouth(pose, position)
+
+    def _refine_mouth(
+        self, position: FloatArray, mouths: list[Mouth], middle: float | None
+    ) -> None:
+        """Before ``update_until`` (m into the mouth), take a refined estimate of the chosen
+        mouth seen now (an exit stays one); past ``in_mouth``, re-centre it on the corridor's
+        ``middle``. Both by the depth the robot had before either."""
+        assert self.mouth is not None
+        depth = float((position - self.mouth.mid) @ self.mouth.normal)
+        if depth < self.params.update_until:
+            near = [m for m in mouths if self._refines(m, self.mouth)]
+            if near:  # a refined estimate; once seen to be an exit, it stays one
+                verified = self.mouth.verdict == "exit"
+                self.mouth = replace(near[0], verdict="exit") if verified else near[0]
+        if depth > self.params.in_mouth and middle is not None:
+            shift = self.mouth.tangent * middle
+            self.mouth = replace(
+                self.mouth, near=self.mouth.near + shift, far=self.mouth.far + shift
+            )
+
+    def _through_mouth(self, pose: tuple[float, float, float], position: FloatArray) -> Target:
+        """The target on the way through the chosen mouth (``escape_target``), and where to look
+        on the way when the mouth is not seen to run on yet."""
+        assert self.mouth is not None
+        # a mouth not seen to run on is approached from in front, where a look settles
+        # it, and looked round from on the way
+        unsettled = self.mouth.verdict != "exit"
+        before = self.params.view_from if unsettled else None
+        goal, heading, self.entering = escape_target(
+            pose, self.mouth, self.entering, self.params, before
+        )
+        far = float(np.linalg.norm(goal - position)) > self.params.look_until
+        look = self._look(position, goal) if unsettled and not self.entering and far else None
+        return Target(float(goal[0]), float(goal[1]), heading, look)
 
     def _not_executing(
         self, stamp: float, pose: tuple[float, float, float], centroid: FloatArray | None
