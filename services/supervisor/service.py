@@ -33,7 +33,7 @@ from services.supervisor.escape import (
     Target,
     decide,
 )
-from services.supervisor.hospital import HospitalFSM, HospitalParams, PathNews
+from services.supervisor.hospital import Actions, HospitalFSM, HospitalParams, PathNews
 from worlds import DEFAULT_WORLD, load_world
 
 GOAL_CHANGE_M = 0.01
@@ -338,6 +338,24 @@ class HospitalSupervisor(SupervisorService):
             if scan.seq % FSM_DEBUG_EVERY == 0:
                 self._publish_fsm(scan)
             return
+        pose, tracking, news, stopped = self._fsm_inputs(scan)
+        before = len(self.fsm.transitions)
+        act = self.fsm.update(scan.stamp, pose, tracking, news, stopped)
+        for stamp, a, b, label in self.fsm.transitions[before:]:
+            self.transition_event(stamp, a, b, label)
+        self._send_goal(scan, act)
+        self._send_requests(scan, act)
+        self._report_cabinet(scan, act)
+        self._save_progress()
+        if len(self.fsm.transitions) != before or scan.seq % FSM_DEBUG_EVERY == 0:
+            self._publish_fsm(scan)
+
+    def _fsm_inputs(
+        self, scan: Scan
+    ) -> tuple[tuple[float, float, float] | None, bool, PathNews | None, bool]:
+        """What the state machine needs at this scan: the localizer's pose (if any), whether it
+        tracks (and is no older than ``plan_timeout_s``), the newest path's news, and whether
+        the controller stopped for an obstacle since the last scan."""
         estimate = self.poses.get()
         tracking = (
             estimate is not None
@@ -352,10 +370,10 @@ class HospitalSupervisor(SupervisorService):
             else PathNews(path.goal_id, len(path.points) == 0, self.paths.count)
         )
         stops, self.seen_stops = self.stops.count - self.seen_stops, self.stops.count
-        before = len(self.fsm.transitions)
-        act = self.fsm.update(scan.stamp, pose, tracking, news, stops > 0)
-        for stamp, a, b, label in self.fsm.transitions[before:]:
-            self.transition_event(stamp, a, b, label)
+        return pose, tracking, news, stops > 0
+
+    def _send_goal(self, scan: Scan, act: Actions) -> None:
+        """Publish the new goal of ``act``, if any: its cabinet's target."""
         if act.goal is not None:
             goal_id, goal_cabinet = act.goal
             tx, ty, ta = goal_cabinet.target
@@ -371,6 +389,10 @@ class HospitalSupervisor(SupervisorService):
                     seq=self.tick,
                 )
             )
+
+    def _send_requests(self, scan: Scan, act: Actions) -> None:
+        """Ask the other services for what ``act`` wants: a map reset (mapper), a replan
+        (planner), stepping away or turning on the spot (controller, seconds)."""
         if act.reset_map:
             self.logger.info("t=%.2f s: no path: the map goes back to its prior", scan.stamp)
             self.request("mapper", {"cmd": "reset"})
@@ -382,6 +404,9 @@ class HospitalSupervisor(SupervisorService):
             self.request("controller", {"cmd": "repel", "seconds": act.repel_s})
         if act.turn_s:
             self.request("controller", {"cmd": "turn", "seconds": act.turn_s})
+
+    def _report_cabinet(self, scan: Scan, act: Actions) -> None:
+        """Tell of a skipped cabinet, and announce a reached one (progress saved before)."""
         if act.skipped is not None:
             cabinet, reason = act.skipped
             self.logger.warning("cabinet %d skipped: %s", cabinet, reason)
@@ -393,9 +418,6 @@ class HospitalSupervisor(SupervisorService):
             self._save_progress()
             self._arrived(scan, act.reached, act.speak or "", act.visit)
             self.fsm.announcing = None
-        self._save_progress()
-        if len(self.fsm.transitions) != before or scan.seq % FSM_DEBUG_EVERY == 0:
-            self._publish_fsm(scan)
 
     def _publish_fsm(self, scan: Scan) -> None:
         # the state holds between these: readers keep the last one (the run's trace does)
