@@ -24,7 +24,7 @@ from pydantic import Field
 
 from common.config import StrictModel
 from common.geometry import FloatArray
-from services.planner.astar import ENGINES
+from services.planner.astar import ENGINES, Engine
 from services.planner.costmap import (
     CostParams,
     blocking,
@@ -193,6 +193,62 @@ def _snap(grid: CostGrid, cell: tuple[int, int], radius: float) -> tuple[int, in
     return (int(free[best, 0] + r0), int(free[best, 1] + c0))
 
 
+def _block(cell: tuple[int, int], n: int) -> tuple[int, int]:
+    """The block of the grid compressed ``n`` times that holds the fine ``cell``."""
+    return (cell[0] // n, cell[1] // n)
+
+
+def _search(
+    grid: CostGrid,
+    engine: Engine,
+    s: tuple[int, int],
+    g: tuple[int, int],
+    n: int,
+    counter: list[int | None],
+) -> Cells | None:
+    """A* from the fine cell ``s`` to ``g`` on the grid compressed ``n`` times, the path back on
+    the fine grid (block centres, between ``s`` and ``g`` themselves); None if there is none.
+    The engine puts the nodes it expanded in ``counter[0]`` (when it can tell)."""
+    coarse = grid.compressed(n)
+    cs, cg = _block(s, n), _block(g, n)
+    if n > 1:
+        # a block near an obstacle is blocked as a whole; the start and goal blocks may be
+        # entered all the same, the fine validation (``_rejection``) has the last word
+        coarse = coarse.copy()
+        coarse[cs], coarse[cg] = grid.cost[s], grid.cost[g]
+    found = engine(coarse, cs, cg, counter)
+    if found is None:
+        return None
+    cells = decompress(found, n, grid.blocked.shape)
+    return np.vstack([[s], cells[1:-1], [g]]) if len(cells) > 1 else np.array([s, g])
+
+
+def _rejection(
+    grid: CostGrid,
+    engine: Engine,
+    s: tuple[int, int],
+    g: tuple[int, int],
+    n: int,
+    cells: Cells,
+    max_detour: float,
+) -> str | None:
+    """Why the path ``cells`` from ``s`` to ``g``, found on the grid compressed ``n`` times, will
+    not do, or None: it passes a blocked fine cell, between its nodes too; or (compressed) it is
+    more than ``max_detour`` (a fraction) longer than its bound, the path on the optimistic
+    compression (a passage closed by compression)."""
+    if not path_valid(grid.blocked, cells):
+        touched = polyline_cells(cells)
+        hit = touched[grid.blocked[touched[:, 0], touched[:, 1]]][0]
+        return f"blocked between nodes at cell {tuple(int(v) for v in hit)}"
+    if n > 1:
+        bound = engine(grid.compressed(n, optimistic=True), _block(s, n), _block(g, n), [None])
+        if bound is not None and _length(cells) > (1 + max_detour) * _length(
+            decompress(bound, n, grid.blocked.shape)
+        ):
+            return "a detour (a passage closed by compression)"
+    return None
+
+
 def plan(
     grid: CostGrid,
     start: tuple[float, float],
@@ -213,34 +269,17 @@ def plan(
     expanded: int | None = None
     near = min(grid.distance[s], grid.distance[g]) < params.fine_near
     for n in (1,) if fine_only or near else params.compressions:
-        coarse = grid.compressed(n)
-        cs, cg = (s[0] // n, s[1] // n), (g[0] // n, g[1] // n)
-        if n > 1:
-            # a block near an obstacle is blocked as a whole; the start and goal blocks may be
-            # entered all the same, the fine validation below has the last word
-            coarse = coarse.copy()
-            coarse[cs], coarse[cg] = grid.cost[s], grid.cost[g]
         counter: list[int | None] = [None]
-        found = engine(coarse, cs, cg, counter)
+        cells = _search(grid, engine, s, g, n, counter)
         if counter[0] is not None:
             expanded = (expanded or 0) + counter[0]
-        if found is None:
+        if cells is None:
             attempts.append(f"x{n}: no path")
             continue
-        cells = decompress(found, n, grid.blocked.shape)
-        cells = np.vstack([[s], cells[1:-1], [g]]) if len(cells) > 1 else np.array([s, g])
-        if not path_valid(grid.blocked, cells):
-            touched = polyline_cells(cells)
-            hit = touched[grid.blocked[touched[:, 0], touched[:, 1]]][0]
-            attempts.append(f"x{n}: blocked between nodes at cell {tuple(int(v) for v in hit)}")
+        problem = _rejection(grid, engine, s, g, n, cells, params.max_detour)
+        if problem is not None:
+            attempts.append(f"x{n}: {problem}")
             continue
-        if n > 1:
-            bound = engine(grid.compressed(n, optimistic=True), cs, cg, [None])
-            if bound is not None and _length(cells) > (1 + params.max_detour) * _length(
-                decompress(bound, n, grid.blocked.shape)
-            ):
-                attempts.append(f"x{n}: a detour (a passage closed by compression)")
-                continue
         cells = shortcut(grid, cells, params.comfort)
         points = grid.centres(cells)
         points[0], points[-1] = start, goal
