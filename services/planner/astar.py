@@ -43,6 +43,21 @@ MOVES = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0)] + [
 ]
 
 
+def _octile(r: int, c: int, goal: Cell) -> float:
+    """The octile distance (cells) from ``(r, c)`` to ``goal``: ``astar_python``'s heuristic,
+    admissible and consistent for its moves (an entry cost is at least 1)."""
+    dr, dc = abs(r - goal[0]), abs(c - goal[1])
+    return (dr + dc) + (SQRT2 - 2.0) * min(dr, dc)
+
+
+def _walk_back(parent: dict[Cell, Cell], start: Cell, goal: Cell) -> NDArray[np.int64]:
+    """The path from ``start`` to ``goal`` by the ``parent`` links, as ``(row, col)`` cells."""
+    path = [goal]
+    while path[-1] != start:
+        path.append(parent[path[-1]])
+    return np.array(path[::-1], dtype=np.int64)
+
+
 def astar_python(
     cost: NDArray[np.float32], start: Cell, goal: Cell, counter: list[int | None] | None = None
 ) -> NDArray[np.int64] | None:
@@ -51,14 +66,9 @@ def astar_python(
     rows, cols = cost.shape
     if not (np.isfinite(cost[start]) and np.isfinite(cost[goal])):
         return None
-
-    def h(r: int, c: int) -> float:
-        dr, dc = abs(r - goal[0]), abs(c - goal[1])
-        return (dr + dc) + (SQRT2 - 2.0) * min(dr, dc)
-
     best = {start: 0.0}
     parent: dict[Cell, Cell] = {}
-    frontier = [(h(*start), 0.0, start)]
+    frontier = [(_octile(*start, goal), 0.0, start)]
     expanded = 0
     while frontier:
         _, g, node = heapq.heappop(frontier)
@@ -79,15 +89,12 @@ def astar_python(
             if ng < best.get((nr, nc), math.inf):
                 best[(nr, nc)] = ng
                 parent[(nr, nc)] = node
-                heapq.heappush(frontier, (ng + h(nr, nc), ng, (nr, nc)))
+                heapq.heappush(frontier, (ng + _octile(nr, nc, goal), ng, (nr, nc)))
     if counter is not None:
         counter[0] = expanded
     if goal not in best:
         return None
-    path = [goal]
-    while path[-1] != start:
-        path.append(parent[path[-1]])
-    return np.array(path[::-1], dtype=np.int64)
+    return _walk_back(parent, start, goal)
 
 
 def astar_pyastar2d(
