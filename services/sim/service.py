@@ -323,6 +323,8 @@ class SimService(Service[SimConfig]):
         return restarted[0]
 
     def _control(self, request: ControlRequest) -> tuple[dict[str, Any], bool]:
+        """One control request's reply, and whether it restarted the tick sequence."""
+        error: str | None = None
         restart = False
         if request.cmd == "pause":
             self.paused = True
@@ -332,41 +334,58 @@ class SimService(Service[SimConfig]):
             for _ in range(request.n):
                 self._advance()
         elif request.cmd == "teleport":
-            if request.x is None or request.y is None:
-                return {"ok": False, "error": "teleport needs 'x' and 'y'"}, False
-            try:
-                with self._core_lock:
-                    self.core.teleport((request.x, request.y, request.a))
-            except ValueError as exc:
-                return {"ok": False, "error": str(exc)}, False
+            error = self._teleport(request)
         elif request.cmd == "metrics":
-            at = self.core.seq if request.at is None else request.at
-            if at not in self.metrics:
-                return {"ok": False, "error": f"no metrics kept for tick {at}"}, False
-            return {"ok": True, "seq": at, **self.metrics[at]}, False
+            return self._metrics_reply(request), False
         elif request.cmd in ("reset", "set_world"):
-            if request.cmd == "set_world":
-                if request.world is None:
-                    return {"ok": False, "error": "set_world needs 'world'"}, False
-                try:
-                    world = load_world(request.world)
-                except WorldError as exc:
-                    return {"ok": False, "error": str(exc)}, False
-                with self._core_lock:
-                    self.core = SimCore(world, request.seed, self.config.base)
-            else:
-                with self._core_lock:
-                    if request.seed is not None:
-                        self.core.seed = request.seed
-                    self.core.reset()
-            self._restart()
-            restart = True
+            error = self._reload(request)
+            restart = error is None
+        if error is not None:
+            return {"ok": False, "error": error}, False
         return {
             "ok": True,
             "seq": self.core.seq,
             "paused": self.paused,
             "world": self.core.world.name,
         }, restart
+
+    def _teleport(self, request: ControlRequest) -> str | None:
+        """Carry the robot to ``x, y, a`` (m, rad), telling no one; what is wrong, or None."""
+        if request.x is None or request.y is None:
+            return "teleport needs 'x' and 'y'"
+        try:
+            with self._core_lock:
+                self.core.teleport((request.x, request.y, request.a))
+        except ValueError as exc:
+            return str(exc)
+        return None
+
+    def _metrics_reply(self, request: ControlRequest) -> dict[str, Any]:
+        """The metrics kept for tick ``at`` (the current tick by default)."""
+        at = self.core.seq if request.at is None else request.at
+        if at not in self.metrics:
+            return {"ok": False, "error": f"no metrics kept for tick {at}"}
+        return {"ok": True, "seq": at, **self.metrics[at]}
+
+    def _reload(self, request: ControlRequest) -> str | None:
+        """``reset`` (with a new seed, if given) or ``set_world``, then restart the tick
+        sequence; what is wrong (nothing changed then), or None."""
+        if request.cmd == "set_world":
+            if request.world is None:
+                return "set_world needs 'world'"
+            try:
+                world = load_world(request.world)
+            except WorldError as exc:
+                return str(exc)
+            with self._core_lock:
+                self.core = SimCore(world, request.seed, self.config.base)
+        else:
+            with self._core_lock:
+                if request.seed is not None:
+                    self.core.seed = request.seed
+                self.core.reset()
+        self._restart()
+        return None
 
     # --- loop -----------------------------------------------------------------------------
     def _wait_for_answer(self, seq: int) -> bool:
