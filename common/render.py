@@ -171,48 +171,51 @@ def _arrow(image: Image, frame: MapFrame, pose: XYA, vector: list[float], colour
     )  # fmt: skip
 
 
-def render_map(scene: Scene, frame: MapFrame) -> Image:
-    """The world-map view."""
-    width, height = frame.size
-    image = np.full((height, width, 3), 255, dtype=np.uint8)
-    if scene.occupancy is not None:
-        _grid(image, frame, scene)
-    world = scene.world
-    if world is not None:
-        _segments(image, frame, world.walls, WALL, 2)
-        for door in world.doors:
-            _segments(image, frame, door, DOOR, 1)
-        for cabinet in world.cabinets:
-            _segments(image, frame, polygon_segments(cabinet.polygon), CABINET, 2)
-            label = frame.px(cabinet.polygon.mean(axis=0))
-            cv2.putText(image, str(cabinet.id), (int(label[0]) - 4, int(label[1]) + 4),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.4, CABINET, 1, cv2.LINE_AA)  # fmt: skip
+def _layout(image: Image, frame: MapFrame, world: World) -> None:
+    """The map itself: walls, doors, and the cabinets with their ids."""
+    _segments(image, frame, world.walls, WALL, 2)
+    for door in world.doors:
+        _segments(image, frame, door, DOOR, 1)
+    for cabinet in world.cabinets:
+        _segments(image, frame, polygon_segments(cabinet.polygon), CABINET, 2)
+        label = frame.px(cabinet.polygon.mean(axis=0))
+        cv2.putText(image, str(cabinet.id), (int(label[0]) - 4, int(label[1]) + 4),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.4, CABINET, 1, cv2.LINE_AA)  # fmt: skip
+
+
+def _route(image: Image, frame: MapFrame, scene: Scene) -> None:
+    """The planned path (two points or more) and the goal, as a cross."""
     if scene.path is not None and len(scene.path) >= 2:
         cv2.polylines(image, [frame.px(scene.path)], False, PATH, 2, cv2.LINE_AA)
     if scene.goal is not None:
         g = frame.px(np.array(scene.goal[:2]))
         cv2.drawMarker(image, (int(g[0]), int(g[1])), PATH, cv2.MARKER_CROSS, 14, 2)
-    if scene.truth is not None:
-        _robot(image, frame, scene.truth, TRUTH, filled=False)
-    if scene.odometry is not None:
-        _robot(image, frame, scene.odometry, ODOMETRY, filled=False)
-    if scene.estimate is not None:
-        _robot(image, frame, scene.estimate, ESTIMATE, filled=True)
-        corners = scene.features.get("corners") or []
-        for x, y, kind, matched in corners:
-            if int(matched) < 0:
-                continue
-            point = frame.px(_to_world(scene.estimate, np.array([[x, y]]))[0])
-            colour = CONVEX if kind == "convex" else CONCAVE
-            cv2.circle(image, (int(point[0]), int(point[1])), 4, colour, -1, cv2.LINE_AA)
-        for key, colour in (
-            ("attractive", PATH),
-            ("repulsive", (0, 140, 255)),
-            ("velocity", ESTIMATE),
-        ):
-            vector = scene.fields.get(key)
-            if isinstance(vector, list):
-                _arrow(image, frame, scene.estimate, vector, colour)
+
+
+def _estimate(image: Image, frame: MapFrame, scene: Scene, estimate: XYA) -> None:
+    """PICO at its estimated pose, the corners the localizer matched (placed from that pose),
+    and the controller's field vectors as arrows from it."""
+    _robot(image, frame, estimate, ESTIMATE, filled=True)
+    corners = scene.features.get("corners") or []
+    for x, y, kind, matched in corners:
+        if int(matched) < 0:
+            continue
+        point = frame.px(_to_world(estimate, np.array([[x, y]]))[0])
+        colour = CONVEX if kind == "convex" else CONCAVE
+        cv2.circle(image, (int(point[0]), int(point[1])), 4, colour, -1, cv2.LINE_AA)
+    for key, colour in (
+        ("attractive", PATH),
+        ("repulsive", (0, 140, 255)),
+        ("velocity", ESTIMATE),
+    ):
+        vector = scene.fields.get(key)
+        if isinstance(vector, list):
+            _arrow(image, frame, estimate, vector, colour)
+
+
+def _caption(image: Image, frame: MapFrame, scene: Scene) -> None:
+    """The time, FSM state, localizer status and queue at the bottom, and a one-metre bar."""
+    width, height = frame.size
     text = f"t={scene.stamp:6.1f} s  {scene.state}  {scene.status}"
     if scene.queue:
         text += f"  queue {scene.queue}"
@@ -221,6 +224,24 @@ def render_map(scene: Scene, frame: MapFrame) -> Image:
     cv2.line(image, (width - bar - 20, height - 18), (width - 20, height - 18), TEXT, 3)
     cv2.putText(image, "1 m", (width - bar // 2 - 34, height - 26), cv2.FONT_HERSHEY_SIMPLEX,
                 0.4, TEXT, 1, cv2.LINE_AA)  # fmt: skip
+
+
+def render_map(scene: Scene, frame: MapFrame) -> Image:
+    """The world-map view."""
+    width, height = frame.size
+    image = np.full((height, width, 3), 255, dtype=np.uint8)
+    if scene.occupancy is not None:
+        _grid(image, frame, scene)
+    if scene.world is not None:
+        _layout(image, frame, scene.world)
+    _route(image, frame, scene)
+    if scene.truth is not None:
+        _robot(image, frame, scene.truth, TRUTH, filled=False)
+    if scene.odometry is not None:
+        _robot(image, frame, scene.odometry, ODOMETRY, filled=False)
+    if scene.estimate is not None:
+        _estimate(image, frame, scene, scene.estimate)
+    _caption(image, frame, scene)
     return image
 
 
