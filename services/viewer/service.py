@@ -24,7 +24,7 @@ import time
 from collections import deque
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
@@ -91,6 +91,32 @@ class ViewerService(Service[ViewerConfig]):
         super().__init__(options, config)
         self.world = world
         self.frame = MapFrame.around(world, self.config.width_px)
+        self._open_outputs(snapshots, video)
+        self.live = SceneState(world)  # the newest of everything: the live page
+        self.timeline = Timeline()  # in simulated time: the video and the snapshots
+        self._newest_seen: deque[tuple[float, float]] = deque()  # (wall time, newest stamp)
+        self.timed = SceneState(world)
+        self.next_frame: float | None = None  # the simulated time of the next video frame
+        self.video_frames = 0
+        self._inbox: list[tuple[str, Any]] = []
+        self._inbox_lock = threading.Lock()
+        self.last_input = time.monotonic()
+        self._subscribe_inputs()
+        self.views: bytes | None = None  # both live views side by side, JPEG
+        self.map_image: np.ndarray | None = None
+        self.pov_image: np.ndarray | None = None
+        self.frames = 0
+        self.skipped_draws = 0  # live frames not drawn: nobody watched
+        self._watch_until = 0.0  # monotonic time until which a page wants the live views
+        self.snapshots_taken = 0
+        self.states: dict[str, Any] = {"services": {}, "alive": []}
+        self._views_lock = threading.Condition()
+        if self.http is not None:
+            threading.Thread(target=self.http.serve_forever, daemon=True).start()
+
+    def _open_outputs(self, snapshots: Path | None, video: Path | None) -> None:
+        """The snapshots' directory and the video file, when asked for (their directories made
+        if missing); a video the writer cannot open is a ValueError naming ``--video``."""
         self.snapshots = snapshots
         if snapshots is not None:
             snapshots.mkdir(parents=True, exist_ok=True)
@@ -101,15 +127,11 @@ class ViewerService(Service[ViewerConfig]):
                 self.video = VideoFile(video, self.config.video_fps, self.frame.size)
             except ValueError as exc:
                 raise ValueError(f"--video: {exc}") from None
-        self.live = SceneState(world)  # the newest of everything: the live page
-        self.timeline = Timeline()  # in simulated time: the video and the snapshots
-        self._newest_seen: deque[tuple[float, float]] = deque()  # (wall time, newest stamp)
-        self.timed = SceneState(world)
-        self.next_frame: float | None = None  # the simulated time of the next video frame
-        self.video_frames = 0
-        self._inbox: list[tuple[str, Any]] = []
-        self._inbox_lock = threading.Lock()
-        self.last_input = time.monotonic()
+
+    def _subscribe_inputs(self) -> None:
+        """Listen to everything the views show: the stack's messages, and the debug maps of the
+        localizer (features), the controller (fields) and the supervisor (its state machine).
+        They go to the inbox (``_receiver``), so it must exist before this."""
         k = self.keys
         inputs: list[tuple[str, str, Any]] = [
             ("scan", k.scan, Scan),
@@ -133,17 +155,6 @@ class ViewerService(Service[ViewerConfig]):
                     k.debug(service, topic), self._debug_callback(service)
                 )
             )
-        self.views: bytes | None = None  # both live views side by side, JPEG
-        self.map_image: np.ndarray | None = None
-        self.pov_image: np.ndarray | None = None
-        self.frames = 0
-        self.skipped_draws = 0  # live frames not drawn: nobody watched
-        self._watch_until = 0.0  # monotonic time until which a page wants the live views
-        self.snapshots_taken = 0
-        self.states: dict[str, Any] = {"services": {}, "alive": []}
-        self._views_lock = threading.Condition()
-        if self.http is not None:
-            threading.Thread(target=self.http.serve_forever, daemon=True).start()
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -357,65 +368,90 @@ class ViewerService(Service[ViewerConfig]):
 
     # --- HTTP -------------------------------------------------------------------------------
     def _handler(self) -> type[BaseHTTPRequestHandler]:
+        """The HTTP server's request handler class: ``ViewerHandler``, bound to this viewer."""
         viewer = self
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, format: str, *args: Any) -> None:
-                return
+        class Handler(ViewerHandler):
+            pass
 
-            def _send(self, body: bytes, kind: str) -> None:
-                self.send_response(200)
-                self.send_header("Content-Type", kind)
-                self.send_header("Content-Length", str(len(body)))
-                self.send_header("Cache-Control", "no-store")
-                self.end_headers()
-                self.wfile.write(body)
-
-            def do_GET(self) -> None:
-                route = self.path.split("?")[0]
-                if route == "/":
-                    self._send(PAGE, "text/html; charset=utf-8")
-                elif route in ("/frame.png", "/pov.png"):
-                    viewer.wait_for_frame()
-                    with viewer._views_lock:
-                        image = viewer.map_image if route == "/frame.png" else viewer.pov_image
-                    if image is None:
-                        self.send_error(503, "no frame yet")
-                        return
-                    self._send(cv2.imencode(".png", image)[1].tobytes(), "image/png")
-                elif route == "/state.json":
-                    with viewer._views_lock:
-                        body = json.dumps(viewer.states, default=str).encode()
-                    self._send(body, "application/json")
-                elif route == "/stream.mjpg":
-                    self._stream()
-                else:
-                    self.send_error(404, "not here: try /, /frame.png, /pov.png, /stream.mjpg")
-
-            def _stream(self) -> None:
-                self.send_response(200)
-                self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
-                self.send_header("Cache-Control", "no-store")
-                self.end_headers()
-                seen = [-1]
-
-                def fresh() -> bool:
-                    return viewer.frames != seen[0]
-
-                try:
-                    while not viewer.stopping.is_set():
-                        viewer.watch()  # an open stream keeps the views drawn
-                        with viewer._views_lock:
-                            viewer._views_lock.wait_for(fresh, timeout=1.0)
-                            seen[0], views = viewer.frames, viewer.views
-                        if views is None:
-                            continue
-                        jpg = views
-                        self.wfile.write(
-                            b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: "
-                            + str(len(jpg)).encode() + b"\r\n\r\n" + jpg + b"\r\n"
-                        )  # fmt: skip
-                except (BrokenPipeError, ConnectionResetError):
-                    return
-
+        Handler.viewer = viewer
         return Handler
+
+
+class ViewerHandler(BaseHTTPRequestHandler):
+    """One HTTP request to the viewer (the server makes one per request): the pages of the
+    module's docstring, from what ``viewer`` (set by ``ViewerService._handler``) has drawn."""
+
+    viewer: ClassVar[ViewerService]
+
+    def log_message(self, format: str, *args: Any) -> None:
+        return
+
+    def _send(self, body: bytes, kind: str) -> None:
+        self.send_response(200)
+        self.send_header("Content-Type", kind)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.wfile.write(body)
+
+    def do_GET(self) -> None:
+        route = self.path.split("?")[0]
+        if route == "/":
+            self._send(PAGE, "text/html; charset=utf-8")
+        elif route in ("/frame.png", "/pov.png"):
+            self._image(route)
+        elif route == "/state.json":
+            self._states()
+        elif route == "/stream.mjpg":
+            self._stream()
+        else:
+            self.send_error(404, "not here: try /, /frame.png, /pov.png, /stream.mjpg")
+
+    def _image(self, route: str) -> None:
+        """``/frame.png`` or ``/pov.png``: a live view drawn after the request came (or the
+        newest, after a wait of at most 2 s), as PNG; 503 before the first frame."""
+        viewer = self.viewer
+        viewer.wait_for_frame()
+        with viewer._views_lock:
+            image = viewer.map_image if route == "/frame.png" else viewer.pov_image
+        if image is None:
+            self.send_error(503, "no frame yet")
+            return
+        self._send(cv2.imencode(".png", image)[1].tobytes(), "image/png")
+
+    def _states(self) -> None:
+        """``/state.json``: the services' states and liveliness, as last asked for."""
+        viewer = self.viewer
+        with viewer._views_lock:
+            body = json.dumps(viewer.states, default=str).encode()
+        self._send(body, "application/json")
+
+    def _stream(self) -> None:
+        """``/stream.mjpg``: each new pair of live views as a JPEG part, until the client goes
+        or the viewer stops (an open stream keeps the views drawn)."""
+        viewer = self.viewer
+        self.send_response(200)
+        self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        seen = [-1]
+
+        def fresh() -> bool:
+            return viewer.frames != seen[0]
+
+        try:
+            while not viewer.stopping.is_set():
+                viewer.watch()  # an open stream keeps the views drawn
+                with viewer._views_lock:
+                    viewer._views_lock.wait_for(fresh, timeout=1.0)
+                    seen[0], views = viewer.frames, viewer.views
+                if views is None:
+                    continue
+                jpg = views
+                self.wfile.write(
+                    b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: "
+                    + str(len(jpg)).encode() + b"\r\n\r\n" + jpg + b"\r\n"
+                )  # fmt: skip
+        except (BrokenPipeError, ConnectionResetError):
+            return
