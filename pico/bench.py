@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import math
 import os
 import platform
 import statistics
@@ -12,8 +13,9 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,6 +34,9 @@ from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
 from services.sim.service import SimService
 from worlds import load_world
 from worlds.escape import pocket_openings
+
+if TYPE_CHECKING:  # (pico.run is imported when a mission suite runs)
+    from pico.run import MissionOptions
 
 
 def free_poses(world: World, count: int, seed: int) -> list[tuple[float, float, float]]:
@@ -233,6 +238,99 @@ def speed_line(factors: list[float], bare: list[float]) -> str:
     return f"stack x{stack:.1f} / bare chain x{chain:.1f} = {stack / chain:.2f}" if chain else ""
 
 
+def ratio_of(result: dict[str, Any]) -> float:
+    """A run's simulated time over its lower bound; infinite for a failed run."""
+    bound = result["lower_bound_s"]
+    return float(result["sim_time_s"] / bound) if result["success"] and bound else math.inf
+
+
+def mission_result(options: MissionOptions, name: str) -> dict[str, Any]:
+    """``run_mission``'s report, or a failed one for a stack that could not start: one world
+    that cannot start does not end a suite."""
+    from pico.run import run_mission
+
+    try:
+        return run_mission(options)
+    except StackError as exc:
+        return {
+            "world": name, "success": False, "reason": str(exc), "cabinets": [],
+            "sim_time_s": 0.0, "lower_bound_s": 0.0, "collisions": None,
+            "min_clearance_m": None, "realtime_factor": None, "latency_ms": {},
+        }  # fmt: skip
+
+
+def worst_runs(results: list[dict[str, Any]], count: int = 3) -> list[dict[str, Any]]:
+    """The ``count`` runs furthest from their lower bound (failures first)."""
+    worst = sorted(results, key=lambda r: -r["ratio"])[:count]
+    return [{"world": r["world"], "ratio": r["ratio"], "reason": r["reason"]} for r in worst]
+
+
+def escape_worlds(rooms: int, seed: int, workdir: Path) -> list[str]:
+    """The seed's three rooms, then ``rooms`` generated ones from ``seed`` on, written to
+    ``workdir``."""
+    from worlds.escape import random_escape_room
+
+    worlds = list(SEED_ROOMS)
+    for k in range(seed, seed + rooms):
+        path = workdir / f"escape_random_{k}.json"
+        path.write_text(json.dumps(random_escape_room(k)))
+        worlds.append(str(path))
+    return worlds
+
+
+ESCAPE_COLUMNS = ("room", "pockets", "ok", "time_s", "bound_s", "ratio", "coll", "clear_m", "in_m")
+ESCAPE_WIDTHS = (-28, 7, 3, 7, 7, 6, 4, 7, 5)  # negative: left-aligned
+
+
+def escape_room(options: MissionOptions) -> dict[str, Any]:
+    """One room's run (``options.world``, its trace at ``options.trace``) with the bench's
+    figures: ratio, trace digest, pockets and how far into one the robot got."""
+    assert options.trace is not None
+    result = mission_result(options, Path(options.world).stem)
+    result["ratio"] = ratio_of(result)
+    result["trace_digest"] = trace_digest(options.trace)
+    room = generated_room(options.world)
+    result["pockets"] = len(room.get("pockets", []))
+    result["pocket_entry_m"] = pocket_entry(room, options.trace)
+    return result
+
+
+def escape_line(result: dict[str, Any]) -> str:
+    """A room's row of the bench's table."""
+    return (
+        f"{result['world']:<28} {result['pockets']:>7} {'yes' if result['success'] else 'NO':>3} "
+        f"{result['sim_time_s']:7.2f} {result['lower_bound_s']:7.2f} {result['ratio']:6.2f} "
+        f"{result['collisions'] or 0:>4} {result['min_clearance_m'] or 0.0:7.3f} "
+        f"{result['pocket_entry_m']:5.2f} {result['trace_digest']}"
+    )
+
+
+def escape_summary(results: list[dict[str, Any]], named: str, bare: list[float]) -> dict[str, Any]:
+    """The suite's figures: escapes, collisions, ratios, clearance, pockets, digest, speed."""
+    ratios = sorted(r["ratio"] for r in results)
+    return {
+        "profile": named,
+        "rooms": len(results),
+        "succeeded": sum(r["success"] for r in results),
+        "collisions": sum(r["collisions"] or 0 for r in results),
+        "median_ratio": statistics.median(ratios),
+        "max_ratio": ratios[-1],
+        "worst": worst_runs(results),
+        "min_clearance_m": min(r["min_clearance_m"] or 0.0 for r in results),
+        "pockets_entered": sum(r["pocket_entry_m"] > 0 for r in results),
+        "deepest_pocket_entry_m": max(r["pocket_entry_m"] for r in results),
+        "digest": suite_digest([r["trace_digest"] for r in results]),
+        "speed": speed_line([r.get("realtime_factor") or 0.0 for r in results], bare),
+    }
+
+
+def say_suite_end(summary: dict[str, Any], line: str, say: Callable[[str], None]) -> None:
+    """A mission suite's summary ``line``, then its digest and speed."""
+    say(f"summary: {line}")
+    say(f"digest: {summary['digest']} (of every trace; the same seeds give the same digest)")
+    say(f"speed: {summary['speed']} (medians; the bare chain before and after the suite)")
+
+
 def run_escape_bench(
     rooms: int,
     seed: int,
@@ -246,98 +344,42 @@ def run_escape_bench(
     """The seed's three rooms plus ``rooms`` generated ones, each a real lockstep ``pico run``
     with ``profile`` and ``config``; ``quiet``: nothing printed (the report has it all);
     ``give_up_still_s``: a run whose robot stands still this long fails then."""
-    from pico.run import MissionOptions, run_mission
-    from worlds.escape import random_escape_room
+    from pico.run import MissionOptions
 
     workdir = Path(tempfile.mkdtemp(prefix="pico-bench-escape-"))
-    worlds = list(SEED_ROOMS)
-    for k in range(seed, seed + rooms):
-        path = workdir / f"escape_random_{k}.json"
-        path.write_text(json.dumps(random_escape_room(k)))
-        worlds.append(str(path))
-    say = sayer(quiet)
-    named = profile_label(profile, config)
+    worlds = escape_worlds(rooms, seed, workdir)
+    say, named = sayer(quiet), profile_label(profile, config)
     say(
         f"pico bench escape: {len(worlds)} rooms in lockstep, profile {named},"
         f" {os.cpu_count()} cores"
     )
-    columns = ("room", "pockets", "ok", "time_s", "bound_s", "ratio", "coll", "clear_m", "in_m")
-    widths = (-28, 7, 3, 7, 7, 6, 4, 7, 5)
     header = " ".join(
-        f"{name:{'<' if w < 0 else '>'}{abs(w)}}" for name, w in zip(columns, widths, strict=True)
+        f"{name:{'<' if w < 0 else '>'}{abs(w)}}"
+        for name, w in zip(ESCAPE_COLUMNS, ESCAPE_WIDTHS, strict=True)
     )
     progress = Progress(len(worlds))
     say(progress.blank + header + " trace")
+    template = MissionOptions(
+        mission="escape", lockstep=True, timeout=timeout, quiet=True, profile=profile,
+        config=config, give_up_still_s=give_up_still_s,
+    )  # fmt: skip
     results = []
     bare = [bare_chain_factor(load_world(SEED_ROOMS[0]))]
     for world in worlds:
         trace = workdir / f"{Path(world).stem}.csv"
-        try:
-            result = run_mission(
-                MissionOptions(
-                    world=world,
-                    mission="escape",
-                    lockstep=True,
-                    timeout=timeout,
-                    quiet=True,
-                    trace=trace,
-                    profile=profile,
-                    config=config,
-                    give_up_still_s=give_up_still_s,
-                )
-            )
-        except StackError as exc:  # one room that cannot start does not end the suite
-            result = {
-                "world": Path(world).stem,
-                "success": False,
-                "reason": str(exc),
-                "sim_time_s": 0.0,
-                "lower_bound_s": 0.0,
-                "collisions": None,
-                "min_clearance_m": None,
-            }
-        bound = result["lower_bound_s"]
-        ratio = result["sim_time_s"] / bound if result["success"] and bound else float("inf")
-        result["ratio"] = ratio
-        result["trace_digest"] = trace_digest(trace)
-        room = generated_room(world)
-        result["pockets"] = len(room.get("pockets", []))
-        result["pocket_entry_m"] = pocket_entry(room, trace)
-        results.append(result)
-        say(
-            f"{progress.prefix(len(results))}{result['world']:<28} {result['pockets']:>7} "
-            f"{'yes' if result['success'] else 'NO':>3} "
-            f"{result['sim_time_s']:7.2f} {bound:7.2f} {ratio:6.2f} {result['collisions'] or 0:>4} "
-            f"{result['min_clearance_m'] or 0.0:7.3f} {result['pocket_entry_m']:5.2f} "
-            f"{result['trace_digest']}"
-        )
+        results.append(escape_room(replace(template, world=world, trace=trace)))
+        say(progress.prefix(len(results)) + escape_line(results[-1]))
     bare.append(bare_chain_factor(load_world(SEED_ROOMS[0])))
-    ratios = sorted(r["ratio"] for r in results)
-    worst = sorted(results, key=lambda r: -r["ratio"])[:3]
-    summary = {
-        "profile": named,
-        "rooms": len(results),
-        "succeeded": sum(r["success"] for r in results),
-        "collisions": sum(r["collisions"] or 0 for r in results),
-        "median_ratio": statistics.median(ratios),
-        "max_ratio": ratios[-1],
-        "worst": [{"world": r["world"], "ratio": r["ratio"], "reason": r["reason"]} for r in worst],
-        "min_clearance_m": min(r["min_clearance_m"] or 0.0 for r in results),
-        "pockets_entered": sum(r["pocket_entry_m"] > 0 for r in results),
-        "deepest_pocket_entry_m": max(r["pocket_entry_m"] for r in results),
-        "digest": suite_digest([r["trace_digest"] for r in results]),
-        "speed": speed_line([r.get("realtime_factor") or 0.0 for r in results], bare),
-    }
-    say(
-        f"summary: {summary['succeeded']}/{summary['rooms']} escaped, "
+    summary = escape_summary(results, named, bare)
+    line = (
+        f"{summary['succeeded']}/{summary['rooms']} escaped, "
         f"{summary['collisions']} collisions, time/lower bound "
         f"median {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f} "
-        f"({worst[0]['world']}), min clearance {summary['min_clearance_m']:.3f} m, "
+        f"({summary['worst'][0]['world']}), min clearance {summary['min_clearance_m']:.3f} m, "
         f"pockets entered in {summary['pockets_entered']} rooms "
         f"(deepest {summary['deepest_pocket_entry_m']:.2f} m past the mouth)"
     )
-    say(f"digest: {summary['digest']} (of every trace; the same seeds give the same digest)")
-    say(f"speed: {summary['speed']} (medians; the bare chain before and after the suite)")
+    say_suite_end(summary, line, say)
     return finish_suite(report, summary, results, summary["rooms"], quiet)
 
 

@@ -93,6 +93,53 @@ def _mission(
                 "collisions": None, "faults": []}  # fmt: skip
 
 
+CHAOS_HEADER = (
+    f"{'scenario':<22} {'ok':>3} {'visited':<14} {'calm_s':>7} {'chaos_s':>7}"
+    f" {'ratio':>5} {'coll':>4} {'rec_med':>7} {'rec_max':>7} faults"
+)
+
+
+def chaos_result(
+    name: str, calm: dict[str, Any], chaos: dict[str, Any], plan: list[Kill]
+) -> dict[str, Any]:
+    """A world's calm run against its run with the kills of ``plan``: whether the chaos run
+    visited the calm run's cabinets, its time over the calm run's, and the recoveries (s)."""
+    visited = [c["id"] for c in chaos["cabinets"] if c["reached"]]
+    expected = [c["id"] for c in calm["cabinets"] if c["reached"]]
+    recoveries = [f["recovery_s"] for f in chaos["faults"] if f["scheduled"]]
+    ok = bool(chaos["success"] and calm["success"] and visited == expected)
+    ratio = chaos["sim_time_s"] / calm["sim_time_s"] if ok and calm["sim_time_s"] else math.inf
+    known = [r for r in recoveries if r is not None]
+    return {
+        "world": name, "ok": ok, "reason": chaos["reason"], "visited": visited,
+        "expected": expected, "calm_s": calm["sim_time_s"], "chaos_s": chaos["sim_time_s"],
+        "ratio": ratio, "collisions": chaos["collisions"], "kills": [vars(k) for k in plan],
+        "faults": chaos["faults"], "recovery_median_s": statistics.median(known) if known
+        else None, "recovery_max_s": None if None in recoveries or not known else max(known),
+    }  # fmt: skip
+
+
+def chaos_lines(result: dict[str, Any], prefix: str, blank: str) -> list[str]:
+    """A world's row of the table, and one more for its loaded run if it had one."""
+    shown = " ".join(
+        f"{f['service'][:4]}@{f['at_s']:.0f}+{_s(f['recovery_s'])}" for f in result["faults"]
+    )
+    lines = [
+        f"{prefix}{result['world']:<22} {'yes' if result['ok'] else 'NO':>3}"
+        f" {','.join(map(str, result['visited'])):<14} {result['calm_s']:7.1f}"
+        f" {result['chaos_s']:7.1f} {result['ratio']:5.2f} {result['collisions'] or 0:>4}"
+        f" {_s(result['recovery_median_s']):>7} {_s(result['recovery_max_s']):>7} {shown}"
+    ]
+    if "overload" in result:
+        o = result["overload"]
+        lines.append(
+            f"{blank}{'  at --speed 1, loaded':<22} {'yes' if o['ok'] else 'NO':>3}"
+            f" {','.join(map(str, o['visited'])):<14} {result['calm_s']:7.1f}"
+            f" {o['time_s']:7.1f} {o['ratio']:5.2f} {o['collisions']:>4}  {o['reason']}"
+        )
+    return lines
+
+
 def run_chaos_bench(
     runs: int,
     kills: int,
@@ -102,6 +149,8 @@ def run_chaos_bench(
     timeout: float = 400.0,
     profile: str | None = None,
 ) -> int:
+    """``runs`` generated hospitals from ``seed`` on, each calm, then with ``kills`` kill -9s
+    at random moments, the first ``overload`` also at ``--speed 1`` on saturated cores."""
     workdir = Path(tempfile.mkdtemp(prefix="pico-bench-chaos-"))
     cores = os.cpu_count() or 1
     print(
@@ -110,10 +159,7 @@ def run_chaos_bench(
         f" processes saturating the {cores} cores"
     )
     progress = Progress(runs)
-    print(
-        f"{progress.blank}{'scenario':<22} {'ok':>3} {'visited':<14} {'calm_s':>7} {'chaos_s':>7}"
-        f" {'ratio':>5} {'coll':>4} {'rec_med':>7} {'rec_max':>7} faults"
-    )
+    print(progress.blank + CHAOS_HEADER)
     results: list[dict[str, Any]] = []
     for k in range(seed, seed + runs):
         raw, cabinets = hospital_variant(k)
@@ -122,43 +168,14 @@ def run_chaos_bench(
         calm = _mission(str(path), cabinets, [], timeout, profile=profile)
         plan = chaos_plan(k, calm["sim_time_s"] or 30.0, kills)
         chaos = _mission(str(path), cabinets, plan, timeout, profile=profile)
-        visited = [c["id"] for c in chaos["cabinets"] if c["reached"]]
-        expected = [c["id"] for c in calm["cabinets"] if c["reached"]]
-        recoveries = [f["recovery_s"] for f in chaos["faults"] if f["scheduled"]]
-        ok = bool(chaos["success"] and calm["success"] and visited == expected)
-        ratio = chaos["sim_time_s"] / calm["sim_time_s"] if ok and calm["sim_time_s"] else math.inf
-        known = [r for r in recoveries if r is not None]
-        result = {
-            "world": raw["name"], "ok": ok, "reason": chaos["reason"], "visited": visited,
-            "expected": expected, "calm_s": calm["sim_time_s"], "chaos_s": chaos["sim_time_s"],
-            "ratio": ratio, "collisions": chaos["collisions"], "kills": [vars(k) for k in plan],
-            "faults": chaos["faults"], "recovery_median_s": statistics.median(known) if known
-            else None, "recovery_max_s": None if None in recoveries or not known else max(known),
-        }  # fmt: skip
+        result = chaos_result(raw["name"], calm, chaos, plan)
         if len(results) < overload:
             with saturated(cores):
                 loaded = _mission(str(path), cabinets, [], timeout, lockstep=False, profile=profile)
-            result["overload"] = _overload(loaded, expected, calm["sim_time_s"])
+            result["overload"] = _overload(loaded, result["expected"], calm["sim_time_s"])
         results.append(result)
-        shown = " ".join(
-            f"{f['service'][:4]}@{f['at_s']:.0f}+{_s(f['recovery_s'])}" for f in chaos["faults"]
-        )
-        print(
-            f"{progress.prefix(len(results))}{raw['name']:<22} {'yes' if ok else 'NO':>3}"
-            f" {','.join(map(str, visited)):<14} {calm['sim_time_s']:7.1f}"
-            f" {chaos['sim_time_s']:7.1f}"
-            f" {ratio:5.2f} {chaos['collisions'] or 0:>4}"
-            f" {_s(result['recovery_median_s']):>7} {_s(result['recovery_max_s']):>7} {shown}",
-            flush=True,
-        )
-        if "overload" in result:
-            o = result["overload"]
-            print(
-                f"{progress.blank}{'  at --speed 1, loaded':<22} {'yes' if o['ok'] else 'NO':>3}"
-                f" {','.join(map(str, o['visited'])):<14} {calm['sim_time_s']:7.1f}"
-                f" {o['time_s']:7.1f} {o['ratio']:5.2f} {o['collisions']:>4}  {o['reason']}",
-                flush=True,
-            )
+        for line in chaos_lines(result, progress.prefix(len(results)), progress.blank):
+            print(line, flush=True)
     return _summary(results, report)
 
 

@@ -9,9 +9,10 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
-from common.geometry import compose, wrap_angle
+from common.geometry import XYA, compose, wrap_angle
 from common.keys import Keys
 from common.messages import Odometry, Pose, Scan, Twist, decode, encode, unpack_map
 from pico.stack import Stack, free_port
@@ -53,6 +54,77 @@ class SquareDriver:
         return (0.0, 0.0, 0.0), True
 
 
+@dataclass
+class DemoFeed:
+    """The newest scan, odometry and truth from the simulator, and when each scan arrived
+    (wall seconds). The callbacks only keep the value; the demo's loop does the work."""
+
+    scan: Scan | None = None
+    odom: Odometry | None = None
+    truth: Pose | None = None
+    arrivals: list[float] = field(default_factory=list)
+    new_scan: threading.Event = field(default_factory=threading.Event)
+
+    def subscribe(self, session: Any, keys: Keys) -> list[Any]:
+        """The three subscribers (undeclare them when done)."""
+
+        def on_scan(sample: Any) -> None:
+            self.scan = decode(sample.payload.to_bytes(), Scan)
+            self.arrivals.append(time.monotonic())
+            self.new_scan.set()
+
+        def on_odom(sample: Any) -> None:
+            self.odom = decode(sample.payload.to_bytes(), Odometry)
+
+        def on_truth(sample: Any) -> None:
+            self.truth = decode(sample.payload.to_bytes(), Pose)
+
+        handlers = ((keys.scan, on_scan), (keys.odom, on_odom), (keys.truth, on_truth))
+        return [session.declare_subscriber(key, handler) for key, handler in handlers]
+
+    def scan_rate(self, since: float) -> float:
+        """Scans per wall second since ``since`` (monotonic s)."""
+        window = [t for t in self.arrivals if t >= since]
+        return (len(window) - 1) / (window[-1] - window[0]) if len(window) > 1 else 0.0
+
+
+def drift_of(start: XYA, odom: Odometry, truth: Pose) -> tuple[float, float]:
+    """How far (m) and how much turned (rad) the truth is from where odometry, started at the
+    true ``start``, believes the robot is."""
+    believed = compose(start, (odom.x, odom.y, odom.a))
+    return math.dist(believed[:2], (truth.x, truth.y)), abs(wrap_angle(believed[2] - truth.a))
+
+
+def drive_square(
+    feed: DemoFeed, publish: Any, driver: SquareDriver, timeout: float
+) -> tuple[float, float] | str:
+    """Answer every scan with the driver's command until the squares are done: the final
+    odometry drift (m, rad), or why the demo gave up."""
+    start: XYA | None = None
+    drift = (0.0, 0.0)
+    while not driver.done:
+        if not feed.new_scan.wait(5.0):
+            return "no scans for 5 s; is the simulator running?"
+        feed.new_scan.clear()
+        scan, odom, truth = feed.scan, feed.odom, feed.truth
+        if scan is None or odom is None or truth is None:
+            continue
+        start = start or (truth.x, truth.y, truth.a)
+        if scan.stamp > timeout:
+            return f"square not finished after {timeout} s of sim time (stuck?)"
+        (vx, vy, va), cornered = driver.command((odom.x, odom.y, odom.a))
+        publish.put(encode(Twist(stamp=scan.stamp, seq=scan.seq, vx=vx, vy=vy, va=va)))
+        drift = drift_of(start, odom, truth)
+        if cornered:
+            print(
+                f"  lap {(driver.corner - 1) // 4 + 1} corner {(driver.corner - 1) % 4 + 1}: "
+                f"t={scan.stamp:6.2f} s  odometry drift {drift[0] * 100:5.1f} cm, "
+                f"{math.degrees(drift[1]):4.1f} deg",
+                flush=True,
+            )
+    return drift
+
+
 def run_demo(
     world: str, speed: float, side: float, laps: int, endpoint: str | None, timeout: float
 ) -> int:
@@ -64,69 +136,20 @@ def run_demo(
         stack.start_router()
         stack.start_service("sim", "--world", world, "--clock", "realtime", "--speed", str(speed))
         session = stack.session()
-        latest: dict[str, object] = {}
-        scan_arrivals: list[float] = []
-        new_scan = threading.Event()
-
-        def on_scan(sample: object) -> None:
-            latest["scan"] = decode(sample.payload.to_bytes(), Scan)  # type: ignore[attr-defined]
-            scan_arrivals.append(time.monotonic())
-            new_scan.set()
-
-        subs = [
-            session.declare_subscriber(keys.scan, on_scan),
-            session.declare_subscriber(
-                keys.odom,
-                lambda s: latest.__setitem__("odom", decode(s.payload.to_bytes(), Odometry)),
-            ),
-            session.declare_subscriber(
-                keys.truth,
-                lambda s: latest.__setitem__("truth", decode(s.payload.to_bytes(), Pose)),
-            ),
-        ]
+        feed = DemoFeed()
+        subs = feed.subscribe(session, keys)
         publish = session.declare_publisher(keys.cmd_vel)
-        driver = SquareDriver(side, laps)
-        start_truth: tuple[float, float, float] | None = None
-        drift = (0.0, 0.0)
         wall_start = time.monotonic()
-        while not driver.done:
-            if not new_scan.wait(5.0):
-                print("demo: no scans for 5 s; is the simulator running?")
-                return 1
-            new_scan.clear()
-            scan, odom, truth = latest.get("scan"), latest.get("odom"), latest.get("truth")
-            if (
-                not isinstance(scan, Scan)
-                or not isinstance(odom, Odometry)
-                or not isinstance(truth, Pose)
-            ):
-                continue
-            if start_truth is None:
-                start_truth = (truth.x, truth.y, truth.a)
-            if scan.stamp > timeout:
-                print(f"demo: square not finished after {timeout} s of sim time (stuck?)")
-                return 1
-            (vx, vy, va), cornered = driver.command((odom.x, odom.y, odom.a))
-            publish.put(encode(Twist(stamp=scan.stamp, seq=scan.seq, vx=vx, vy=vy, va=va)))
-            believed = compose(start_truth, (odom.x, odom.y, odom.a))
-            drift = (
-                math.dist(believed[:2], (truth.x, truth.y)),
-                abs(wrap_angle(believed[2] - truth.a)),
-            )
-            if cornered:
-                print(
-                    f"  lap {(driver.corner - 1) // 4 + 1} corner {(driver.corner - 1) % 4 + 1}: "
-                    f"t={scan.stamp:6.2f} s  odometry drift {drift[0] * 100:5.1f} cm, "
-                    f"{math.degrees(drift[1]):4.1f} deg",
-                    flush=True,
-                )
+        drift = drive_square(feed, publish, SquareDriver(side, laps), timeout)
+        if isinstance(drift, str):
+            print(f"demo: {drift}")
+            return 1
         wall = time.monotonic() - wall_start
         state = {}
         for reply in session.get(keys.state("sim"), timeout=2.0):
             if reply.ok is not None:
                 state = unpack_map(reply.ok.payload.to_bytes())
-        window = [t for t in scan_arrivals if t >= wall_start]
-        rate = (len(window) - 1) / (window[-1] - window[0]) if len(window) > 1 else 0.0
+        rate = feed.scan_rate(wall_start)
         for sub in subs:
             sub.undeclare()
         session.close()

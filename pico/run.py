@@ -343,6 +343,40 @@ def _drain(rec: Recording, until: float, quiet_s: float = 0.2) -> None:
         time.sleep(READ_EVERY_S)
 
 
+@dataclass
+class Faults:
+    """A run's faults as they happen: the kills still to come, carried out as their time
+    comes, and every service that goes down (``faults``); a service or the router that exits
+    is started again, up to ``MAX_RESTARTS`` times (the simulator, which is the world, is not)."""
+
+    pending: list[Kill]
+    faults: list[Fault]
+    killed: set[str] = field(default_factory=set)  # by the schedule, not yet started again
+
+    def step(
+        self, stamp: float, stack: Stack, rec: Recording, session: Any, say: Callable[[str], None]
+    ) -> str | None:
+        """The kills due at ``stamp``, then every restart; why the run cannot go on, or None."""
+        for kill in [k for k in self.pending if k.due(stamp, rec.last_state, len(rec.reached))]:
+            self.pending.remove(kill)
+            stack.kill(kill.service)
+            self.killed.add(kill.service)
+            self.faults.append(Fault(kill.service, stamp, tick_of(stamp), scheduled=True))
+            say(f"  t={stamp:6.1f} s  kill -9 {kill.service}")
+        restarted, failure = stack.revive(fixed=("sim",))
+        for name in restarted:
+            if name in self.killed:
+                self.killed.discard(name)
+            else:  # it went down on its own, or was killed from outside
+                self.faults.append(Fault(name, stamp, tick_of(stamp), scheduled=False))
+        for name in restarted:
+            text = f"{name} exited and was started again ({stack.restarts[name]} of {MAX_RESTARTS})"
+            say(f"  t={stamp:6.1f} s  {text}")
+            event = Event(stamp=stamp, kind="restart", text=text, data={"service": name})
+            session.put(Keys(stack.namespace).event("restart"), encode(event))
+        return failure
+
+
 def _follow(
     done: Callable[[Pose], bool],
     stack: Stack,
@@ -354,34 +388,15 @@ def _follow(
     faults: list[Fault] | None = None,
     still: StandStill | None = None,
 ) -> tuple[bool, str, float | None]:
-    """Watch the truth until ``done``, the timeout, a stall or a service dying for good (a
-    service or the router that exits is started again, up to ``MAX_RESTARTS`` times; the
-    simulator, which is the world, is not). ``kills`` are carried out as their time comes;
-    every service that goes down is a fault in ``faults``."""
+    """Watch the truth until ``done``, the timeout, a stall or a service dying for good
+    (``Faults``); every service that goes down is a fault in ``faults``. Whether the mission
+    was done, why it ended, and when (s, simulated) if done."""
     next_progress = PROGRESS_EVERY_S
     rec.quiet_since = time.monotonic()
-    pending = list(kills)
-    faults = [] if faults is None else faults
-    killed: set[str] = set()  # killed by the schedule, not yet started again
+    keeper = Faults(list(kills), [] if faults is None else faults)
     while True:
         stamp = rec.truths[-1].stamp if rec.truths else 0.0
-        for kill in [k for k in pending if k.due(stamp, rec.last_state, len(rec.reached))]:
-            pending.remove(kill)
-            stack.kill(kill.service)
-            killed.add(kill.service)
-            faults.append(Fault(kill.service, stamp, tick_of(stamp), scheduled=True))
-            say(f"  t={stamp:6.1f} s  kill -9 {kill.service}")
-        restarted, failure = stack.revive(fixed=("sim",))
-        for name in restarted:
-            if name in killed:
-                killed.discard(name)
-            else:  # it went down on its own, or was killed from outside
-                faults.append(Fault(name, stamp, tick_of(stamp), scheduled=False))
-        for name in restarted:
-            text = f"{name} exited and was started again ({stack.restarts[name]} of {MAX_RESTARTS})"
-            say(f"  t={stamp:6.1f} s  {text}")
-            event = Event(stamp=stamp, kind="restart", text=text, data={"service": name})
-            session.put(Keys(stack.namespace).event("restart"), encode(event))
+        failure = keeper.step(stamp, stack, rec, session, say)
         if failure is not None:
             return False, failure, None
         truths = rec.read()
