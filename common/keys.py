@@ -5,13 +5,63 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-# The data keys of the contract (section 2), relative to the namespace: what a recording takes
-# unless told otherwise. Debug data is not among them, because a service computes it only while
-# someone listens.
-DATA_KEYS = (
-    "scan", "odom", "truth", "pose", "grid", "goal", "path", "cmd_vel", "open_door", "speak",
-    "event/*",
-)  # fmt: skip
+from common.messages import (
+    Event,
+    Goal,
+    Grid,
+    Message,
+    Odometry,
+    OpenDoor,
+    Path,
+    Pose,
+    PoseEstimate,
+    Scan,
+    Speak,
+    Twist,
+)
+from common.roster import OPERATOR, ROBOT
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A data key of the contract (section 2): the key relative to the namespace (``**``: a
+    family, ``event/<kind>``), the message type on it, and the identities that put it (the
+    secure deployment grants them, ``common.topics``)."""
+
+    key: str
+    model: type[Message]
+    publishers: tuple[str, ...]
+
+
+# The one table of the contract's data keys: what a recording takes unless told otherwise,
+# what the viewer and Foxglove decode, who may put what. Debug data is not among them: a
+# service computes it only while someone listens.
+TOPICS: tuple[Topic, ...] = (
+    Topic("scan", Scan, ("sim",)),
+    Topic("odom", Odometry, ("sim",)),
+    Topic("truth", Pose, ("sim",)),
+    Topic("pose", PoseEstimate, ("localizer",)),
+    Topic("grid", Grid, ("mapper",)),
+    Topic("goal", Goal, ("supervisor",)),
+    Topic("path", Path, ("planner",)),
+    Topic("cmd_vel", Twist, ("controller",)),
+    Topic("open_door", OpenDoor, ("supervisor", "controller")),
+    Topic("speak", Speak, ("supervisor",)),
+    Topic("event/**", Event, (*ROBOT, OPERATOR)),  # the contract: any (the viewer only watches)
+)
+DATA_KEYS = tuple(t.key for t in TOPICS)
+
+
+def topic_of(relative_key: str) -> Topic | None:
+    """The data key that ``relative_key`` (under the namespace) is, or None."""
+    for topic in TOPICS:
+        family = topic.key.removesuffix("/**")
+        if relative_key == topic.key or (
+            family != topic.key and relative_key.startswith(family + "/")
+        ):
+            return topic
+    return None
+
 
 _NAMESPACE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
 
@@ -36,6 +86,10 @@ class Keys:
 
     def _key(self, *parts: str) -> str:
         return "/".join((self.namespace, *parts))
+
+    def of(self, relative_key: str) -> str:
+        """``relative_key`` under the namespace: ``Keys().of("scan") == "pico/scan"``."""
+        return self._key(relative_key)
 
     @property
     def scan(self) -> str:

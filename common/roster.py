@@ -12,6 +12,8 @@ from __future__ import annotations
 SERVICES = ("sim", "localizer", "mapper", "planner", "controller", "supervisor", "viewer")
 ROBOT = SERVICES[:-1]  # the services that run the robot (the viewer only watches)
 SIM = "sim"  # the simulator: the robot's world and the run's clock
+# a person or a tool (the CLI, ``pico run``'s own session): an identity of its own, no service
+OPERATOR = "operator"
 
 # mission -> the services it runs, in start order (the viewer is optional in every mission)
 MISSIONS: dict[str, tuple[str, ...]] = {

@@ -13,27 +13,17 @@ for states). What it may *change* is written here, key by key, relative to the n
 
 from __future__ import annotations
 
-from common.keys import check_namespace
-from common.roster import ROBOT, SERVICES
+from common.keys import TOPICS, check_namespace
+from common.roster import OPERATOR, ROBOT, SERVICES
 
 # the processes of a robot (common.roster), each its own identity, and the operator: a person's
 # or a tool's
-OPERATOR = "operator"
 IDENTITIES = (*SERVICES, OPERATOR)
 
-# key (relative to the namespace) -> the identities that put it
+# key (relative to the namespace) -> the identities that put it: the data keys' from their
+# table (common.keys.TOPICS), then the rest
 PUBLISHERS: dict[str, tuple[str, ...]] = {
-    "scan": ("sim",),
-    "odom": ("sim",),
-    "truth": ("sim",),
-    "pose": ("localizer",),
-    "grid": ("mapper",),
-    "goal": ("supervisor",),
-    "path": ("planner",),
-    "cmd_vel": ("controller",),
-    "open_door": ("supervisor", "controller"),
-    "speak": ("supervisor",),
-    "event/**": (*ROBOT, OPERATOR),  # the contract: any (the viewer only watches)
+    **{topic.key: topic.publishers for topic in TOPICS},
     "supervisor/tasks": (OPERATOR,),  # a put there replaces a running mission's queue
     **{f"debug/{s}/**": (s,) for s in SERVICES},  # each its own free-form data
     **{f"lockstep/{s}": (s,) for s in ROBOT if s != "sim"},  # each its own tocks

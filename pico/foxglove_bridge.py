@@ -34,15 +34,11 @@ from foxglove.messages import FrameTransform, FrameTransforms
 
 from common import messages
 from common.geometry import XYA
+from common.keys import topic_of
 from common.messages import MessageError
 from common.world import World
 from pico import foxglove_messages as fm
 
-# the key (relative to the namespace) -> its message type in common.messages
-TYPES = {
-    "scan": "Scan", "odom": "Odometry", "truth": "Pose", "pose": "PoseEstimate", "grid": "Grid",
-    "goal": "Goal", "path": "Path", "cmd_vel": "Twist", "speak": "Speak",
-}  # fmt: skip
 # the well-known channels: topic -> its channel class
 WELL_KNOWN: dict[str, Any] = {
     "/scan": LaserScanChannel,
@@ -76,10 +72,10 @@ ARRAY_SCHEMA = {
 
 
 def model_of(relative_key: str) -> type[messages.Message] | None:
-    """The message model of a key under the namespace (``event/<kind>`` is an Event)."""
-    name = TYPES.get(relative_key) or ("Event" if relative_key.startswith("event/") else "")
-    model = getattr(messages, name, None) if name else None
-    return model
+    """The message model of a key under the namespace (``event/<kind>`` is an Event), from
+    the table of data keys; None for the rest (debug data, states)."""
+    topic = topic_of(relative_key)
+    return None if topic is None else topic.model
 
 
 def schema_of(relative_key: str) -> tuple[str, dict[str, Any]]:

@@ -20,8 +20,8 @@ import zenoh
 
 from common.deployment import identity_file, load_identity
 from common.keys import Keys
+from common.roster import OPERATOR
 from common.session import SessionOptions, open_session
-from common.topics import OPERATOR
 
 READY_TIMEOUT_S = 20.0
 PR_SET_PDEATHSIG = 1  # prctl(2)

@@ -32,24 +32,18 @@ import zenoh
 from pydantic import Field
 
 from common.config import StrictModel
+from common.keys import TOPICS
 from common.messages import (
     Event,
-    Goal,
-    Grid,
     MessageError,
-    Odometry,
-    Pose,
-    PoseEstimate,
-    Scan,
     unpack_map,
 )
-from common.messages import Path as PathMessage
 from common.render import MapFrame, render_map, render_pov, side_by_side
 from common.roster import SERVICES
 from common.service import Service
 from common.session import SessionOptions
 from common.world import World
-from services.viewer.timeline import SceneState, Timeline
+from services.viewer.timeline import KINDS, SceneState, Timeline
 from services.viewer.video import VideoFile
 from worlds import DEFAULT_WORLD, load_world
 
@@ -133,18 +127,10 @@ class ViewerService(Service[ViewerConfig]):
         localizer (features), the controller (fields) and the supervisor (its state machine).
         They go to the inbox (``_receiver``), so it must exist before this."""
         k = self.keys
-        inputs: list[tuple[str, str, Any]] = [
-            ("scan", k.scan, Scan),
-            ("odom", k.odom, Odometry),
-            ("truth", k.truth, Pose),
-            ("pose", k.pose, PoseEstimate),
-            ("grid", k.grid, Grid),
-            ("path", k.path, PathMessage),
-            ("goal", k.goal, Goal),
-            ("reached", k.event("reached"), Event),
-        ]
-        for kind, key, model in inputs:
-            self.subscribe(key, model, on_message=self._receiver(kind))
+        for data in TOPICS:
+            if data.key in KINDS:  # the data keys the views show
+                self.subscribe(k.of(data.key), data.model, on_message=self._receiver(data.key))
+        self.subscribe(k.event("reached"), Event, on_message=self._receiver("reached"))
         for service, topic in (
             ("localizer", "features"),
             ("controller", "fields"),

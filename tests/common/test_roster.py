@@ -7,8 +7,8 @@ import re
 from pathlib import Path
 
 from common.lockstep import LOCKSTEP_SERVICES, OUTPUTS
-from common.roster import MISSIONS, ROBOT, SERVICES, SIM, mission_services
-from common.topics import IDENTITIES, OPERATOR
+from common.roster import MISSIONS, OPERATOR, ROBOT, SERVICES, SIM, mission_services
+from common.topics import IDENTITIES
 from pico.config_file import sections
 from pico.operator import up_flags
 

@@ -20,12 +20,12 @@ from mcap.reader import make_reader
 
 from common import messages
 from common.geometry import compose, point_segment_distance
-from common.keys import Keys
+from common.keys import Keys, topic_of
 from common.session import SessionOptions
 from pico import foxglove_messages as fm
 from pico import mcap_picture
 from pico.cli import main
-from pico.foxglove_bridge import TYPES, WELL_KNOWN, Translator, from_json
+from pico.foxglove_bridge import WELL_KNOWN, Translator, from_json
 from pico.recording import LiveView, summary_rows
 from services.sim.service import SimService
 from services.viewer.service import ViewerService
@@ -206,11 +206,11 @@ def recording(recorded_run):
                 continue
             kind = channel.topic.removeprefix("pico/")
             pico.setdefault("*", []).append((message.log_time, None))  # every PICO message
-            if kind in TYPES:
+            topic = topic_of(kind)
+            if topic is not None and topic.key == kind:  # a data key (events left out)
                 payload = msgpack.packb(from_json(json.loads(message.data)))
-                model = getattr(messages, TYPES[kind])
                 pico.setdefault(kind, []).append(
-                    (message.log_time, messages.decode(payload, model))
+                    (message.log_time, messages.decode(payload, topic.model))
                 )
     return pico, foxglove, schemas
 

@@ -15,11 +15,11 @@ import numpy as np
 from mcap.reader import make_reader
 
 from common import messages
-from common.keys import Keys
+from common.keys import Keys, topic_of
 from common.render import ESTIMATE, PATH, SCAN, MapFrame, render_map, render_pov
 from common.session import SessionOptions
 from pico.cli import main
-from pico.foxglove_bridge import TYPES, from_json
+from pico.foxglove_bridge import from_json
 from pico.stack import alive_services
 from services.viewer.service import ViewerConfig, ViewerService
 from services.viewer.timeline import SceneState
@@ -47,9 +47,10 @@ def recorded_messages(recording):
     with recording.open("rb") as stream:
         for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
             kind = channel.topic.removeprefix("pico/")
-            if kind in TYPES:
+            topic = topic_of(kind)
+            if topic is not None and topic.key == kind:  # a data key (events left out)
                 payload = msgpack.packb(from_json(json.loads(message.data)))
-                yield kind, messages.decode(payload, getattr(messages, TYPES[kind]))
+                yield kind, messages.decode(payload, topic.model)
 
 
 def test_views_drawn_from_recorded_messages_show_the_robot_path_and_walls(recorded_run):
