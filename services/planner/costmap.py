@@ -50,7 +50,18 @@ def clearance(occupied: BoolArray, resolution: float) -> FloatArray:
     # OpenCV's exact Euclidean transform (Felzenszwalb's): 3.6x faster than scipy's here
     free = (~occupied).astype(np.uint8)
     cells = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return np.asarray(cells, dtype=float) * resolution
+    return np.asarray(exact_roots(cells), dtype=float) * resolution
+
+
+def exact_roots(cells: NDArray[np.float32]) -> NDArray[np.float32]:
+    """An exact Euclidean transform's distances (cells) as the correctly rounded float32 roots
+    of their whole squares. OpenCV's vector code now and then returns some cells one unit in
+    the last place off from what the same call on the same grid gives otherwise (it depends on
+    where the buffer lies in memory), which would make a lockstep run depend on the allocator;
+    the squares are whole numbers to within 1e-5, so rounding them takes that noise out and
+    leaves the usual answer as it is."""
+    squares = np.rint(cells.astype(np.float64) ** 2)
+    return np.sqrt(squares).astype(np.float32)
 
 
 def blocking(distance: FloatArray, resolution: float, params: CostParams) -> BoolArray:

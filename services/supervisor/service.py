@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path as FilePath
@@ -17,7 +16,7 @@ import cv2
 import msgpack
 import zenoh
 
-from common.config import StrictModel, write_json_atomic
+from common.config import StrictModel
 from common.features import FeatureParams, scan_points
 from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, pack
 from common.render import Scene, render_pov
@@ -33,7 +32,9 @@ from services.supervisor.escape import (
     Target,
     decide,
 )
+from services.supervisor.faults import FaultClock
 from services.supervisor.hospital import Actions, HospitalFSM, HospitalParams, PathNews
+from services.supervisor.progress import ProgressStore
 from worlds import DEFAULT_WORLD, load_world
 
 GOAL_CHANGE_M = 0.01
@@ -220,22 +221,15 @@ class HospitalSupervisor(SupervisorService):
         super().__init__(options, config)
         self.world = world
         by_id = {c.id: c for c in world.cabinets}
-        self.progress_file = progress
-        if progress is not None and progress.exists():
-            saved = json.loads(progress.read_text())
+        self.store = ProgressStore(progress)
+        saved = self.store.load()
+        if saved is not None:
             self.fsm = HospitalFSM.resumed(by_id, saved, self.config.hospital)
             self.logger.info("going on from %s: queue %s", progress, self.fsm.queue)
         else:
             self.fsm = HospitalFSM(by_id, list(cabinets), self.config.hospital)
-        self.saved_progress: dict[str, Any] | None = None
-        self._save_progress()
-        self.alive: set[str] = set()
-        self.seen_alive: set[str] = set()
-        # services that came back since the last tick: in lockstep the simulator holds the
-        # ticks while one is gone, so no tick may ever see it missing
-        self.returned: set[str] = set()
-        self.fault_since: float | None = None
-        self.faults = 0
+        self.store.save(self.fsm.progress())
+        self.clock = FaultClock(NEEDED)
         self._declared.append(
             self.session.liveliness().declare_subscriber(
                 self.keys.all_alive, self._on_token, history=True
@@ -260,49 +254,26 @@ class HospitalSupervisor(SupervisorService):
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
-        if sample.kind == zenoh.SampleKind.PUT:
-            if name in self.seen_alive and name not in self.alive:
-                self.returned.add(name)  # (read and cleared in the loop)
-            self.alive.add(name)
-            self.seen_alive.add(name)
-        else:
-            self.alive.discard(name)
-
-    def _save_progress(self) -> None:
-        """Write the progress when it changed, atomically (a crash leaves the old or the new)."""
-        progress = self.fsm.progress()
-        if self.progress_file is None or progress == self.saved_progress:
-            return
-        write_json_atomic(self.progress_file, progress)
-        self.saved_progress = progress
-
-    def _waiting_for(self) -> list[str]:
-        """The needed services that were up and whose tokens are gone."""
-        return sorted((self.seen_alive & NEEDED) - self.alive)
+        self.clock.token(name, sample.kind == zenoh.SampleKind.PUT)  # (read in the loop)
 
     def _services_gone(self, stamp: float) -> bool:
-        """Whether a service the mission needs has lost its token: then the mission waits (the
-        controller stops the robot without a fresh pose or path). When it is back, the wait is
-        taken off the state's clocks, the goal goes out again and a new plan is asked for."""
-        missing = self._waiting_for()
-        returned = sorted(self.returned & NEEDED)
-        self.returned -= set(returned)
-        if returned and not missing and self.fault_since is None:
-            # gone and back between two ticks: what a restarted service needs goes out again
-            self.logger.info("t=%.2f s: %s came back", stamp, ", ".join(returned))
-            self._resend_goal()
-        if missing and self.fault_since is None:
-            self.fault_since = stamp
-            self.faults += 1
-            text = f"{', '.join(missing)} gone: waiting"
+        """Whether a service the mission needs has lost its token (``FaultClock``): then the
+        mission waits (the controller stops the robot without a fresh pose or path). When it
+        is back, the wait is taken off the state's clocks, the goal goes out again and a new
+        plan is asked for."""
+        step = self.clock.step(stamp)
+        if step.returned:
+            self.logger.info("t=%.2f s: %s came back", stamp, ", ".join(step.returned))
+        if step.began:
+            text = f"{', '.join(step.missing)} gone: waiting"
             self.logger.warning("t=%.2f s: %s", stamp, text)
             self._event(stamp, "fault", text, -1 if self.fsm.current is None else self.fsm.current)
-        elif not missing and self.fault_since is not None:
-            self.fsm.shift(stamp - self.fault_since)
+        if step.waited_s is not None:
+            self.fsm.shift(step.waited_s)
             self.logger.info("t=%.2f s: every service is back", stamp)
-            self.fault_since = None
+        if step.resend:
             self._resend_goal()
-        return bool(missing)
+        return step.waiting
 
     def _resend_goal(self) -> None:
         """The goal again (a restarted planner or controller has not seen it), and a new plan."""
@@ -346,7 +317,7 @@ class HospitalSupervisor(SupervisorService):
         self._send_goal(scan, act)
         self._send_requests(scan, act)
         self._report_cabinet(scan, act)
-        self._save_progress()
+        self.store.save(self.fsm.progress())
         if len(self.fsm.transitions) != before or scan.seq % FSM_DEBUG_EVERY == 0:
             self._publish_fsm(scan)
 
@@ -415,7 +386,7 @@ class HospitalSupervisor(SupervisorService):
             # committed before it is said: if this process dies in between, the next one
             # visits the cabinet again and says it with the same visit number
             self.fsm.announcing = act.reached
-            self._save_progress()
+            self.store.save(self.fsm.progress())
             self._arrived(scan, act.reached, act.speak or "", act.visit)
             self.fsm.announcing = None
 
@@ -428,7 +399,7 @@ class HospitalSupervisor(SupervisorService):
                 "seq": scan.seq,
                 "state": self.fsm.state,
                 "queue": self._queue(),
-                "waiting_for": self._waiting_for(),
+                "waiting_for": self.clock.waiting_for(),
             },
         )
 
@@ -468,8 +439,8 @@ class HospitalSupervisor(SupervisorService):
             "transitions": [list(t) for t in self.fsm.transitions],
             "visited": [list(v) for v in self.fsm.visited],
             "skipped": [list(v) for v in self.fsm.skipped],
-            "faults": self.faults,
-            "waiting_for": self._waiting_for(),
+            "faults": self.clock.faults,
+            "waiting_for": self.clock.waiting_for(),
         }
 
 
