@@ -49,8 +49,8 @@ def clearance(occupied: BoolArray, resolution: float) -> FloatArray:
         return np.full(occupied.shape, np.inf)
     # OpenCV's exact Euclidean transform (Felzenszwalb's): 3.6x faster than scipy's here
     free = (~occupied).astype(np.uint8)
-    cells = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return np.asarray(exact_roots(cells), dtype=float) * resolution
+    cells = np.asarray(cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE), np.float32)
+    return exact_roots(cells).astype(np.float64) * resolution
 
 
 def exact_roots(cells: NDArray[np.float32]) -> NDArray[np.float32]:
