@@ -12,14 +12,12 @@ import time
 from pathlib import Path as FilePath
 from typing import Any
 
-import cv2
 import msgpack
 import zenoh
 
 from common.config import StrictModel
-from common.features import FeatureParams, scan_points
+from common.features import FeatureParams
 from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Speak, pack
-from common.render import Scene, render_pov
 from common.roster import MISSIONS
 from common.service import ScanService, Service, encoding_for
 from common.session import SessionOptions
@@ -35,6 +33,7 @@ from services.supervisor.escape import (
 from services.supervisor.faults import FaultClock
 from services.supervisor.hospital import Actions, HospitalFSM, HospitalParams, PathNews
 from services.supervisor.progress import ProgressStore
+from services.supervisor.snapshots import SnapshotFolder
 from worlds import DEFAULT_WORLD, load_world
 
 GOAL_CHANGE_M = 0.01
@@ -235,9 +234,7 @@ class HospitalSupervisor(SupervisorService):
                 self.keys.all_alive, self._on_token, history=True
             )
         )
-        self.snapshots = snapshots
-        if snapshots is not None:
-            snapshots.mkdir(parents=True, exist_ok=True)
+        self.snapshots = None if snapshots is None else SnapshotFolder(snapshots)
         self.poses = self.reader(self.keys.pose, PoseEstimate)
         self.paths = self.reader(self.keys.path, Path)
         self.stops = self.reader(self.keys.event("emergency_stop"), Event)
@@ -410,23 +407,9 @@ class HospitalSupervisor(SupervisorService):
         self.put_speak(Speak(text=text))
         self.logger.info("t=%.2f s: %s", scan.stamp, text)
         self._event(scan.stamp, "reached", text, cabinet, visit=visit)
-        if self.snapshots is None:
-            return
-        points, _ = scan_points(
-            scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
-        )
-        estimate = self.poses.get()
-        pose = (
-            ""
-            if estimate is None
-            else f" at ({estimate.x:.2f}, {estimate.y:.2f}, {estimate.a:.2f})"
-        )
-        image = render_pov(
-            Scene(scan_points=points, stamp=scan.stamp, state=f"cabinet {cabinet}{pose}")
-        )
-        path = self.snapshots / f"cabinet{cabinet}_t{scan.stamp:07.2f}_{int(time.time())}.png"
-        cv2.imwrite(str(path), image)
-        self._event(scan.stamp, "snapshot", str(path), cabinet)
+        if self.snapshots is not None:
+            path = self.snapshots.save(scan, cabinet, self.poses.get(), time.time())
+            self._event(scan.stamp, "snapshot", str(path), cabinet)
 
     def state(self) -> dict[str, Any]:
         return {
