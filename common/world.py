@@ -171,6 +171,17 @@ class World:
     sim: SimBlock
     raw: dict[str, Any] = field(repr=False)
 
+    def check_cabinets(self, ids: list[int]) -> list[int]:
+        """``ids`` if the map has each of these cabinets, else a ValueError naming the first
+        one it does not have (for ``--cabinets`` and a task queue alike)."""
+        known = [c.id for c in self.cabinets]
+        for cabinet in ids:
+            if cabinet not in known:
+                raise ValueError(
+                    f"--cabinets: {self.source} has no cabinet {cabinet} (it has {known})"
+                )
+        return ids
+
     def robot_map(self) -> dict[str, Any]:
         """What the robot stack may know: the course-format map without the ``sim`` block."""
         return {k: v for k, v in self.raw.items() if k != "sim"}

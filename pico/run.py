@@ -493,10 +493,9 @@ def _mission_cabinets(world: World, mission: str, asked: Sequence[int] | None) -
             raise ValueError(f"{world.source}: sim.finish: an escape world needs a finish line")
         return []
     known = [c.id for c in world.cabinets]
-    cabinets = list(asked) if asked else [c for c in DEFAULT_CABINETS if c in known]
-    unknown = [c for c in cabinets if c not in known]
-    if unknown:
-        raise ValueError(f"--cabinets: {world.source} has no cabinet {unknown[0]} (it has {known})")
+    cabinets = world.check_cabinets(
+        list(asked) if asked else [c for c in DEFAULT_CABINETS if c in known]
+    )
     if not cabinets:
         raise ValueError(f"{world.source}: cabinets: the hospital mission needs cabinets")
     return cabinets

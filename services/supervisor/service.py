@@ -50,17 +50,6 @@ class SupervisorConfig(StrictModel):
     hospital: HospitalParams = HospitalParams()
 
 
-def check_cabinets(ids: list[int], world: World) -> list[int]:
-    """The ids, or a ValueError naming the first one the map does not have."""
-    known = [c.id for c in world.cabinets]
-    for cabinet in ids:
-        if cabinet not in known:
-            raise ValueError(
-                f"--cabinets: {world.source} has no cabinet {cabinet} (it has {known})"
-            )
-    return ids
-
-
 def parse_tasks(payload: bytes, world: World) -> list[int]:
     """A put on ``<ns>/supervisor/tasks``: a msgpack list of cabinet ids of ``world``, or a
     ValueError that says what is wrong."""
@@ -70,7 +59,7 @@ def parse_tasks(payload: bytes, world: World) -> list[int]:
         raise ValueError(f"tasks: not msgpack ({exc})") from None
     if not isinstance(ids, list) or not all(type(i) is int for i in ids):
         raise ValueError("tasks must be a list of cabinet ids")
-    return check_cabinets(ids, world)
+    return world.check_cabinets(ids)
 
 
 class SupervisorService(ScanService[SupervisorConfig]):
@@ -117,7 +106,7 @@ class SupervisorService(ScanService[SupervisorConfig]):
             options,
             config,
             world=world,
-            cabinets=check_cabinets(args.cabinets, world),
+            cabinets=world.check_cabinets(args.cabinets),
             snapshots=args.snapshots,
             progress=args.progress,
         )

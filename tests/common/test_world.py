@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -476,3 +477,13 @@ def test_world_from_dict_names_its_source():
     with pytest.raises(WorldError) as info:
         world_from_dict(room(walls=[[0, 9]]))
     assert str(info.value).startswith("<world>: ")
+
+
+def test_cabinets_are_checked_against_the_map_naming_the_first_unknown():
+    from worlds import load_world
+
+    world = load_world("hospital")
+    known = [c.id for c in world.cabinets]
+    assert world.check_cabinets([known[-1], known[0]]) == [known[-1], known[0]]
+    with pytest.raises(ValueError, match=re.escape(f"has no cabinet 99 (it has {known})")):
+        world.check_cabinets([known[0], 99, 98])
