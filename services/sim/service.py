@@ -48,6 +48,20 @@ MAX_LAG_S = 0.25
 METRICS_KEPT = 1800  # ticks of collisions, clearance and distance kept for ``metrics``
 
 
+def pace(
+    next_time: float, now: float, period: float, max_lag: float = MAX_LAG_S
+) -> tuple[float, float]:
+    """The realtime clock: when the tick after the one due at ``next_time`` is due, and how long
+    (s, wall) to wait for it at ``now``. Ticks are due every ``period`` (``DT / speed``); a clock
+    that fell behind catches up tick by tick, but after a stall longer than ``max_lag`` it goes
+    on from ``now`` instead of bursting through the ticks it missed."""
+    due = next_time + period
+    delay = due - now
+    if delay < -max_lag:
+        return now, 0.0
+    return due, max(delay, 0.0)
+
+
 class SimConfig(StrictModel):
     # wall seconds to wait for a Twist: longer than a consumer waits for its producers
     # (``lockstep.wait_timeout_s``), so that a slow service delays the run but never changes it
@@ -494,12 +508,9 @@ class SimService(Service[SimConfig]):
                 self._lockstep_tick()
                 continue
             else:
-                next_time += DT / self.speed
-                delay = next_time - time.monotonic()
+                next_time, delay = pace(next_time, time.monotonic(), DT / self.speed)
                 if delay > 0:
                     self.stopping.wait(delay)
-                elif delay < -MAX_LAG_S:
-                    next_time = time.monotonic()
             if not self.stopping.is_set() and not self.paused:
                 self._advance()
 

@@ -27,8 +27,9 @@ from common.messages import (
     unpack_map,
 )
 from common.session import SessionOptions
+from common.tick import DT
 from pico.stack import alive_services
-from services.sim.service import SimConfig, SimService
+from services.sim.service import MAX_LAG_S, SimConfig, SimService, pace
 from tests.conftest import door_room, square_room, wait_until
 
 KEYS = Keys()
@@ -134,16 +135,34 @@ def test_a_tock_on_another_services_key_is_refused(client, start_sim):
     assert sim_state(client)["waiting_for"] == ["supervisor"]  # still not ready
 
 
-def test_realtime_ticks_at_30_hz_times_speed(client, start_sim):
+def test_the_realtime_clock_is_due_every_period_and_goes_on_from_now_after_a_stall():
+    period = DT / 4.0  # --speed 4
+    due, wait = pace(0.0, 0.001, period)  # tick 1, asked 1 ms after tick 0
+    assert due == period and wait == pytest.approx(period - 0.001)
+    # behind by less than MAX_LAG_S: no wait, and the due times stay on the grid (no drift)
+    due, wait = pace(10 * period, 10 * period + 0.1, period)
+    assert due == pytest.approx(11 * period) and wait == 0.0
+    # a stall of 1 s: the next tick at once, and the clock counts on from then, not in a burst
+    stalled = 10 * period + 1.0
+    due, wait = pace(10 * period, stalled, period)
+    assert (due, wait) == (stalled, 0.0)
+    assert pace(due, stalled, period) == (pytest.approx(stalled + period), pytest.approx(period))
+
+
+def test_realtime_ticks_are_never_ahead_of_the_wall_clock_times_speed(client, start_sim):
+    # how fast a loaded machine keeps up is a benchmark (pico bench sim); ahead it must never be
     start_sim(square_room(4.0), clock="realtime", speed=4.0)
     scans, _sub = collect_scans(client)
     control(client, cmd="resume")
     first = scans.get(timeout=5.0)
     t0 = time.monotonic()
-    time.sleep(1.0)
-    count = scans.qsize()
-    assert 80 <= count / (time.monotonic() - t0) <= 130  # 120 Hz nominal on a busy 2-core box
+    wait_until(lambda: scans.qsize() >= 24, what="24 more scans")  # 0.2 s at 120 Hz
+    elapsed = time.monotonic() - t0
     assert first.seq in (0, 1)
+    # at most one tick per DT / 4 of wall time, and the MAX_LAG_S a late clock may catch up
+    assert scans.qsize() <= (elapsed + MAX_LAG_S) * 4 / DT + 1
+    stamps = [scans.get().stamp for _ in range(scans.qsize())]
+    assert np.allclose(np.diff(stamps), DT)  # every tick, one DT of simulated time apart
 
 
 def test_pause_step_reset_and_bad_requests(client, start_sim, tmp_path):

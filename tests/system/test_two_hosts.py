@@ -1,6 +1,7 @@
 """Two hosts made of Linux network namespaces and a veth pair: the router and the simulator on
 host A (a namespace of its own), every other service on host B (this test's namespace), over
-TCP between them. Needs root and ``ip netns``; skips with a message where that is not allowed."""
+TCP between them. Needs root and ``ip netns``; skips with a message where that is not allowed,
+and fails instead under ``CI``."""
 
 from __future__ import annotations
 
@@ -29,7 +30,10 @@ def host_a():
     try:
         ip("netns", "add", name)
     except (OSError, subprocess.CalledProcessError) as exc:
-        pytest.skip(f"two hosts need root and 'ip netns' ({exc})")
+        why = f"two hosts need root and 'ip netns' ({exc})"
+        if os.environ.get("CI"):  # CI runs as root: there, a missing namespace is a failure
+            pytest.fail(why)
+        pytest.skip(why)
     try:
         ip("link", "add", here, "type", "veth", "peer", "name", there)
         ip("link", "set", there, "netns", name)
