@@ -1,4 +1,3 @@
-import contextlib
 import math
 
 import msgpack
@@ -215,9 +214,15 @@ ANYTHING = st.recursive(
 
 
 def decodes_or_refuses(payload, model):
-    """Only a valid message or a ``MessageError``: nothing else may come out of a decoder."""
-    with contextlib.suppress(MessageError):
-        decode(payload, model)
+    """Only a valid message or a ``MessageError``: nothing else may come out of a decoder, and
+    what it lets in is a message of the contract that goes out and back unchanged."""
+    try:
+        message = decode(payload, model)
+    except MessageError:
+        return
+    assert isinstance(message, model)
+    again = encode(message)
+    assert encode(decode(again, model)) == again
 
 
 @given(st.binary(max_size=256), st.sampled_from(SAMPLES))

@@ -22,8 +22,9 @@ def test_a_drive_through_the_hallway_and_room_0_meets_the_accuracy_targets():
     summary = result.summary()
     assert result.finished and result.collisions == 0
     assert result.tracking_from == 0.0
-    assert summary["rms_xy_m"] <= 0.03 and summary["max_xy_m"] <= 0.10
-    assert summary["rms_yaw_rad"] <= math.radians(1.0)
+    # measured: rms 0.71 mm, max 2.3 mm, yaw rms 0.34 mrad; about 3x that is allowed
+    assert summary["rms_xy_m"] <= 0.0025 and summary["max_xy_m"] <= 0.007
+    assert summary["rms_yaw_rad"] <= 0.001
     assert summary["statuses"] == {"tracking": len(result.position_errors)}
 
 
@@ -54,7 +55,7 @@ def test_a_kidnapped_robot_is_reported_lost_and_found_again():
         return estimate.status == "tracking" and "lost" in [s for s, _ in seen]
 
     estimate, tick = run_until(core, localizer, follower, recovered, 6.0)
-    assert error(estimate, tick.truth) < 0.03
+    assert error(estimate, tick.truth) < 0.002  # measured 0.6 mm
     assert abs(wrap_angle(estimate.mu[2] - tick.truth[2])) < math.radians(1.0)
     lost_at = [s for s, _ in seen].index("lost")
     assert lost_at <= 45  # within 1.5 s of simulated time
@@ -79,7 +80,7 @@ def test_a_robot_carried_across_the_map_is_lost_within_2_s_and_found_again_while
         # what the supervisor asks for while the localizer searches: turn on the spot
         core.set_command(0.0, 0.0, 0.0 if estimate.status == "tracking" else 0.6)
     assert "lost" in statuses and wrong_s <= 2.0
-    assert estimate.status == "tracking" and error(estimate, tick.truth) < 0.03
+    assert estimate.status == "tracking" and error(estimate, tick.truth) < 0.002  # measured 0.4 mm
     assert abs(wrap_angle(estimate.mu[2] - tick.truth[2])) < math.radians(1.0)
     assert tick.stamp <= 10.0
 
@@ -92,7 +93,7 @@ def test_a_localizer_started_in_the_middle_of_a_drive_finds_the_pose_without_the
     estimate, tick = run_until(
         core, fresh, RouteFollower([]), lambda e, t: e.status == "tracking", 3.0
     )
-    assert error(estimate, tick.truth) < 0.03
+    assert error(estimate, tick.truth) < 0.002  # measured 0.2 mm
     assert fresh.start_area_failed  # it had to search the whole map
 
 
@@ -198,7 +199,7 @@ def test_a_restarted_localizer_goes_on_from_its_last_pose_within_a_second():
     estimate, found = run_until(
         core, fresh, RouteFollower([]), lambda e, t: e.status == "tracking", 1.0
     )
-    assert error(estimate, found.truth) < 0.03
+    assert error(estimate, found.truth) < 0.002  # measured 0.3 mm
     assert fresh.searches == 1 and not fresh.start_area_failed  # the box around the hint only
 
 
@@ -209,5 +210,5 @@ def test_a_hint_that_does_not_fit_the_scan_is_dropped_for_the_usual_search():
     estimate, tick = run_until(
         core, localizer, RouteFollower([]), lambda e, t: e.status == "tracking", 3.0
     )
-    assert error(estimate, tick.truth) < 0.03
+    assert error(estimate, tick.truth) < 0.002  # measured 0.5 mm
     assert localizer.searches >= 2
