@@ -143,7 +143,12 @@ def test_mover_waits_for_the_robot_then_walks_and_pauses_beside_it():
     run(core, 300)
     m = core.movers[0]
     gap = math.hypot(m.x - core.truth[0], m.y - core.truth[1])
-    assert m.x == -2.5 or gap <= pause + 0.5 * DT
+    # it stopped at the step that took it within the pause distance (a step: 0.5 m/s * DT) and
+    # waits there beside the robot, which stands half a metre from its path
+    assert not m.done and pause - 0.5 * DT < gap <= pause
+    held = (m.x, m.y)
+    run(core, 60)
+    assert (core.movers[0].x, core.movers[0].y) == held
     # park the robot on the mover's path: it must stop short of it
     near = {**mover, "trigger_radius": 3.0}
     core2 = SimCore(_world_with(sim={"start": {"x": 0.0, "y": 0.0, "a": 0.0}, "movers": [near]}))
