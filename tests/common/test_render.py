@@ -20,9 +20,21 @@ WORLD = square_room(4.0)  # walls on x = +-2 and y = +-2
 FRAME = MapFrame.around(WORLD, width_px=420)
 
 
+# worked by hand, not with the renderer's transform: 420 px wide less two 20 px margins over the
+# room's 4 m is 95 px/m; the image is 380 + 40 px high plus a 40 px caption strip below, so the
+# room's bottom edge (y = -2) is at row 460 - 40 - 20 = 400 and y grows upwards
+SCALE = (420 - 40) / 4.0
+
+
 def pixel(image, xy):
-    col, row = FRAME.px(np.array(xy))
+    col, row = round(20 + (xy[0] + 2.0) * SCALE), round(400 - (xy[1] + 2.0) * SCALE)
     return tuple(int(v) for v in image[row, col])
+
+
+def test_the_frame_is_95_px_per_metre_with_y_up():
+    assert FRAME.size == (420, 460)
+    assert FRAME.px(np.array([-2.0, -2.0])).tolist() == [20, 400]
+    assert FRAME.px(np.array([2.0, 2.0])).tolist() == [400, 20]
 
 
 def test_the_world_map_shows_walls_the_path_and_the_robot_where_they_are():

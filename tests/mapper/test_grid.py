@@ -65,15 +65,23 @@ def test_log_odds_update_adds_and_clamps():
 
 
 def test_a_static_object_shows_within_a_second_and_a_trail_fades_within_a_few():
+    # one cell seen free for long (at the lower clamp), then hit at every scan (30 a second):
+    # occupied (p > 0.65) within a second; then seen free at every scan: under 0.65 within 3 s
     params = GridParams()
-    threshold = logit(0.65)
-    first = next(
-        k
-        for k in range(1, 100)
-        if max(k * params.occupied + params.clamp_min, params.clamp_min) > threshold
-    )
-    fade = next(k for k in range(1, 1000) if params.clamp_max + k * params.free < threshold)
-    assert first / 30 <= 1.0 and fade / 30 <= 3.0
+    logodds = np.full((GEOMETRY.height, GEOMETRY.width), params.clamp_min)
+    cell, none = np.array([7]), np.array([], dtype=int)
+    scans_to_show = 0
+    while logodds.reshape(-1)[7] <= logit(0.65):
+        update(logodds, none, cell, params)
+        scans_to_show += 1
+    for _ in range(100):  # a while longer: at the upper clamp
+        update(logodds, none, cell, params)
+    scans_to_fade = 0
+    while logodds.reshape(-1)[7] >= logit(0.65):
+        update(logodds, cell, none, params)
+        scans_to_fade += 1
+    assert scans_to_show <= 30 and scans_to_fade <= 90  # the targets; measured: 4 and 8 scans
+    assert logodds.reshape(-1)[8] == params.clamp_min  # no other cell changed
 
 
 def test_the_prior_marks_walls_likely_but_not_certainly_and_the_rest_unknown():
