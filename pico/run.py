@@ -436,7 +436,8 @@ class MissionOptions:
     """One mission as ``pico run`` and the benches ask for it; the defaults are ``pico run``'s.
 
     ``world`` is a shipped world's name or a world file; ``mission`` None takes the escape for
-    a world with a finish line, else the hospital; ``cabinets`` None: ``DEFAULT_CABINETS``.
+    a world with a finish line, else the hospital; ``cabinets`` None or empty: those of
+    ``DEFAULT_CABINETS`` the world has.
     Times are simulated seconds. ``prefixes`` run processes by name under a command (``Stack``'s);
     ``start_order`` names the simulator and the mission's services in the order to start them;
     ``kills`` are ``--kill`` texts or Kills; a soak gives the cabinets again each time they are

@@ -55,11 +55,11 @@ def clearance(occupied: BoolArray, resolution: float) -> FloatArray:
 
 def exact_roots(cells: NDArray[np.float32]) -> NDArray[np.float32]:
     """An exact Euclidean transform's distances (cells) as the correctly rounded float32 roots
-    of their whole squares. OpenCV's vector code now and then returns some cells one unit in
-    the last place off from what the same call on the same grid gives otherwise (it depends on
-    where the buffer lies in memory), which would make a lockstep run depend on the allocator;
-    the squares are whole numbers to within 1e-5, so rounding them takes that noise out and
-    leaves the usual answer as it is."""
+    of their whole squares. OpenCV 5.1 now and then returns some cells one unit in the last
+    place off from what the same call on the same grid gives otherwise (seen on a busy
+    machine, a few calls in a hundred), which would make a lockstep run depend on chance. The
+    squares are whole numbers to well within 0.5 (1e-5 near a wall, 1.5e-3 at 100 cells off),
+    so rounding them takes that noise out and leaves the usual answer as it is."""
     squares = np.rint(cells.astype(np.float64) ** 2)
     return np.sqrt(squares).astype(np.float32)
 

@@ -219,9 +219,9 @@ class HospitalFSM:
         return act
 
     def _follow_tracking(self, stamp: float, tracking: bool, act: Actions) -> None:
-        """Transitions I to III and the localizer's ups and downs, before the pose is used:
-        start, search while not tracking, shift the clocks once tracking again, and take the
-        next task when there is none."""
+        """Transitions I to III (and X, FINISHED, when no task is left) and the localizer's ups
+        and downs, before the pose is used: start, search while not tracking, shift the clocks
+        once tracking again, and take the next task when there is none."""
         if self.state == "IDLE":
             self._go(stamp, "INITIALIZING", "I")
         if not tracking and self.state != "FINISHED":
