@@ -76,10 +76,12 @@ def rows(
     improvements: tuple[Improvement, ...] = IMPROVEMENTS,
     missions: tuple[Mission, ...] = ("escape", "hospital"),
     sides: tuple[str, ...] = ("seed", "default"),
+    bases: bool = True,
 ) -> list[Row]:
     """The seed, the seed plus each improvement, the default, the default minus each (of
-    ``sides``: either half alone if asked); a row runs the missions its improvement acts in
-    (of ``missions``). KeyError names a key that a profile does not set."""
+    ``sides``: either half alone if asked; ``bases`` False leaves out the seed's and the
+    default's own rows); a row runs the missions its improvement acts in (of ``missions``).
+    KeyError names a key that a profile does not set."""
 
     def switched(base: dict[str, Any], other: dict[str, Any], imp: Improvement) -> dict[str, Any]:
         for key in imp.keys:
@@ -90,13 +92,13 @@ def rows(
     acting = [(imp, acts) for imp, acts in acting if acts]
     out: list[Row] = []
     if "seed" in sides:
-        out.append(Row("seed", seed, missions))
+        out += [Row("seed", seed, missions)] if bases else []
         out += [
             Row(f"seed + {imp.name} ({imp.what})", switched(seed, default, imp), acts)
             for imp, acts in acting
         ]
     if "default" in sides:
-        out.append(Row("default", default, missions))
+        out += [Row("default", default, missions)] if bases else []
         out += [
             Row(f"default - {imp.name}", switched(default, seed, imp), acts) for imp, acts in acting
         ]
@@ -135,11 +137,12 @@ def run_ablation(
     missions: tuple[Mission, ...] = ("escape", "hospital"),
     report: Path | None = None,
     sides: tuple[str, ...] = ("seed", "default"),
+    bases: bool = True,
 ) -> list[dict[str, Any]]:
     """Every row (``only``: those improvements), each mission through ``suite``; prints the
     table as it goes (markdown, for the README) and returns its rows."""
     chosen = tuple(i for i in IMPROVEMENTS if not only or i.name in only)
-    table = rows(read_profile("seed"), read_profile("default"), chosen, missions, sides)
+    table = rows(read_profile("seed"), read_profile("default"), chosen, missions, sides, bases)
     workdir = Path(tempfile.mkdtemp(prefix="pico-bench-ablation-"))
     runs = sum(len(r.missions) for r in table)
     print(f"pico bench ablation: {len(table)} configurations, {runs} suites", flush=True)

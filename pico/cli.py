@@ -120,7 +120,8 @@ def _bench_ablation(args: argparse.Namespace) -> int:
 
     missions = tuple(args.missions.split(","))
     sides = ("seed", "default") if args.side == "both" else (args.side,)
-    run_ablation(suite, only, missions, args.report or Path("bench-ablation.json"), sides)
+    report = args.report or Path("bench-ablation.json")
+    run_ablation(suite, only, missions, report, sides, bases=not args.no_base)
     return 0
 
 
@@ -241,6 +242,10 @@ def _add_bench_missions(suites: Any) -> None:
     ablation.add_argument(
         "--only", metavar="NAMES", help="these improvements only, comma-separated (default all)"
     )
+    ablation.add_argument(
+        "--no-base", action="store_true",
+        help="leave out the seed's and the default's own rows (when they ran already)",
+    )  # fmt: skip
     ablation.add_argument(
         "--missions", choices=["escape", "hospital", "escape,hospital"], metavar="M",
         default="escape,hospital", help="escape, hospital or escape,hospital (the default)",

@@ -120,3 +120,11 @@ def test_either_half_of_the_ablation_alone():
     halves = rows(seed, default, sides=("seed",)) + rows(seed, default, sides=("default",))
     assert [r.label for r in halves] == [r.label for r in whole]
     assert {r.label.split()[0] for r in rows(seed, default, sides=("default",))} == {"default"}
+
+
+def test_without_the_bases_only_the_improvements_rows_are_left():
+    seed, default = read_profile("seed"), read_profile("default")
+    whole = rows(seed, default)
+    bare = rows(seed, default, bases=False)
+    assert [r.label for r in bare] == [r.label for r in whole if r.label not in ("seed", "default")]
+    assert len(bare) == len(whole) - 2
