@@ -174,6 +174,13 @@ def _bench_localizer(args: argparse.Namespace) -> int:
     return code
 
 
+def _bench_mutation(args: argparse.Namespace) -> int:
+    from pico.mutation_bench import run_mutation_bench
+
+    report = args.report or Path("bench-mutation.json")
+    return run_mutation_bench(args.modules, args.tests, report, args.jobs, args.keep)
+
+
 def _suite(
     suites: Any, name: str, text: str, func: Any, report: str = ""
 ) -> argparse.ArgumentParser:
@@ -322,12 +329,44 @@ def _add_bench_services(suites: Any) -> None:
     profiles.add_argument(latency)
 
 
+def _add_bench_mutation(suites: Any) -> None:
+    """``pico bench mutation``: mutmut on one module at a time (hours for all: not for CI)."""
+    mutation = _suite(
+        suites, "mutation",
+        "mutation testing (mutmut) of one module at a time with only the tests that mirror it"
+        " (common/geometry.py: tests/common/test_geometry.py; services/planner/costmap.py:"
+        " tests/planner/ but its shell's test): per module the mutants, killed, survived, score,"
+        " and each surviving mutant's line and diff. Slow, not for CI: run it on a module when"
+        " it changes",
+        _bench_mutation, " (default: bench-mutation.json)",
+    )  # fmt: skip
+    mutation.add_argument(
+        "--modules", nargs="+", metavar="PATH",
+        help="the modules to mutate, e.g. common/geometry.py (default: every pure algorithm"
+        " module: common's features, geometry, raycast, world, messages, each service's but"
+        " its shell, pico/evaluation.py; hours)",
+    )  # fmt: skip
+    mutation.add_argument(
+        "--tests", nargs="+", metavar="PATH",
+        help="run these tests (files, folders or FILE::NAME) instead of the mirrored ones,"
+        " for every module given",
+    )  # fmt: skip
+    mutation.add_argument(
+        "--jobs", type=positive, default=1, help="mutants tested at once (default 1)"
+    )
+    mutation.add_argument(
+        "--keep", action="store_true",
+        help="keep each module's work folder (a temp one) for mutmut browse / mutmut show",
+    )  # fmt: skip
+
+
 def _add_bench(sub: Any) -> None:
     """``pico bench <suite>``: one subcommand per suite, each with only its own flags."""
     bench = sub.add_parser(
         "bench",
         help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape, hospital "
-        "(the missions), latency (per-service time per scan at real time)",
+        "(the missions), latency (per-service time per scan at real time), mutation (mutmut,"
+        " module by module)",
     )
     suites = bench.add_subparsers(dest="suite", required=True, metavar="SUITE")
     sim = _suite(
@@ -339,6 +378,7 @@ def _add_bench(sub: Any) -> None:
     _add_bench_faults(suites)
     _add_bench_localizer(suites)
     _add_bench_services(suites)
+    _add_bench_mutation(suites)
 
 
 def _world_check(args: argparse.Namespace) -> int:
