@@ -383,9 +383,10 @@ def run_tool(workdir: Path, jobs: int, say: Callable[[str], None]) -> int:
     """``mutmut run`` in ``workdir``, its output in ``mutmut.log`` there, a few lines said."""
     command = [sys.executable, "-m", TOOL, "run", "--max-children", str(jobs)]
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # the copy, nothing else
+    env["PYTHONUNBUFFERED"] = "1"  # each line as it comes, not 8 KiB at a time through the pipe
     notes = ProgressNotes()
     with (
-        (workdir / "mutmut.log").open("w") as log,
+        (workdir / "mutmut.log").open("w", buffering=1) as log,
         subprocess.Popen(
             command, cwd=workdir, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
         ) as proc,
