@@ -219,3 +219,20 @@ def test_survivors_on_one_line_keep_mutmuts_numbers_in_order():
     }
     result = read_result(meta, "common/geometry.py", [])
     assert [s.name.rsplit("_", 1)[-1] for s in result.survivors] == ["9", "10", "11"]
+
+
+def test_no_mutmut_or_a_bad_path_is_one_line_and_exit_2_before_anything_runs(
+    monkeypatch, capsys, tmp_path
+):
+    import importlib.util
+
+    from pico import mutation_bench
+
+    report = tmp_path / "r.json"
+    assert mutation_bench.run_mutation_bench(["common/nope.py"], None, report) == 2
+    assert capsys.readouterr().err == "pico: common/nope.py: no such module\n"
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
+    assert mutation_bench.run_mutation_bench(["common/geometry.py"], None, report) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pico: mutmut is not installed: pip install") and err.count("\n") == 1
+    assert not report.exists()
