@@ -332,14 +332,16 @@ def _add_bench_services(suites: Any) -> None:
 def _add_bench_mutation(suites: Any) -> None:
     """``pico bench mutation``: mutmut on one module at a time (hours for all: not for CI)."""
     mutation = _suite(
-        suites, "mutation",
-        "mutation testing (mutmut) of one module at a time with only the tests that mirror it"
-        " (common/geometry.py: tests/common/test_geometry.py; services/planner/costmap.py:"
-        " tests/planner/ but its shell's test): per module the mutants, killed, survived, score,"
-        " and each surviving mutant's line and diff. Slow, not for CI: run it on a module when"
-        " it changes",
+        suites, "mutation", "mutmut, one module at a time with the tests that mirror it",
         _bench_mutation, " (default: bench-mutation.json)",
     )  # fmt: skip
+    mutation.description = (
+        "Mutation testing (mutmut) of one module at a time with only the tests that mirror it"
+        " (common/geometry.py: tests/common/test_geometry.py; services/planner/costmap.py:"
+        " tests/planner/ but its shell's test), in a copy of the tree in a temp folder: per"
+        " module the mutants, killed, survived, no tests, timeout and the score, then each"
+        " surviving mutant's line and diff. Slow, not for CI: run it on a module when it changes."
+    )
     mutation.add_argument(
         "--modules", nargs="+", metavar="PATH",
         help="the modules to mutate, e.g. common/geometry.py (default: every pure algorithm"
