@@ -182,6 +182,7 @@ class ModuleResult:
     seconds: float = 0.0
     survivors: list[Survivor] = field(default_factory=list)
     untested: dict[str, int] = field(default_factory=dict)  # function no test calls -> mutants
+    timed_out: list[str] = field(default_factory=list)  # mutmut's names of the timeouts
     error: str | None = None
 
     @property
@@ -246,6 +247,8 @@ def read_result(meta: Mapping[str, Any], module: str, tests: list[str]) -> Modul
             result.survivors.append(Survivor(name, function_of(name, module), line))
         elif status_of(code) == "no tests":
             untested[function_of(name, module)] += 1
+        elif status_of(code) == "timeout":
+            result.timed_out.append(name)
     result.untested = dict(sorted(untested.items()))
     return result
 
@@ -293,6 +296,10 @@ def format_survivors(result: ModuleResult) -> list[str]:
     if result.untested:
         calls = ", ".join(f"{name} ({n})" for name, n in result.untested.items())
         lines.append(f"  no selected test calls (mutants): {calls}")
+    if result.timed_out:
+        lines.append(
+            f"  timed out (caught): {', '.join(n.rsplit('.', 1)[-1] for n in result.timed_out)}"
+        )
     if result.other:
         others = {s: n for s, n in result.counts.items() if s not in COUNTED and n}
         lines.append(f"  other verdicts: {others}")

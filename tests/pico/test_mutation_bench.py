@@ -127,6 +127,7 @@ def test_the_verdicts_are_counted_and_the_survivors_found_by_line():
         ("past_finish", 48),
     ]
     assert result.untested == {"StandStill.update": 1, "recovery_s": 2}
+    assert result.timed_out == ["pico.evaluation.x_clear__mutmut_4"]
 
 
 def test_the_score_counts_timeouts_as_caught_and_the_untested_as_missed():
@@ -165,7 +166,8 @@ def test_the_table_has_a_row_per_module_and_the_survivors_their_place_and_diff()
     assert listing[1] == "  pico/evaluation.py:31 finish_line (x_finish_line__mutmut_1)"
     assert listing[2] == "      - if world.sim.finish is None or world.sim.start is None:"
     untested = "StandStill.update (1), recovery_s (2)"
-    assert listing[-2] == f"  no selected test calls (mutants): {untested}"
+    assert listing[-3] == f"  no selected test calls (mutants): {untested}"
+    assert listing[-2] == "  timed out (caught): x_clear__mutmut_4"
     assert listing[-1] == "  other verdicts: {'not checked': 1}"
 
 
