@@ -52,15 +52,17 @@ TOPICS: tuple[Topic, ...] = (
 DATA_KEYS = tuple(t.key for t in TOPICS)
 
 
+_EXACT = {t.key: t for t in TOPICS if not t.key.endswith("**")}
+_FAMILIES = tuple((t.key.removesuffix("**"), t) for t in TOPICS if t.key.endswith("**"))
+
+
 def topic_of(relative_key: str) -> Topic | None:
-    """The data key that ``relative_key`` (under the namespace) is, or None."""
-    for topic in TOPICS:
-        family = topic.key.removesuffix("/**")
-        if relative_key == topic.key or (
-            family != topic.key and relative_key.startswith(family + "/")
-        ):
-            return topic
-    return None
+    """The data key that ``relative_key`` (under the namespace) is, or None (a dictionary
+    lookup first: recordings and Foxglove ask it for every message)."""
+    topic = _EXACT.get(relative_key)
+    if topic is not None:
+        return topic
+    return next((t for family, t in _FAMILIES if relative_key.startswith(family)), None)
 
 
 _NAMESPACE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
