@@ -105,6 +105,12 @@ class ViewerService(Service[ViewerConfig]):
         self.snapshots_taken = 0
         self.states: dict[str, Any] = {"services": {}, "alive": []}
         self._views_lock = threading.Condition()
+        self._alive: set[str] = set()  # the services whose liveliness token is up
+        self._declared.append(
+            self.session.liveliness().declare_subscriber(
+                self.keys.all_alive, self._on_token, history=True
+            )
+        )
         if self.http is not None:
             threading.Thread(target=self.http.serve_forever, daemon=True).start()
 
@@ -247,12 +253,19 @@ class ViewerService(Service[ViewerConfig]):
             except MessageError:
                 continue
             states[str(data.get("service", reply.ok.key_expr))] = data
-        alive = set()  # (its own token can come back twice: from its session and the router)
-        for reply in self.session.liveliness().get(self.keys.all_alive, timeout=1.0):
-            if reply.ok is not None:
-                alive.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
         with self._views_lock:
-            self.states = {"services": states, "alive": sorted(alive), "known": list(SERVICES)}
+            alive = sorted(self._alive)
+            self.states = {"services": states, "alive": alive, "known": list(SERVICES)}
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        """A liveliness token came or went. Kept by a subscriber, not asked for with each state
+        query: a query under load can miss a token that has been up all along."""
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self._views_lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._alive.add(name)
+            else:
+                self._alive.discard(name)
 
     # --- loop -------------------------------------------------------------------------------
     def watch(self) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import threading
 import urllib.error
@@ -10,6 +11,7 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
+import zenoh
 
 from common.keys import Keys
 from common.messages import Event, encode
@@ -76,10 +78,19 @@ def test_the_viewer_serves_both_views_the_states_and_snapshots_at_a_cabinet(
             "cabinet2_t0003.00_map.png",
             "cabinet2_t0003.00_pov.png",
         ]
+        sim.stop()
+        threads[0].join(5)
+        sim.close()  # its token goes: the viewer's liveliness list follows
+        wait_until(
+            lambda: "sim" not in json.loads(fetch(port, "/state.json")[1])["alive"],
+            what="the sim gone from the alive list",
+        )
+        assert "viewer" in json.loads(fetch(port, "/state.json")[1])["alive"]
     finally:
         for service in (sim, viewer):
             service.stop()
         for thread in threads:
             thread.join(5)
         for service in (sim, viewer):
-            service.close()
+            with contextlib.suppress(zenoh.ZError):  # (the sim may be closed already)
+                service.close()
