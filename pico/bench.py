@@ -238,10 +238,37 @@ def speed_line(factors: list[float], bare: list[float]) -> str:
     return f"stack x{stack:.1f} / bare chain x{chain:.1f} = {stack / chain:.2f}" if chain else ""
 
 
-def ratio_of(result: dict[str, Any]) -> float:
-    """A run's simulated time over its lower bound; infinite for a failed run."""
-    bound = result["lower_bound_s"]
+def ratio_of(result: dict[str, Any], bound_key: str = "lower_bound_s") -> float:
+    """A run's simulated time over its lower bound (``lower_bound_05_s``: the older one, at
+    0.5 m/s); infinite for a failed run."""
+    bound = result.get(bound_key)
     return float(result["sim_time_s"] / bound) if result["success"] and bound else math.inf
+
+
+def add_ratios(result: dict[str, Any]) -> None:
+    """The run's ``ratio`` against the true lower bound and ``ratio_05`` against the older."""
+    result["ratio"] = ratio_of(result)
+    result["ratio_05"] = ratio_of(result, "lower_bound_05_s")
+
+
+def ratio_figures(results: list[dict[str, Any]]) -> dict[str, float]:
+    """The suite's median and max ratio, against the true bound and the older (``_05``)."""
+    ratios, old = sorted(r["ratio"] for r in results), sorted(r["ratio_05"] for r in results)
+    return {
+        "median_ratio": statistics.median(ratios),
+        "max_ratio": ratios[-1],
+        "median_ratio_05": statistics.median(old),
+        "max_ratio_05": old[-1],
+    }
+
+
+def ratio_text(summary: dict[str, Any]) -> str:
+    """The summary line's ratios: against the true bound, then the older."""
+    return (
+        f"median {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f}"
+        f" ({summary['worst'][0]['world']}; against 0.5 m/s: median"
+        f" {summary['median_ratio_05']:.2f}, max {summary['max_ratio_05']:.2f})"
+    )
 
 
 def mission_result(options: MissionOptions, name: str) -> dict[str, Any]:
@@ -254,7 +281,7 @@ def mission_result(options: MissionOptions, name: str) -> dict[str, Any]:
     except StackError as exc:
         return {
             "world": name, "success": False, "reason": str(exc), "cabinets": [],
-            "sim_time_s": 0.0, "lower_bound_s": 0.0, "collisions": None,
+            "sim_time_s": 0.0, "lower_bound_s": 0.0, "lower_bound_05_s": 0.0, "collisions": None,
             "min_clearance_m": None, "realtime_factor": None, "latency_ms": {},
         }  # fmt: skip
 
@@ -287,7 +314,7 @@ def escape_room(options: MissionOptions) -> dict[str, Any]:
     figures: ratio, trace digest, pockets and how far into one the robot got."""
     assert options.trace is not None
     result = mission_result(options, Path(options.world).stem)
-    result["ratio"] = ratio_of(result)
+    add_ratios(result)
     result["trace_digest"] = trace_digest(options.trace)
     room = generated_room(options.world)
     result["pockets"] = len(room.get("pockets", []))
@@ -307,14 +334,12 @@ def escape_line(result: dict[str, Any]) -> str:
 
 def escape_summary(results: list[dict[str, Any]], named: str, bare: list[float]) -> dict[str, Any]:
     """The suite's figures: escapes, collisions, ratios, clearance, pockets, digest, speed."""
-    ratios = sorted(r["ratio"] for r in results)
     return {
         "profile": named,
         "rooms": len(results),
         "succeeded": sum(r["success"] for r in results),
         "collisions": sum(r["collisions"] or 0 for r in results),
-        "median_ratio": statistics.median(ratios),
-        "max_ratio": ratios[-1],
+        **ratio_figures(results),
         "worst": worst_runs(results),
         "min_clearance_m": min(r["min_clearance_m"] or 0.0 for r in results),
         "pockets_entered": sum(r["pocket_entry_m"] > 0 for r in results),
@@ -373,9 +398,8 @@ def run_escape_bench(
     summary = escape_summary(results, named, bare)
     line = (
         f"{summary['succeeded']}/{summary['rooms']} escaped, "
-        f"{summary['collisions']} collisions, time/lower bound "
-        f"median {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f} "
-        f"({summary['worst'][0]['world']}), min clearance {summary['min_clearance_m']:.3f} m, "
+        f"{summary['collisions']} collisions, time/lower bound {ratio_text(summary)}, "
+        f"min clearance {summary['min_clearance_m']:.3f} m, "
         f"pockets entered in {summary['pockets_entered']} rooms "
         f"(deepest {summary['deepest_pocket_entry_m']:.2f} m past the mouth)"
     )

@@ -14,6 +14,8 @@ import numpy as np
 from common.geometry import (
     FOOTPRINT_HALF_LENGTH,
     FOOTPRINT_HALF_WIDTH,
+    MAX_VX,
+    MAX_VY,
     FloatArray,
     box_polygon,
     point_segment_distance,
@@ -22,7 +24,10 @@ from common.geometry import (
 )
 from common.world import World
 
-REFERENCE_SPEED = 0.5  # m/s, the contract's lower_bound_s divides path length by this
+# m/s: the best speed the caps allow, on the robot's diagonal with vx and vy each at its cap;
+# the contract's lower_bound_s divides the shortest path's length by it
+BEST_SPEED = math.hypot(MAX_VX, MAX_VY)
+ONE_AXIS_SPEED = MAX_VX  # m/s: lower_bound_05_s, the older figure, divides by this
 CORNER_POINTS = 8
 
 
@@ -91,17 +96,22 @@ def shortest_path(
     return best
 
 
-def escape_lower_bound(world: World) -> float:
-    """Seconds at 0.5 m/s along the shortest path that takes the footprint past the finish line.
+def escape_path_length(world: World) -> float:
+    """Length (m) of the shortest path that takes the footprint past the finish line.
 
     The footprint is relaxed to a disc of its smallest half-extent (0.1 m), which fits wherever
     the footprint does, and the goal is the finish line moved 0.1 m on: a path for the real
-    footprint can only be longer, so this is a true lower bound.
+    footprint can only be longer.
     """
     a, b, n, start = finish_line(world)
     radius = min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
-    length = shortest_path(start, (a + n * radius, b + n * radius), world.walls, radius)
-    return length / REFERENCE_SPEED
+    return shortest_path(start, (a + n * radius, b + n * radius), world.walls, radius)
+
+
+def escape_lower_bound(world: World, speed: float = BEST_SPEED) -> float:
+    """Seconds along ``escape_path_length`` at ``speed`` (m/s): at ``BEST_SPEED``, no faster
+    than the caps allow, a true lower bound (the report's ``lower_bound_s``)."""
+    return escape_path_length(world) / speed
 
 
 def cabinet_legs(world: World, cabinets: list[int]) -> list[float]:
@@ -123,9 +133,15 @@ def cabinet_legs(world: World, cabinets: list[int]) -> list[float]:
     return legs
 
 
-def hospital_lower_bound(world: World, cabinets: list[int]) -> float:
-    """Seconds at 0.5 m/s along ``cabinet_legs`` to the reachable cabinets: a true lower bound."""
-    return sum(leg for leg in cabinet_legs(world, cabinets) if math.isfinite(leg)) / REFERENCE_SPEED
+def hospital_path_length(world: World, cabinets: list[int]) -> float:
+    """Length (m) of ``cabinet_legs`` to the reachable cabinets."""
+    return sum(leg for leg in cabinet_legs(world, cabinets) if math.isfinite(leg))
+
+
+def hospital_lower_bound(world: World, cabinets: list[int], speed: float = BEST_SPEED) -> float:
+    """Seconds along ``hospital_path_length`` at ``speed`` (m/s): at ``BEST_SPEED``, a true
+    lower bound (the report's ``lower_bound_s``)."""
+    return hospital_path_length(world, cabinets) / speed
 
 
 def pocket_depth_reached(

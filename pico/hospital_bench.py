@@ -13,10 +13,12 @@ from pathlib import Path
 from typing import Any
 
 from pico.bench import (
+    add_ratios,
     bare_chain_factor,
     finish_suite,
     mission_result,
-    ratio_of,
+    ratio_figures,
+    ratio_text,
     say_suite_end,
     speed_line,
     suite_digest,
@@ -61,7 +63,7 @@ def hospital_scenario(options: MissionOptions) -> dict[str, Any]:
     visited = [c["id"] for c in result["cabinets"] if c["reached"]]
     result["reachable"] = reachable
     result["all_reachable_visited"] = visited == reachable
-    result["ratio"] = ratio_of(result)
+    add_ratios(result)
     result["trace_digest"] = trace_digest(options.trace)
     return result
 
@@ -88,15 +90,13 @@ def hospital_summary(
     """The suite's figures: scenarios with every reachable cabinet visited, collisions,
     ratios, clearance, speed and latency, digest."""
     good = [r for r in results if r["success"] and r["all_reachable_visited"]]
-    ratios = sorted(r["ratio"] for r in results)
     latencies = [r.get("latency_ms") or {} for r in results]
     return {
         "profile": named,
         "scenarios": len(results),
         "succeeded": len(good),
         "collisions": sum(r["collisions"] or 0 for r in results),
-        "median_ratio": statistics.median(ratios),
-        "max_ratio": ratios[-1],
+        **ratio_figures(results),
         "min_clearance_m": min(r["min_clearance_m"] or 0.0 for r in results),
         "median_realtime_factor": statistics.median(r["realtime_factor"] or 0 for r in results),
         "median_latency_p50_ms": statistics.median(lat.get("p50", 0) for lat in latencies),
@@ -143,9 +143,8 @@ def run_hospital_bench(
     summary = hospital_summary(results, named, bare)
     line = (
         f"{summary['succeeded']}/{summary['scenarios']} visited every reachable"
-        f" cabinet, {summary['collisions']} collisions, time/lower bound median"
-        f" {summary['median_ratio']:.2f}, max {summary['max_ratio']:.2f}"
-        f" ({summary['worst'][0]['world']}), min clearance {summary['min_clearance_m']:.3f} m;"
+        f" cabinet, {summary['collisions']} collisions, time/lower bound {ratio_text(summary)},"
+        f" min clearance {summary['min_clearance_m']:.3f} m;"
         f" realtime x{summary['median_realtime_factor']:.1f} (median), latency p50"
         f" {summary['median_latency_p50_ms']:.1f} ms (median),"
         f" p99 {summary['max_latency_p99_ms']:.1f} ms (max)"

@@ -45,9 +45,11 @@ from common.roster import mission_services
 from common.tick import RATE_HZ
 from common.world import World
 from pico.evaluation import (
+    BEST_SPEED,
+    ONE_AXIS_SPEED,
     StandStill,
-    escape_lower_bound,
-    hospital_lower_bound,
+    escape_path_length,
+    hospital_path_length,
     past_finish,
     recovery_s,
 )
@@ -738,11 +740,11 @@ def mission_report(
     sim_time = rec.truths[-1].stamp if rec.truths else 0.0
     escape = plan.mission == "escape"
     skipped = {int(c): str(r) for c, r in out.supervisor_state.get("skipped", [])}
-    bound = (
-        escape_lower_bound(plan.world)
+    length = (
+        escape_path_length(plan.world)
         if escape
-        else hospital_lower_bound(plan.world, plan.cabinets)
-    )
+        else hospital_path_length(plan.world, plan.cabinets)
+    )  # m
     state = out.sim_state
     return {
         "world": plan.world.name,
@@ -754,7 +756,8 @@ def mission_report(
         "collisions": state.get("collisions"),
         "min_clearance_m": state.get("min_clearance_m"),
         "path_length_m": state.get("distance_m"),
-        "lower_bound_s": round(bound, 3),
+        "lower_bound_s": round(length / BEST_SPEED, 3),
+        "lower_bound_05_s": round(length / ONE_AXIS_SPEED, 3),  # extension: the older figure
         "cabinets": []
         if escape
         else judge_cabinets(plan.world, plan.cabinets, rec.truths, rec.reached, skipped),

@@ -37,10 +37,12 @@ def test_past_finish_needs_the_whole_footprint_beyond_the_line():
     assert past_finish(world, (4.21, 0.0, math.pi / 2))
 
 
-def test_lower_bound_of_a_straight_run_is_distance_over_half_a_metre_per_second():
+def test_lower_bound_of_a_straight_run_is_distance_at_the_diagonal_speed():
     world = corridor_world((1.0, 0.0))
-    # straight ahead to the line moved 0.1 m on: 3.1 m at 0.5 m/s
-    assert escape_lower_bound(world) == pytest.approx(3.1 / 0.5, abs=1e-6)
+    # straight ahead to the line moved 0.1 m on: 3.1 m, at best at 0.5 m/s on each axis at once,
+    # sqrt(0.5^2 + 0.5^2) = 0.70711 m/s along the robot's diagonal
+    assert escape_lower_bound(world) == pytest.approx(3.1 / 0.70710678, abs=1e-6)
+    assert escape_lower_bound(world, speed=0.5) == pytest.approx(3.1 / 0.5, abs=1e-6)
 
 
 def test_shortest_path_goes_round_a_wall_with_clearance():

@@ -5,7 +5,7 @@ import pytest
 
 from common.features import FeatureParams
 from common.world import world_from_dict
-from pico.evaluation import escape_lower_bound, past_finish
+from pico.evaluation import ONE_AXIS_SPEED, escape_lower_bound, past_finish
 from pico.profiles import read_profile
 from services.controller.potential_field import FieldParams, PotentialField
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
@@ -40,7 +40,7 @@ def test_the_seed_rooms_are_escaped_without_contact_close_to_the_lower_bound(nam
     world = load_world(name)
     finish_t, collisions = escape(world)
     assert collisions == 0
-    assert finish_t <= 1.3 * escape_lower_bound(world)
+    assert finish_t <= 1.3 * escape_lower_bound(world, ONE_AXIS_SPEED)
 
 
 def test_a_pocket_facing_the_start_with_the_exit_behind_is_seen_through_and_escaped():
@@ -52,7 +52,7 @@ def test_a_pocket_facing_the_start_with_the_exit_behind_is_seen_through_and_esca
     finish_t, collisions = escape(world, fsm=fsm)
     assert collisions == 0
     # a robot that trusts the pocket stalls in it for seconds: 26 s here against a bound of 10 s
-    assert finish_t <= 1.3 * escape_lower_bound(world), fsm.changes
+    assert finish_t <= 1.3 * escape_lower_bound(world, ONE_AXIS_SPEED), fsm.changes
     # the odometry frame starts at the start pose, facing the pocket 2 m ahead: remembered there
     assert any(np.linalg.norm(m.mid - np.array([2.0, 0.0])) < 0.15 for m in fsm.dead_ends)
     assert [b for _, _, b in fsm.transitions] == ["EXECUTING"]  # straight for the real exit
@@ -84,4 +84,4 @@ def test_the_seeds_escape_leaves_its_rooms_once_its_field_is_a_weighted_mean(nam
     world = load_world(name)
     finish_t, collisions = seed_loop(world, "mean", timeout=60.0)
     assert collisions == 0
-    assert finish_t <= 1.15 * escape_lower_bound(world)
+    assert finish_t <= 1.15 * escape_lower_bound(world, ONE_AXIS_SPEED)

@@ -2,10 +2,12 @@
 
 import csv
 import json
+import math
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from common.geometry import box_polygon
 from pico.run import TRACE_HEADER
@@ -27,6 +29,10 @@ def test_pico_run_escapes_in_lockstep_and_writes_report_and_trace(tmp_path):
                 "escape", "realtime_factor", "latency_ms"):  # fmt: skip
         assert key in data
     assert data["escape"]["finish_t"] == data["sim_time_s"]
+    # the same shortest path over 0.5 m/s and over the caps' best, 0.5 * sqrt(2) m/s
+    bound_05 = data["lower_bound_05_s"]
+    assert bound_05 == pytest.approx(data["lower_bound_s"] * math.sqrt(2), abs=2e-3)
+    assert data["sim_time_s"] > data["lower_bound_s"]
     with trace.open() as f:
         rows = list(csv.reader(f))
     assert rows[0] == TRACE_HEADER

@@ -1,0 +1,44 @@
+"""The mission benches' figures from run reports (pure: no run)."""
+
+import math
+
+import pytest
+
+from pico.bench import add_ratios, ratio_figures, ratio_text
+
+
+def report(world, success, sim_time_s, length_m):
+    """A run report's fields the ratios read: a shortest path of ``length_m`` over the caps'
+    best speed, 0.5 * sqrt(2) m/s, and over 0.5 m/s."""
+    return {
+        "world": world,
+        "success": success,
+        "sim_time_s": sim_time_s,
+        "lower_bound_s": length_m / (0.5 * math.sqrt(2)),
+        "lower_bound_05_s": length_m / 0.5,
+    }
+
+
+def test_a_runs_ratios_are_its_time_over_each_bound_and_a_failure_is_infinite():
+    run = report("a", True, 10.0, 4.0)  # 4 m: 5.657 s at 0.7071 m/s, 8 s at 0.5 m/s
+    add_ratios(run)
+    assert run["ratio"] == pytest.approx(10.0 / 5.656854, rel=1e-6)
+    assert run["ratio_05"] == pytest.approx(10.0 / 8.0)
+    failed = report("b", False, 10.0, 4.0)
+    add_ratios(failed)
+    assert failed["ratio"] == math.inf and failed["ratio_05"] == math.inf
+
+
+def test_a_suites_median_and_max_against_both_bounds():
+    runs = [report("a", True, 10.0, 4.0), report("b", True, 12.0, 4.0), report("c", True, 9, 4)]
+    for run in runs:
+        add_ratios(run)
+    figures = ratio_figures(runs)
+    # times 9, 10, 12 s over 8 s (0.5 m/s): median 1.25, max 1.5
+    assert figures["median_ratio_05"] == pytest.approx(1.25)
+    assert figures["max_ratio_05"] == pytest.approx(1.5)
+    # the true bound is shorter by sqrt(2): the same runs score sqrt(2) times as much
+    assert figures["median_ratio"] == pytest.approx(1.25 * math.sqrt(2))
+    assert figures["max_ratio"] == pytest.approx(1.5 * math.sqrt(2))
+    text = ratio_text({**figures, "worst": [{"world": "b"}]})
+    assert text == "median 1.77, max 2.12 (b; against 0.5 m/s: median 1.25, max 1.50)"
