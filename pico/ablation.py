@@ -55,6 +55,13 @@ IMPROVEMENTS = (
         ("escape", "hospital"),
         "0.5 m",
     ),
+    Improvement(
+        "envelope",
+        ("controller.field.envelope", "controller.field.heading"),
+        ("escape", "hospital"),
+        "the caps' box, diagonal",
+    ),
+    Improvement("face", ("controller.rope.face_radius",), ("hospital",), "turn while driving"),
     Improvement("recovery", ("controller.rope.recovery",), ("hospital",), "nearest point"),
     Improvement("astar", ("planner.engine",), ("hospital",), "pyastar2d"),
     Improvement("recovery_plan", ("supervisor.hospital.recovery_plan",), ("hospital",), "fine"),

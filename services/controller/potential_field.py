@@ -69,6 +69,20 @@ class FieldParams(StrictModel):
     # m: the escape mission's influence, if not ``influence`` (the seed used every laser point
     # in the escape room, 1.5 m in the hospital)
     escape_influence: float | None = Field(None, gt=0)
+    # the speeds the field's vector maps to (``envelope_velocity``): "box", the caps' whole box,
+    # up to 0.71 m/s along the robot's diagonal; "disc", at most 0.5 m/s in any direction (the
+    # seed's "scaled by the speed caps")
+    envelope: Literal["box", "disc"] = "box"
+    # where the robot faces without a look heading: "diagonal", 45 degrees off the travel, so
+    # that both axes run at their caps (``diagonal_error``); "travel", the travel (the seed's)
+    heading: Literal["diagonal", "travel"] = "diagonal"
+    side_switch: float = Field(
+        0.35, ge=0
+    )  # rad: the diagonal's other side must be this much nearer to be taken
+    # m: a passage narrower than the diagonal's swept strip within this far ahead turns the
+    # robot towards sideways (``travel_offset``), where it is 0.2 m wide instead of 0.42 m
+    narrow_reach: float = Field(0.8, ge=0)
+    narrow_margin: float = Field(0.05, ge=0)  # m kept free beside the swept strip
 
     @model_validator(mode="after")
     def _influence_beyond_d_min_t(self) -> FieldParams:
@@ -174,6 +188,62 @@ def combine(
     return np.asarray(v / norm if norm > 1.0 else v)
 
 
+def envelope_velocity(v: FloatArray, envelope: Literal["box", "disc"]) -> tuple[float, float]:
+    """Robot-frame velocity (m/s) of the field's vector ``v`` (length <= 1): ``"disc"``, each
+    component times its cap (0.5 m/s at length 1 in any direction); ``"box"``, ``|v|`` times
+    the fastest speed the caps allow along ``v``'s direction, ``min(MAX_VX / |cos|, MAX_VY /
+    |sin|)``: 0.5 m/s along an axis, 0.71 m/s on the diagonal."""
+    if envelope == "disc":
+        return float(v[0]) * MAX_VX, float(v[1]) * MAX_VY
+    norm = float(np.hypot(v[0], v[1]))
+    if norm < 1e-12:
+        return 0.0, 0.0
+    scale = min(MAX_VX / max(abs(float(v[0])), 1e-12), MAX_VY / max(abs(float(v[1])), 1e-12))
+    return float(v[0]) * scale * norm, float(v[1]) * scale * norm
+
+
+OFFSETS = np.radians([45.0, 55.0, 65.0, 75.0, 90.0])  # travel off the heading, fastest first
+
+
+def strip_half_width(offset: float) -> float:
+    """Half the width (m) of the strip the footprint sweeps when it travels ``offset`` (rad)
+    off its heading: 0.2 m straight ahead, 0.21 m on the diagonal, 0.1 m sideways."""
+    return FOOTPRINT_HALF_LENGTH * abs(math.sin(offset)) + FOOTPRINT_HALF_WIDTH * abs(
+        math.cos(offset)
+    )
+
+
+def travel_offset(points: FloatArray, travel: FloatArray, params: FieldParams) -> float:
+    """How far (rad) off the heading to travel along the unit vector ``travel`` (robot frame):
+    the fastest of ``OFFSETS`` (45 degrees: 0.71 m/s) whose swept strip, ``narrow_margin``
+    wider, is free of laser points for ``narrow_reach`` ahead; a narrower passage turns the
+    robot towards sideways (90 degrees: 0.5 m/s, a strip half as wide). Nothing free (a wall
+    across the way, which the field deals with): the diagonal."""
+    if len(points) == 0:
+        return float(OFFSETS[0])
+    ahead = points @ travel
+    lateral = np.abs(points @ np.array([-travel[1], travel[0]]))
+    near = lateral[(ahead > 0) & (ahead < params.narrow_reach)]
+    for offset in OFFSETS:
+        if not (near <= strip_half_width(float(offset)) + params.narrow_margin).any():
+            return float(offset)
+    return float(OFFSETS[0])
+
+
+def diagonal_error(
+    travel: float, side: int, switch: float, offset: float = math.pi / 4
+) -> tuple[float, int]:
+    """The heading error (rad, robot frame) that puts the ``travel`` direction (rad, robot
+    frame) ``offset`` off the heading (45 degrees: both speed caps add up), and on which
+    ``side``: +1 with the travel to the robot's left of its heading, -1 to its right. The
+    other side is taken when its turn is shorter by more than ``switch`` (rad), so that a
+    travel straight ahead does not swap sides every scan."""
+    errors = {s: wrap_angle(travel - s * offset) for s in (1, -1)}
+    if side not in errors or abs(errors[-side]) < abs(errors[side]) - switch:
+        side = min(errors, key=lambda s: abs(errors[s]))
+    return errors[side], side
+
+
 @dataclass
 class PotentialField:
     """Potential-field controller with its filter state; ``step`` runs once per scan."""
@@ -182,6 +252,7 @@ class PotentialField:
     filtered: FloatArray | None = None  # the attractive vector, low-pass filtered, odometry frame
     last_goal: tuple[float, float] | None = None
     switches: list[float] = field(default_factory=list)
+    side: int = 0  # the diagonal's side of the last step (``diagonal_error``), 0 before any
 
     def _alpha(self, stamp: float, goal: tuple[float, float]) -> float:
         if self.last_goal is not None and math.dist(goal, self.last_goal) > self.params.switch_jump:
@@ -227,18 +298,39 @@ class PotentialField:
         if self.params.repulsion == "seed_sum":
             repulsive, d_min = summed_repulsion(points, self.params.influence)
         else:
-            horizon = min(distance, self.params.horizon)
+            # what the robot reaches within the horizon's time at the speed it can go this way
+            fast = math.hypot(*envelope_velocity(travel, self.params.envelope)) / MAX_VX
+            horizon = min(distance, self.params.horizon * fast)
             repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(smoothed * scale, repulsive, d_min, self.params)
-        heading_error = look_error(
-            math.atan2(smoothed[1], smoothed[0]),
-            None if look is None else wrap_angle(look - pose[2]),
-            self.params.look_reach,
-        )
-        va = float(np.clip(self.params.heading_gain * wrap_angle(heading_error), -MAX_VA, MAX_VA))
-        vx, vy = float(v[0]) * MAX_VX, float(v[1]) * MAX_VY
+        error = self._heading_error(smoothed, pose, look, points)
+        va = float(np.clip(self.params.heading_gain * error, -MAX_VA, MAX_VA))
+        vx, vy = envelope_velocity(v, self.params.envelope)
         return (vx, vy, va), Fields(attractive, repulsive, np.array([vx, vy]), d_min)
+
+    def _heading_error(
+        self,
+        smoothed: FloatArray,
+        pose: tuple[float, float, float],
+        look: float | None,
+        points: FloatArray,
+    ) -> float:
+        """The heading error (rad) to turn by: to the look heading (``look_error``), else to
+        the travel or off it (``travel_offset``, ``diagonal_error``)."""
+        travel = math.atan2(smoothed[1], smoothed[0])
+        if look is not None or self.params.heading == "travel":
+            return wrap_angle(
+                look_error(
+                    travel,
+                    None if look is None else wrap_angle(look - pose[2]),
+                    self.params.look_reach,
+                )
+            )
+        unit = smoothed / max(float(np.hypot(*smoothed)), 1e-9)
+        offset = travel_offset(points, unit, self.params)
+        error, self.side = diagonal_error(travel, self.side, self.params.side_switch, offset)
+        return error
 
 
 def look_error(travel: float, look: float | None, reach: float) -> float:

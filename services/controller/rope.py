@@ -14,7 +14,7 @@ import numpy as np
 from pydantic import Field
 
 from common.config import StrictModel
-from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, FloatArray
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, MAX_VX, FloatArray
 from services.controller.potential_field import summed_repulsion
 
 
@@ -24,6 +24,9 @@ class RopeParams(StrictModel):
     coarse_length: float = Field(0.7, gt=0)
     fine_length: float = Field(0.35, gt=0)
     direct_radius: float = Field(0.4, gt=0)  # this near the goal, head for it and its heading
+    # m: this near the goal, turn to the goal's heading on the way (``face_goal``), so that the
+    # robot arrives facing it; 0: only once there (the seed's)
+    face_radius: float = Field(1.0, ge=0)
     stale_s: float = Field(0.3, gt=0)  # no pose this fresh: stand still
     stop_distance: float = Field(0.04, gt=0)  # anything this near the footprint ahead: stop
     repel_speed: float = Field(0.25, gt=0)  # m/s while following the repulsive field
@@ -71,6 +74,13 @@ def blocked_ahead(points: FloatArray, velocity: tuple[float, float], stop_distan
         return False
     ahead = points @ (np.array(velocity) / speed) > 0
     return bool(((footprint_distance(points) < stop_distance) & ahead).any())
+
+
+def stop_distance(velocity: tuple[float, float], params: RopeParams) -> float:
+    """How near (m) to the footprint a laser point ahead stops the robot at ``velocity``
+    (m/s): ``stop_distance`` up to one axis' cap, and in proportion beyond it, so that the
+    robot gets as many scans to stop at 0.71 m/s on the diagonal as at 0.5 m/s."""
+    return params.stop_distance * max(1.0, math.hypot(*velocity) / MAX_VX)
 
 
 def turn_on_spot(points: FloatArray, params: RopeParams) -> tuple[float, float, float]:
@@ -141,3 +151,12 @@ def follow_target(
     if path is None or len(path) < 2:
         return None
     return rope_target(path, position, params.fine_length if fine else params.coarse_length)
+
+
+def face_goal(
+    position: FloatArray, goal: tuple[float, float, float], params: RopeParams
+) -> float | None:
+    """The heading (rad, world frame) to hold on the way: the goal's within ``face_radius``
+    (m) of it, so that the last turn is made while driving; None (free) farther away."""
+    near = math.hypot(goal[0] - position[0], goal[1] - position[1]) <= params.face_radius
+    return goal[2] if near else None

@@ -19,7 +19,7 @@ from pydantic import Field
 
 from common.config import StrictModel
 from common.features import scan_points
-from common.geometry import MAX_VX, MAX_VY, compose, relative
+from common.geometry import compose, relative
 from common.messages import Goal, Odometry, Path, PoseEstimate, Scan, Twist
 from common.service import ScanService, Service
 from common.session import SessionOptions
@@ -27,9 +27,11 @@ from services.controller.potential_field import CONTROLLERS, FieldParams
 from services.controller.rope import (
     RopeParams,
     blocked_ahead,
+    face_goal,
     follow_target,
     hospital_mode,
     repel_command,
+    stop_distance,
     turn_on_spot,
 )
 
@@ -196,8 +198,9 @@ class ControllerService(ScanService[ControllerConfig]):
         )
         if target is None:
             return (0.0, 0.0, 0.0)
-        command = self._field(scan, pose, target, points)
-        if blocked_ahead(points, (command[0] / MAX_VX, command[1] / MAX_VY), rope.stop_distance):
+        look = face_goal(np.array(pose[:2]), (goal.x, goal.y, goal.a), rope)
+        command = self._field(scan, pose, target, points, look)
+        if blocked_ahead(points, command[:2], stop_distance(command[:2], rope)):
             self.emergency_stops += 1
             if scan.stamp - self.last_stop_event >= STOP_EVENT_EVERY_S:
                 self.last_stop_event = scan.stamp

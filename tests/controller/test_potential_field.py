@@ -70,7 +70,7 @@ def test_commands_respect_the_caps_and_turn_towards_the_goal():
 
 
 def test_goal_is_held_in_the_odometry_frame():
-    controller = PotentialField()
+    controller = PotentialField(params=FieldParams(heading="travel"))
     # the robot has moved to (1, 1) facing +y; the goal (1, 3) is 2 m straight ahead of it
     (vx, vy, va), _ = controller.step(
         0.0, (1.0, 1.0, math.pi / 2), (1.0, 3.0, 0.0), np.zeros((0, 2))
@@ -105,8 +105,9 @@ def test_a_look_heading_is_turned_to_but_the_travel_stays_in_the_lasers_view():
 
 def test_looking_aside_on_the_way_keeps_the_translation_towards_the_goal():
     goal, nothing = (5.0, 0.0, 0.0), np.zeros((0, 2))
-    plain, _ = PotentialField().step(0.0, (0.0, 0.0, 0.0), goal, nothing)
-    looking, _ = PotentialField().step(0.0, (0.0, 0.0, 0.0), goal, nothing, look=1.0)
+    facing = FieldParams(heading="travel")
+    plain, _ = PotentialField(params=facing).step(0.0, (0.0, 0.0, 0.0), goal, nothing)
+    looking, _ = PotentialField(params=facing).step(0.0, (0.0, 0.0, 0.0), goal, nothing, look=1.0)
     assert plain[2] == pytest.approx(0.0) and looking[2] > 0  # turns left to look
     assert looking[:2] == pytest.approx(plain[:2])  # and still drives straight at the goal
 
