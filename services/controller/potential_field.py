@@ -80,9 +80,13 @@ class FieldParams(StrictModel):
         0.35, ge=0
     )  # rad: the diagonal's other side must be this much nearer to be taken
     # m: a passage narrower than the diagonal's swept strip within this far ahead turns the
-    # robot towards sideways (``travel_offset``), where it is 0.2 m wide instead of 0.42 m
+    # robot to face its travel (``travel_offset``)
     narrow_reach: float = Field(0.8, ge=0)
     narrow_margin: float = Field(0.05, ge=0)  # m kept free beside the swept strip
+    # m: a flank this near, nearer than the other by ``flank_margin``, is kept in the laser's
+    # view (``flank_side``)
+    flank_near: float = Field(0.6, ge=0)
+    flank_margin: float = Field(0.1, ge=0)
 
     @model_validator(mode="after")
     def _influence_beyond_d_min_t(self) -> FieldParams:
@@ -202,9 +206,6 @@ def envelope_velocity(v: FloatArray, envelope: Literal["box", "disc"]) -> tuple[
     return float(v[0]) * scale * norm, float(v[1]) * scale * norm
 
 
-OFFSETS = np.radians([45.0, 55.0, 65.0, 75.0, 90.0])  # travel off the heading, fastest first
-
-
 def strip_half_width(offset: float) -> float:
     """Half the width (m) of the strip the footprint sweeps when it travels ``offset`` (rad)
     off its heading: 0.2 m straight ahead, 0.21 m on the diagonal, 0.1 m sideways."""
@@ -213,33 +214,53 @@ def strip_half_width(offset: float) -> float:
     )
 
 
-def travel_offset(points: FloatArray, travel: FloatArray, params: FieldParams) -> float:
-    """How far (rad) off the heading to travel along the unit vector ``travel`` (robot frame):
-    the fastest of ``OFFSETS`` (45 degrees: 0.71 m/s) whose swept strip, ``narrow_margin``
-    wider, is free of laser points for ``narrow_reach`` ahead; a narrower passage turns the
-    robot towards sideways (90 degrees: 0.5 m/s, a strip half as wide). Nothing free (a wall
-    across the way, which the field deals with): the diagonal."""
-    if len(points) == 0:
-        return float(OFFSETS[0])
+def flanks(points: FloatArray, travel: FloatArray, reach: float) -> tuple[float, float]:
+    """How far (m) the nearest laser point lies from the line of travel along the unit vector
+    ``travel`` (robot frame) on its left and on its right (inf: none), of the points from beside
+    the robot (as far back as its corners reach, which a turn swings out) to ``reach`` ahead."""
     ahead = points @ travel
-    lateral = np.abs(points @ np.array([-travel[1], travel[0]]))
-    near = lateral[(ahead > 0) & (ahead < params.narrow_reach)]
-    for offset in OFFSETS:
-        if not (near <= strip_half_width(float(offset)) + params.narrow_margin).any():
-            return float(offset)
-    return float(OFFSETS[0])
+    lateral = points @ np.array([-travel[1], travel[0]])
+    back = math.hypot(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
+    near = lateral[(ahead > -back) & (ahead < reach)]
+    left, right = near[near >= 0], -near[near < 0]
+    return (
+        float(left.min()) if len(left) else math.inf,
+        float(right.min()) if len(right) else math.inf,
+    )
+
+
+def travel_offset(left: float, right: float, params: FieldParams) -> float:
+    """How far (rad) off the heading to travel, given the ``flanks`` (m): on the diagonal (45
+    degrees: 0.71 m/s) where its swept strip, ``narrow_margin`` wider, is free; else facing
+    the travel (0.5 m/s), whose strip is 1.2 cm narrower a side and whose laser sees both
+    flanks (on the diagonal, one flank from 70 degrees back is behind the laser's +-2 rad)."""
+    free = strip_half_width(math.pi / 4) + params.narrow_margin
+    return math.pi / 4 if min(left, right) > free else 0.0
+
+
+def flank_side(left: float, right: float, params: FieldParams) -> int:
+    """Which side of the heading (``diagonal_error``'s ``side``) keeps the nearer flank in the
+    laser's view: -1 (the travel to the robot's right, its blind sector on the right) for a
+    left flank within ``flank_near`` (m) and nearer than the right by ``flank_margin``, +1 the
+    other way round, 0 to leave it free."""
+    if min(left, right) > params.flank_near or abs(left - right) <= params.flank_margin:
+        return 0
+    return -1 if left < right else 1
 
 
 def diagonal_error(
-    travel: float, side: int, switch: float, offset: float = math.pi / 4
+    travel: float, side: int, switch: float, offset: float = math.pi / 4, prefer: int = 0
 ) -> tuple[float, int]:
     """The heading error (rad, robot frame) that puts the ``travel`` direction (rad, robot
     frame) ``offset`` off the heading (45 degrees: both speed caps add up), and on which
-    ``side``: +1 with the travel to the robot's left of its heading, -1 to its right. The
-    other side is taken when its turn is shorter by more than ``switch`` (rad), so that a
-    travel straight ahead does not swap sides every scan."""
+    ``side``: +1 with the travel to the robot's left of its heading, -1 to its right:
+    ``prefer`` if not 0 (``flank_side``); else the side it had, unless the other's turn is
+    shorter by more than ``switch`` (rad), so that a travel straight ahead does not swap sides
+    every scan."""
     errors = {s: wrap_angle(travel - s * offset) for s in (1, -1)}
-    if side not in errors or abs(errors[-side]) < abs(errors[side]) - switch:
+    if prefer in errors:
+        side = prefer
+    elif side not in errors or abs(errors[-side]) < abs(errors[side]) - switch:
         side = min(errors, key=lambda s: abs(errors[s]))
     return errors[side], side
 
@@ -328,8 +349,14 @@ class PotentialField:
                 )
             )
         unit = smoothed / max(float(np.hypot(*smoothed)), 1e-9)
-        offset = travel_offset(points, unit, self.params)
-        error, self.side = diagonal_error(travel, self.side, self.params.side_switch, offset)
+        left, right = flanks(points, unit, self.params.narrow_reach)
+        error, self.side = diagonal_error(
+            travel,
+            self.side,
+            self.params.side_switch,
+            travel_offset(left, right, self.params),
+            flank_side(left, right, self.params),
+        )
         return error
 
 

@@ -3,16 +3,20 @@ import math
 import numpy as np
 import pytest
 
-from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, wrap_angle
 from services.controller.potential_field import (
     MAX_VA,
     MAX_VX,
     FieldParams,
     PotentialField,
     combine,
+    diagonal_error,
+    envelope_velocity,
     look_error,
     repulsive_field,
+    strip_half_width,
     summed_repulsion,
+    travel_offset,
 )
 
 AHEAD = np.array([1.0, 0.0])
@@ -142,3 +146,109 @@ def test_the_seed_field_drives_at_the_goal_until_the_walls_repulsion_cancels_it(
     # a wall straight ahead within reach pushes straight back with length 1: a + r = 0
     np.testing.assert_allclose(fields.repulsive, [-1.0, 0.0], atol=1e-9)
     assert abs(vx) < 1e-9 and abs(vy) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("direction", "speed"),
+    [
+        ((1.0, 0.0), 0.5),  # along an axis: that axis' cap
+        ((0.0, -1.0), 0.5),
+        ((1.0, 1.0), 0.5 * math.sqrt(2)),  # the diagonal: both caps, 0.7071 m/s
+        ((-1.0, 1.0), 0.5 * math.sqrt(2)),
+        ((2.0, 1.0), 0.5 * math.hypot(1.0, 0.5)),  # vx at its cap, vy half of it: 0.559 m/s
+    ],
+)
+def test_the_box_envelope_goes_as_fast_as_the_caps_allow_in_each_direction(direction, speed):
+    unit = np.array(direction) / math.hypot(*direction)
+    vx, vy = envelope_velocity(unit, "box")
+    assert math.hypot(vx, vy) == pytest.approx(speed)
+    assert (vx, vy) == pytest.approx(tuple(speed * unit))  # the direction kept
+    assert max(abs(vx), abs(vy)) == pytest.approx(0.5)  # one component at its cap
+    half = envelope_velocity(unit * 0.5, "box")  # half the field's length: half the speed
+    assert math.hypot(*half) == pytest.approx(speed / 2)
+    disc = envelope_velocity(unit, "disc")  # the seed's: 0.5 m/s in every direction
+    assert math.hypot(*disc) == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize(
+    ("travel", "side", "error", "new_side"),
+    [
+        (0.0, 1, -math.pi / 4, 1),  # straight ahead: turn right by 45 degrees, travel on the left
+        (0.0, -1, math.pi / 4, -1),  # ... or left, the side it already had
+        (0.0, 0, -math.pi / 4, 1),  # no side yet: the shorter turn (a tie: the left side)
+        (1.0, -1, 1.0 - math.pi / 4, 1),  # the left side's turn is 1.57 rad shorter: taken
+        (0.2, -1, 0.2 + math.pi / 4, -1),  # the left is shorter by 0.4 rad only (< 0.45): kept
+        (math.pi, 1, 3 * math.pi / 4, 1),  # behind: 135 degrees round
+    ],
+)
+def test_the_diagonal_heading_puts_the_travel_45_degrees_off_and_keeps_its_side(
+    travel, side, error, new_side
+):
+    got, got_side = diagonal_error(travel, side, switch=0.45)
+    assert got == pytest.approx(error) and got_side == new_side
+    # after the turn, the travel is 45 degrees off the heading, to the side's side
+    assert wrap_angle(travel - got) == pytest.approx(new_side * math.pi / 4)
+
+
+def test_the_strip_is_narrowest_sideways():
+    # half-extents 0.1 m (x) and 0.2 m (y): across the travel 0.2 m ahead, 0.1 m sideways, and
+    # (0.1 + 0.2) / sqrt(2) = 0.2121 m on the diagonal
+    assert strip_half_width(0.0) == pytest.approx(FOOTPRINT_HALF_WIDTH)
+    assert strip_half_width(math.pi / 2) == pytest.approx(FOOTPRINT_HALF_LENGTH)
+    assert strip_half_width(math.pi / 4) == pytest.approx(0.3 / math.sqrt(2))
+
+
+def corridor(half_width, length=3.0, start=-0.5):
+    """Two walls along x, ``half_width`` either side of the robot, as laser points."""
+    x = np.arange(start, length, 0.02)
+    return np.vstack([np.column_stack([x, np.full_like(x, s * half_width)]) for s in (1, -1)])
+
+
+def test_a_narrow_passage_turns_the_robot_towards_sideways():
+    params = FieldParams()  # margin 0.05 m beside the strip, 0.8 m ahead
+    # open space, or a corridor 0.6 m wide: the diagonal's strip (0.2121 + 0.05 m) fits
+    assert travel_offset(np.zeros((0, 2)), AHEAD, params) == pytest.approx(math.pi / 4)
+    assert travel_offset(corridor(0.30), AHEAD, params) == pytest.approx(math.pi / 4)
+    # 0.5 m wide: 0.25 m either side; at 55 degrees the strip is 0.1 sin + 0.2 cos = 0.1966 m,
+    # + 0.05 = 0.2466 < 0.25 fits, while 45 degrees (0.2621) does not
+    assert travel_offset(corridor(0.25), AHEAD, params) == pytest.approx(math.radians(55))
+    # 0.34 m wide (0.17 m either side): only sideways (0.1 + 0.05) fits
+    assert travel_offset(corridor(0.17), AHEAD, params) == pytest.approx(math.pi / 2)
+    # the same corridor starting 1 m ahead is beyond the reach: still the diagonal
+    assert travel_offset(corridor(0.17, start=1.0), AHEAD, params) == pytest.approx(math.pi / 4)
+    # a wall straight across the way, nothing fits: the diagonal (the field slows the robot)
+    wall = np.column_stack([np.full(50, 0.5), np.linspace(-1, 1, 50)])
+    assert travel_offset(wall, AHEAD, params) == pytest.approx(math.pi / 4)
+
+
+def test_in_the_open_the_default_field_travels_on_the_diagonal_at_071():
+    controller, goal = PotentialField(), (10.0, 0.0, 0.0)
+    pose, nothing = (0.0, 0.0, 0.0), np.zeros((0, 2))
+    speeds = []
+    for k in range(90):  # 3 s at 30 Hz, each command held for a tick (straight chords)
+        (vx, vy, va), _ = controller.step(k / 30, pose, goal, nothing)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        pose = (
+            pose[0] + (c * vx - s * vy) / 30,
+            pose[1] + (s * vx + c * vy) / 30,
+            pose[2] + va / 30,
+        )
+        speeds.append(math.hypot(vx, vy))
+    assert pose[2] == pytest.approx(-math.pi / 4, abs=0.02)  # 45 degrees right of the travel
+    # the heading error decays by the gain, exp(-2.5 t): 4e-4 rad left, 0.7071 * (1 - 4e-4)
+    assert speeds[-1] == pytest.approx(0.5 * math.sqrt(2), abs=1e-3)
+    assert abs(pose[1]) < 0.02  # and on the line to the goal
+
+
+def test_the_horizon_of_what_is_in_the_way_grows_with_the_speed():
+    # a point 0.5 m before the footprint along the diagonal: beyond the 0.4 m horizon at
+    # 0.5 m/s, within 0.4 * 1.414 = 0.566 m at 0.71 m/s
+    diagonal = np.array([1.0, 1.0]) / math.sqrt(2)
+    front = FOOTPRINT_HALF_LENGTH * diagonal[0] + FOOTPRINT_HALF_WIDTH * diagonal[1]
+    point = ((front + 0.5) * diagonal)[None, :]
+    goal = (3.0, 3.0, 0.0)
+    _, box = PotentialField().step(0.0, (0.0, 0.0, 0.0), goal, point)
+    _, disc = PotentialField(params=FieldParams(envelope="disc")).step(
+        0.0, (0.0, 0.0, 0.0), goal, point
+    )
+    assert math.isfinite(box.d_min) and not math.isfinite(disc.d_min)

@@ -6,9 +6,12 @@ import pytest
 from services.controller.rope import (
     RopeParams,
     away_from_nearest,
+    blocked_ahead,
+    face_goal,
     follow_target,
     hospital_mode,
     repel_command,
+    stop_distance,
     turn_on_spot,
 )
 
@@ -106,3 +109,23 @@ def test_without_a_path_of_its_own_goal_the_robot_stands():
     goal = (3.0, 0.0, 0.0)
     assert follow_target(np.zeros(2), goal, None, False, params) is None
     assert follow_target(np.zeros(2), goal, np.array([[0.0, 0.0]]), False, params) is None
+
+
+def test_the_stop_distance_grows_with_the_speed_beyond_one_axis_cap():
+    params = RopeParams()  # 0.04 m up to 0.5 m/s
+    assert stop_distance((0.3, 0.0), params) == pytest.approx(0.04)
+    assert stop_distance((0.0, -0.5), params) == pytest.approx(0.04)
+    # 0.71 m/s on the diagonal: 0.04 * 0.7071 / 0.5 = 0.0566 m, the same scans to stop
+    assert stop_distance((0.5, 0.5), params) == pytest.approx(0.04 * math.sqrt(2))
+    # a point 0.05 m ahead of the footprint's front stops the fast robot, not the slow one
+    point = np.array([[0.1 + 0.05, 0.0]])
+    assert blocked_ahead(point, (0.5, 0.5), stop_distance((0.5, 0.5), params))
+    assert not blocked_ahead(point, (0.5, 0.0), stop_distance((0.5, 0.0), params))
+
+
+def test_the_goals_heading_is_held_within_the_face_radius():
+    params = RopeParams()  # 1 m
+    goal = (2.0, 0.0, 1.5)
+    assert face_goal(np.array([1.1, 0.0]), goal, params) == 1.5  # 0.9 m away: face it
+    assert face_goal(np.array([0.9, 0.0]), goal, params) is None  # 1.1 m: free
+    assert face_goal(np.array([1.1, 0.0]), goal, RopeParams(face_radius=0.0)) is None

@@ -1,0 +1,72 @@
+"""The hospital controller's pure parts (rope and field) on the simulator core, no middleware."""
+
+import math
+
+import numpy as np
+import pytest
+
+from common.features import scan_points
+from common.geometry import relative
+from common.world import world_from_dict
+from services.controller.potential_field import FieldParams, PotentialField
+from services.controller.rope import RopeParams, follow_target
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
+
+
+def corridor(width, length=8.0, heading=0.0):
+    """A straight corridor along +x, ``width`` wide, closed at both ends; the robot starts at
+    its west end facing ``heading`` (rad)."""
+    h = width / 2
+    corners = [(0.0, -h), (length, -h), (length, h), (0.0, h)]
+    return world_from_dict(
+        {
+            "points": [{"x": x, "y": y} for x, y in corners],
+            "walls": [[0, 1], [1, 2], [2, 3], [3, 0]],
+            "sim": {"start": {"x": 0.5, "y": 0.0, "a": heading}},
+        }
+    )
+
+
+def drive(world, field, goal_x, timeout=30.0):
+    """Follow a straight path east from the start to ``x = goal_x`` on the odometry (whose
+    frame is the start pose): the truth's (stamp, x) per tick and the core."""
+    core, controller, rope = SimCore(world), PotentialField(params=field), RopeParams()
+    start = (world.sim.start.x, world.sim.start.y, world.sim.start.a)
+    gx, gy, ga = relative(start, (goal_x, start[1], 0.0))  # the goal in the odometry frame
+    path, goal = np.array([[0.0, 0.0], [gx, gy]]), (gx, gy, ga)
+    tick, track = core.observe(), []
+    while tick.stamp < timeout and math.dist(tick.odom[:2], (gx, gy)) > 0.03:
+        points, _ = scan_points(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)
+        target = follow_target(np.array(tick.odom[:2]), goal, path, True, rope)
+        command, _ = controller.step(tick.stamp, tick.odom, target, points)
+        core.set_command(*command)
+        tick = core.step()
+        track.append((tick.stamp, tick.truth[0]))
+    return np.array(track), core
+
+
+def mean_speed(track, x0, x1):
+    """Metres per second of simulated time between crossing x0 and x1 (the truth's)."""
+    t0 = track[np.argmax(track[:, 1] >= x0), 0]
+    t1 = track[np.argmax(track[:, 1] >= x1), 0]
+    return (x1 - x0) / (t1 - t0)
+
+
+def test_a_wide_corridor_is_driven_on_the_diagonal_at_more_than_065_m_s():
+    track, core = drive(corridor(1.2), FieldParams(), goal_x=7.0)
+    # the 4 m in the middle, after the first turn to the diagonal and before the slow down
+    assert mean_speed(track, 2.0, 6.0) > 0.65
+    assert core.collisions == 0 and core.min_clearance >= 0.04
+    # the seed's envelope and heading: 0.5 m/s at most in any direction
+    seed, _ = drive(corridor(1.2), FieldParams(envelope="disc", heading="travel"), goal_x=7.0)
+    assert mean_speed(seed, 2.0, 6.0) == pytest.approx(0.5, abs=0.01)
+
+
+def test_a_narrow_corridor_is_driven_sideways_with_the_clearance_kept():
+    # 0.4 m wide: the diagonal's strip, 2 x 0.2121 m, would leave 1 cm either side; sideways
+    # (0.2 m wide) leaves 0.1 m, at 0.5 m/s; it starts sideways (facing north: it fits no
+    # other way) and must stay so
+    track, core = drive(corridor(0.4, heading=math.pi / 2), FieldParams(), goal_x=7.0)
+    assert core.collisions == 0 and core.min_clearance >= 0.04
+    assert mean_speed(track, 2.0, 6.0) == pytest.approx(0.5, abs=0.02)
+    assert abs(math.cos(core.truth[2])) < math.cos(math.radians(80))  # turned sideways
