@@ -325,7 +325,7 @@ class PotentialField:
             repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(smoothed * scale, repulsive, d_min, self.params)
-        error = self._heading_error(smoothed, pose, look, points)
+        error = self._heading_error(smoothed, pose, look, points, distance)
         va = float(np.clip(self.params.heading_gain * error, -MAX_VA, MAX_VA))
         vx, vy = envelope_velocity(v, self.params.envelope)
         return (vx, vy, va), Fields(attractive, repulsive, np.array([vx, vy]), d_min)
@@ -336,9 +336,12 @@ class PotentialField:
         pose: tuple[float, float, float],
         look: float | None,
         points: FloatArray,
+        distance: float,
     ) -> float:
         """The heading error (rad) to turn by: to the look heading (``look_error``), else to
-        the travel or off it (``travel_offset``, ``diagonal_error``)."""
+        the travel or off it (``travel_offset``, ``diagonal_error``); off it, none within
+        ``slow_down`` of the goal (``distance``, m), where the travel's direction is noise and
+        a turn would only swing the footprint's corners out."""
         travel = math.atan2(smoothed[1], smoothed[0])
         if look is not None or self.params.heading == "travel":
             return wrap_angle(
@@ -348,6 +351,8 @@ class PotentialField:
                     self.params.look_reach,
                 )
             )
+        if distance < self.params.slow_down:
+            return 0.0
         unit = smoothed / max(float(np.hypot(*smoothed)), 1e-9)
         left, right = flanks(points, unit, self.params.narrow_reach)
         error, self.side = diagonal_error(

@@ -62,11 +62,11 @@ def test_a_wide_corridor_is_driven_on_the_diagonal_at_more_than_065_m_s():
     assert mean_speed(seed, 2.0, 6.0) == pytest.approx(0.5, abs=0.01)
 
 
-def test_a_narrow_corridor_is_driven_sideways_with_the_clearance_kept():
-    # 0.4 m wide: the diagonal's strip, 2 x 0.2121 m, would leave 1 cm either side; sideways
-    # (0.2 m wide) leaves 0.1 m, at 0.5 m/s; it starts sideways (facing north: it fits no
-    # other way) and must stay so
-    track, core = drive(corridor(0.4, heading=math.pi / 2), FieldParams(), goal_x=7.0)
+def test_a_narrow_corridor_is_driven_facing_the_travel_with_the_clearance_kept():
+    # 0.55 m wide: the diagonal's strip, 2 x 0.2121 m, would leave 6.3 cm either side, less
+    # than its 5 cm margin once the robot is 1.3 cm off the middle; facing the travel (0.4 m
+    # wide) leaves 7.5 cm, at 0.5 m/s
+    track, core = drive(corridor(0.55), FieldParams(), goal_x=7.0)
     assert core.collisions == 0 and core.min_clearance >= 0.04
     assert mean_speed(track, 2.0, 6.0) == pytest.approx(0.5, abs=0.02)
-    assert abs(math.cos(core.truth[2])) < math.cos(math.radians(80))  # turned sideways
+    assert abs(math.sin(core.truth[2])) < math.sin(math.radians(5))  # facing east

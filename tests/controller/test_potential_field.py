@@ -12,6 +12,8 @@ from services.controller.potential_field import (
     combine,
     diagonal_error,
     envelope_velocity,
+    flank_side,
+    flanks,
     look_error,
     repulsive_field,
     strip_half_width,
@@ -204,21 +206,57 @@ def corridor(half_width, length=3.0, start=-0.5):
     return np.vstack([np.column_stack([x, np.full_like(x, s * half_width)]) for s in (1, -1)])
 
 
-def test_a_narrow_passage_turns_the_robot_towards_sideways():
+def test_the_flanks_are_the_nearest_points_beside_the_line_of_travel():
+    points = np.array(
+        [
+            [0.3, 0.4],  # ahead, 0.4 m to the left
+            [0.5, 0.6],  # ahead, farther left
+            [-0.2, -0.25],  # beside the robot, 0.25 m right: its corners reach 0.2236 m back
+            [-0.3, -0.1],  # behind that: not a flank
+            [0.9, -0.05],  # beyond the 0.8 m reach
+        ]
+    )
+    assert flanks(points, AHEAD, 0.8) == pytest.approx((0.4, 0.25))
+    # travelling left (+y), the same points: (0.5, 0.6) is 0.5 m to the right of the line x = 0
+    # travelling left (+y) instead: the line is x = 0; (0.3, 0.4) is 0.3 m to its right,
+    # (-0.3, -0.1) 0.3 m to its left (0.1 m back: beside the robot now)
+    assert flanks(points, np.array([0.0, 1.0]), 0.8) == pytest.approx((0.3, 0.3))
+    assert flanks(np.zeros((0, 2)), AHEAD, 0.8) == (math.inf, math.inf)
+
+
+def test_a_narrow_passage_turns_the_robot_to_face_its_travel():
     params = FieldParams()  # margin 0.05 m beside the strip, 0.8 m ahead
+
+    def offset(points):
+        return travel_offset(*flanks(points, AHEAD, params.narrow_reach), params)
+
     # open space, or a corridor 0.6 m wide: the diagonal's strip (0.2121 + 0.05 m) fits
-    assert travel_offset(np.zeros((0, 2)), AHEAD, params) == pytest.approx(math.pi / 4)
-    assert travel_offset(corridor(0.30), AHEAD, params) == pytest.approx(math.pi / 4)
-    # 0.5 m wide: 0.25 m either side; at 55 degrees the strip is 0.1 sin + 0.2 cos = 0.1966 m,
-    # + 0.05 = 0.2466 < 0.25 fits, while 45 degrees (0.2621) does not
-    assert travel_offset(corridor(0.25), AHEAD, params) == pytest.approx(math.radians(55))
-    # 0.34 m wide (0.17 m either side): only sideways (0.1 + 0.05) fits
-    assert travel_offset(corridor(0.17), AHEAD, params) == pytest.approx(math.pi / 2)
+    assert offset(np.zeros((0, 2))) == pytest.approx(math.pi / 4)
+    assert offset(corridor(0.30)) == pytest.approx(math.pi / 4)
+    # 0.5 m wide, 0.25 m either side: less than 0.2621, so it faces the travel
+    assert offset(corridor(0.25)) == 0.0
     # the same corridor starting 1 m ahead is beyond the reach: still the diagonal
-    assert travel_offset(corridor(0.17, start=1.0), AHEAD, params) == pytest.approx(math.pi / 4)
-    # a wall straight across the way, nothing fits: the diagonal (the field slows the robot)
-    wall = np.column_stack([np.full(50, 0.5), np.linspace(-1, 1, 50)])
-    assert travel_offset(wall, AHEAD, params) == pytest.approx(math.pi / 4)
+    assert offset(corridor(0.25, start=1.0)) == pytest.approx(math.pi / 4)
+    # a wall straight across the way: facing it, both flanks in view
+    assert offset(np.column_stack([np.full(50, 0.5), np.linspace(-1, 1, 50)])) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("left", "right", "side"),
+    [
+        (0.3, math.inf, -1),  # a wall on the left: travel to the robot's right, the left in view
+        (math.inf, 0.3, 1),
+        (0.3, 0.5, -1),  # nearer by 0.2 m
+        (0.3, 0.35, 0),  # nearer by only 0.05 m: either side
+        (0.7, math.inf, 0),  # beyond 0.6 m: free
+    ],
+)
+def test_the_side_keeps_the_nearer_flank_in_the_lasers_view(left, right, side):
+    assert flank_side(left, right, FieldParams()) == side
+    if side:  # the heading that side gives leaves the near flank within the laser's +-2 rad
+        error, _ = diagonal_error(0.0, -side, 0.35, prefer=side)
+        near_flank = math.pi / 2 if side == -1 else -math.pi / 2  # abeam, robot frame now
+        assert abs(wrap_angle(near_flank - error)) < 2.0
 
 
 def test_in_the_open_the_default_field_travels_on_the_diagonal_at_071():
