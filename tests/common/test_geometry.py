@@ -1,6 +1,7 @@
 """Geometry helpers against hand-worked cases and an independent dense-sampling reference."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -9,12 +10,16 @@ from hypothesis import strategies as st
 
 from common.geometry import (
     box_hits,
+    box_polygon,
     compose,
     footprint_clearance,
     point_in_polygon,
     point_segment_distance,
+    polygon_segments,
     relative,
+    segment_distances,
     segments_cross,
+    segments_touch,
     wrap_angle,
     wrap_angles,
 )
@@ -154,6 +159,30 @@ def test_box_hits_hand_cases():
     assert box_hits(local, HL, HW).tolist() == [False, True, True, False, True]
 
 
+def test_box_hits_counts_a_segment_ending_exactly_on_each_edge():
+    """A segment that stops exactly on an edge hits the box: "touch or cross" is the contract.
+
+    The box is 0.25 m by 0.5 m (|x| <= 0.125, |y| <= 0.25) so that every edge and every end
+    below is a binary-exact number; each segment comes from outside, straight at one edge, and
+    ends on it (given both ways round). The last two stop 0.125 m short of the front and the
+    back edge.
+    """
+    local = np.array(
+        [
+            [0.5, 0.0, 0.125, 0.0],  # ends on the front edge x = 0.125
+            [-0.5, 0.0, -0.125, 0.0],  # ends on the back edge x = -0.125
+            [0.0, 0.5, 0.0, 0.25],  # ends on the left edge y = 0.25
+            [0.0, -0.5, 0.0, -0.25],  # ends on the right edge y = -0.25
+            [0.5, 0.0, 0.25, 0.0],  # 0.125 m ahead of the front edge
+            [-0.5, 0.0, -0.25, 0.0],  # 0.125 m behind the back edge
+        ]
+    )
+    expected = [True, True, True, True, False, False]
+    assert box_hits(local, 0.125, 0.25).tolist() == expected
+    reversed_ends = local[:, [2, 3, 0, 1]]
+    assert box_hits(reversed_ends, 0.125, 0.25).tolist() == expected
+
+
 # ---------------------------------------------------------------------------------------------
 # angles and poses
 
@@ -169,6 +198,19 @@ def test_wrap_angle_range_and_equivalence(angle):
     v = float(wrap_angles(np.array([angle]))[0])
     assert -math.pi < v <= math.pi
     assert math.cos(v - w) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_wrap_angles_works_in_double_precision_for_float32_input():
+    """A float32 array is wrapped in float64 (the declared ``FloatArray``), not in float32.
+
+    100.0 and 3.0 are exact in float32. 100 rad wraps to 100 - 16 turns = 100 - 32 pi
+    = -0.53096... rad; float32 arithmetic would be about 2e-6 rad off, and would nudge 3.0
+    (already inside (-pi, pi]) by one float32 step.
+    """
+    got = wrap_angles(np.array([100.0, 3.0], dtype=np.float32))
+    assert got.dtype == np.float64
+    assert got[0] == pytest.approx(100.0 - 32.0 * math.pi, abs=1e-12)
+    assert got[1] == pytest.approx(3.0, abs=1e-12)
 
 
 def test_wrap_angle_hand_cases():
@@ -229,6 +271,10 @@ def test_point_segment_distance_hand_case():
         ([0, 0, 1, 0], [0, 1, 1, 1], False),  # parallel
         ([0, 0, 2, 0], [1, 0, 3, 0], False),  # collinear overlap
         ([0, 0, 1, 0], [2, -1, 2, 1], False),  # would cross if extended
+        # short segments: 0.5 m each at right angles, a cross product of 0.25 (not ~1)
+        ([0, 0, 0.5, 0], [0.25, -0.25, 0.25, 0.25], True),
+        ([0, 0, 2, 0], [1, 1, 1, 0], False),  # T: an endpoint *ending* on the other's middle
+        ([0, 0, 1, 0], [1.5, -1, 1.5, 1], False),  # would cross if extended by half (t = 1.5)
     ],
 )
 def test_segments_cross(first, second, cross):
@@ -256,3 +302,157 @@ U_SHAPE = np.array([[0, 0], [3, 0], [3, 3], [2, 3], [2, 1], [1, 1], [1, 3], [0, 
 def test_point_in_polygon(point, inside):
     assert point_in_polygon(point, U_SHAPE) is inside
     assert point_in_polygon(point, U_SHAPE[::-1]) is inside  # orientation does not matter
+
+
+# a right triangle away from the axes; its slanted edge is the line x + y = 6 (m)
+TRIANGLE = np.array([[1, 1], [5, 1], [1, 5]], dtype=float)
+
+
+@pytest.mark.parametrize(
+    ("point", "inside"),
+    [
+        ((2.9, 3.0), True),  # x + y = 5.9: 0.1 m inside the slanted edge (along x)
+        ((3.1, 3.0), False),  # x + y = 6.1: 0.1 m outside it
+        ((2.0, 3.9), True),  # x + y = 5.9 again, 0.1 m below the edge (along y)
+        ((2.0, 4.1), False),  # 0.1 m above it
+        ((1.5, 1.5), True),  # near the right-angle corner (1, 1)
+        ((0.9, 3.0), False),  # left of the vertical edge x = 1
+    ],
+)
+def test_point_in_polygon_slanted_edge(point, inside):
+    """The U shape has only axis-parallel edges; a slanted one checks where a crossing lies."""
+    assert point_in_polygon(point, TRIANGLE) is inside
+    assert point_in_polygon(point, TRIANGLE[::-1]) is inside
+
+
+def test_polygon_segments_closes_the_outline():
+    """Each corner to the next and the last back to the first, as floats (m) from integers."""
+    got = polygon_segments([[0, 0], [2, 0], [0, 1]])
+    assert got.dtype == np.float64
+    assert got.tolist() == [[0, 0, 2, 0], [2, 0, 0, 1], [0, 1, 0, 0]]
+
+
+def test_box_polygon_hand_cases():
+    """Corners front-left, rear-left, rear-right, front-right (counter-clockwise), in metres."""
+    # facing +y (a = pi/2) from (1, 2), 4 m long and 2 m wide: the front is at y = 2 + 2 = 4,
+    # the rear at y = 0; the box's left (+y in its frame) is world -x, at x = 1 - 1 = 0
+    np.testing.assert_allclose(
+        box_polygon(1.0, 2.0, math.pi / 2, 4.0, 2.0),
+        [[0.0, 4.0], [0.0, 0.0], [2.0, 0.0], [2.0, 4.0]],
+        atol=1e-12,
+    )
+    # a 3-4-5 heading, cos a = 0.8 and sin a = 0.6, 10 m by 5 m at (1, -2): the box-frame corner
+    # (hl, hw) = (5, 2.5) turns to (5 * 0.8 - 2.5 * 0.6, 5 * 0.6 + 2.5 * 0.8) = (2.5, 5), and
+    # (-5, 2.5) to (-5.5, -1); the other two are their opposites through the centre
+    np.testing.assert_allclose(
+        box_polygon(1.0, -2.0, math.atan2(0.6, 0.8), 10.0, 5.0),
+        [[3.5, 3.0], [-4.5, -3.0], [-1.5, -7.0], [6.5, -1.0]],
+        atol=1e-12,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# segment pairs: touch and distance
+
+
+def _orientation(ax, ay, bx, by, cx, cy):
+    """The turn a -> b -> c: +1 left, -1 right, 0 collinear (exact for integers)."""
+    cross = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    return (cross > 0) - (cross < 0)
+
+
+def _reference_touch(f, g):
+    """Orientation test: two non-parallel segments meet iff neither has both ends strictly on
+    one side of the other's line. Parallel pairs (and points) never count, as documented."""
+    if (f[2] - f[0]) * (g[3] - g[1]) - (f[3] - f[1]) * (g[2] - g[0]) == 0:
+        return False
+    g_sides = _orientation(*f, *g[:2]) * _orientation(*f, *g[2:])
+    f_sides = _orientation(*g, *f[:2]) * _orientation(*g, *f[2:])
+    return g_sides <= 0 and f_sides <= 0
+
+
+int_segment_st = st.tuples(*[st.integers(-3, 3)] * 4)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    first=st.lists(int_segment_st, min_size=1, max_size=3),
+    second=st.lists(int_segment_st, min_size=1, max_size=3),
+)
+def test_segments_touch_matches_orientation_test(first, second):
+    """Integer ends (m) on a small grid: touches at ends and T junctions come up often, and
+    every product is exact, so the orientation reference has no rounding to allow for."""
+    got = segments_touch(np.array(first, dtype=float), np.array(second, dtype=float))
+    expected = [[_reference_touch(f, g) for g in second] for f in first]
+    assert got.tolist() == expected
+
+
+def test_segments_touch_hand_cases():
+    """Each of the four ends touching exactly counts; a miss, an extension, parallels do not."""
+    first = np.array([[0, 0, 2, 0]], dtype=float)  # along x, 2 m
+    second = np.array(
+        [
+            [1, -1, 1, 1],  # a plus: both at their middles
+            [1, 0, 1, 1],  # starts on first's middle (u = 0)
+            [1, 1, 1, 0],  # ends on first's middle (u = 1)
+            [2, 0, 3, 1],  # starts at first's end (t = 1, u = 0)
+            [-1, -1, 0, 0],  # ends at first's start (t = 0, u = 1)
+            [1, 0.5, 1, 1.5],  # above first: would reach it if extended back (u = -0.5)
+            [3, -1, 3, 1],  # beyond first's end: first would reach it if extended (t = 1.5)
+            [0, 1, 2, 1],  # parallel, 1 m away
+            [1, 0, 3, 0],  # collinear and overlapping: parallel, so not counted
+        ],
+        dtype=float,
+    )
+    expected = [True, True, True, True, True, False, False, False, False]
+    assert segments_touch(first, second).tolist() == [expected]
+    assert segments_touch(second, first).tolist() == [[e] for e in expected]
+
+
+def test_segments_touch_is_quiet_for_parallel_pairs():
+    """A parallel pair divides by zero (x / 0, and 0 / 0 when collinear); the answer is False
+    without a RuntimeWarning (it runs on every landmark sight line, every scan)."""
+    first = np.array([[0, 0, 2, 0]], dtype=float)
+    parallel = np.array([[0, 1, 2, 1], [1, 0, 3, 0]], dtype=float)  # 1 m apart; collinear
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert segments_touch(first, parallel).tolist() == [[False, False]]
+
+
+def test_segment_distances_hand_cases():
+    """Each of the four end-to-segment distances is the unique nearest in one pair (m).
+
+    F0 runs along x from (0, 0) to (4, 0); F1 up x = 0 from y = 2 to 5.
+    S0 (x = 2, y 1..3): its start (2, 1) is 1 above F0; F1 and S0 overlap in y by 1, 2 apart.
+    S1 from (1, -1) to (3, 1) crosses F0 at (2, 0); from F1's start (0, 2) to S1's line
+    y = x - 2 the foot is (2, 0), on S1, at |0 - 2 - 2| / sqrt 2 = 2 sqrt 2.
+    S2 (x = 6, y -3..3): 2 from F0's end (4, 0); 6 from F1 (overlap in y).
+    S3 from (3, 5) down to (3, 1): its end is 1 above F0; 3 from F1 (overlap in y).
+    """
+    first = np.array([[0, 0, 4, 0], [0, 2, 0, 5]], dtype=float)
+    second = np.array([[2, 1, 2, 3], [1, -1, 3, 1], [6, -3, 6, 3], [3, 5, 3, 1]], dtype=float)
+    expected = [[1.0, 0.0, 2.0, 1.0], [2.0, 2.0 * math.sqrt(2.0), 6.0, 3.0]]
+    got = segment_distances(first, second)
+    assert got.shape == (2, 4)
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+    np.testing.assert_allclose(segment_distances(second, first), np.transpose(expected), atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    first=st.lists(segment_st, min_size=1, max_size=3),
+    second=st.lists(segment_st, min_size=1, max_size=3),
+)
+def test_segment_distances_match_dense_sampling(first, second):
+    """Sampling ``f`` densely, the nearest sample's exact distance to ``g`` is at least the
+    true distance and at most half a sample step (m) more (distance to g is 1-Lipschitz)."""
+    got = segment_distances(np.array(first, dtype=float), np.array(second, dtype=float))
+    assert got.shape == (len(first), len(second))
+    n = 4001
+    t = np.linspace(0.0, 1.0, n)
+    for i, (x1, y1, x2, y2) in enumerate(first):
+        step = math.hypot(x2 - x1, y2 - y1) / (n - 1)
+        xs, ys = x1 + t * (x2 - x1), y1 + t * (y2 - y1)
+        for j, g in enumerate(second):
+            ref = float(np.min(_dist_points_to_segment(xs, ys, *g)))
+            assert ref - step / 2 - 1e-9 <= got[i, j] <= ref + 1e-9
