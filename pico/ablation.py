@@ -57,7 +57,7 @@ IMPROVEMENTS = (
     ),
     Improvement(
         "envelope",
-        ("controller.field.envelope", "controller.field.heading"),
+        ("controller.field.envelope", "controller.field.heading", "controller.field.blind_scale"),
         ("escape", "hospital"),
         "the caps' box, diagonal",
     ),
