@@ -83,14 +83,14 @@ class FieldParams(StrictModel):
     # robot to face its travel (``travel_offset``)
     narrow_reach: float = Field(0.8, ge=0)
     narrow_margin: float = Field(0.05, ge=0)  # m kept free beside the swept strip
-    passage: float = Field(0.9, ge=0)  # m: flanks nearer than this together make a passage
     # m: a flank this near, nearer than the other by ``flank_margin``, is kept in the laser's
     # view (``flank_side``)
     flank_near: float = Field(0.6, ge=0)
     flank_margin: float = Field(0.1, ge=0)
-    # the speed's factor while the travel is more than ``look_reach`` off the heading, behind
+    # the speed's factor while the travel is more than ``blind_angle`` off the heading, behind
     # the laser's view (a turn to face a travel behind takes 1 s or more); 1: none (the seed's)
-    blind_scale: float = Field(0.4, gt=0, le=1)
+    blind_scale: float = Field(0.6, gt=0, le=1)
+    blind_angle: float = Field(2.0, gt=0)  # rad: the laser's edge
 
     @model_validator(mode="after")
     def _influence_beyond_d_min_t(self) -> FieldParams:
@@ -235,14 +235,11 @@ def flanks(points: FloatArray, travel: FloatArray, reach: float) -> tuple[float,
 
 def travel_offset(left: float, right: float, params: FieldParams) -> float:
     """How far (rad) off the heading to travel, given the ``flanks`` (m): on the diagonal (45
-    degrees: 0.71 m/s), unless the passage is narrow: both flanks together nearer than
-    ``passage`` (a doorway, a corridor), or either within the diagonal's swept strip and
-    ``narrow_margin`` (something in the way). Then facing the travel (0.5 m/s), whose strip is
-    1.2 cm narrower a side and whose laser sees both flanks (on the diagonal, one flank from
-    70 degrees back is behind the laser's +-2 rad)."""
+    degrees: 0.71 m/s) where its swept strip, ``narrow_margin`` wider, is free; else facing
+    the travel (0.5 m/s), whose strip is 1.2 cm narrower a side and whose laser sees both
+    flanks (on the diagonal, one flank from 70 degrees back is behind the laser's +-2 rad)."""
     free = strip_half_width(math.pi / 4) + params.narrow_margin
-    narrow = left + right < params.passage or min(left, right) <= free
-    return 0.0 if narrow else math.pi / 4
+    return math.pi / 4 if min(left, right) > free else 0.0
 
 
 def flank_side(left: float, right: float, params: FieldParams) -> int:
@@ -334,7 +331,7 @@ class PotentialField:
         v = combine(smoothed * scale, repulsive, d_min, self.params)
         error = self._heading_error(smoothed, pose, look, points, distance)
         va = float(np.clip(self.params.heading_gain * error, -MAX_VA, MAX_VA))
-        if abs(math.atan2(v[1], v[0])) > self.params.look_reach:
+        if abs(math.atan2(v[1], v[0])) > self.params.blind_angle:
             v = v * self.params.blind_scale
         vx, vy = envelope_velocity(v, self.params.envelope)
         return (vx, vy, va), Fields(attractive, repulsive, np.array([vx, vy]), d_min)

@@ -225,7 +225,7 @@ def test_the_flanks_are_the_nearest_points_beside_the_line_of_travel():
 
 
 def test_a_narrow_passage_turns_the_robot_to_face_its_travel():
-    params = FieldParams()  # a passage: flanks within 0.9 m together; the strip's margin 5 cm
+    params = FieldParams()  # the diagonal's strip 0.2121 m and a margin of 5 cm
 
     def offset(points):
         return travel_offset(*flanks(points, AHEAD, params.narrow_reach), params)
@@ -234,25 +234,24 @@ def test_a_narrow_passage_turns_the_robot_to_face_its_travel():
         x = np.arange(-0.5, 3.0, 0.02)
         return np.column_stack([x, np.full_like(x, y)])
 
-    # open space, a corridor 1 m wide (0.5 + 0.5 m), or one wall 0.3 m to the left: diagonal
+    # open space, a corridor 0.6 m wide (0.3 + 0.3 m), or one wall 0.27 m to the left: diagonal
     assert offset(np.zeros((0, 2))) == pytest.approx(math.pi / 4)
-    assert offset(corridor(0.5)) == pytest.approx(math.pi / 4)
-    assert offset(wall(0.3)) == pytest.approx(math.pi / 4)
-    # 0.8 m wide, 0.4 m either side: a passage, so it faces the travel
-    assert offset(corridor(0.4)) == 0.0
-    # one wall 0.25 m to the right: within the diagonal's strip + margin, 0.2121 + 0.05 m
+    assert offset(corridor(0.3)) == pytest.approx(math.pi / 4)
+    assert offset(wall(0.27)) == pytest.approx(math.pi / 4)
+    # 0.5 m wide, or a wall 0.25 m to the right: within 0.2121 + 0.05 m, so it faces the travel
+    assert offset(corridor(0.25)) == 0.0
     assert offset(wall(-0.25)) == 0.0
     # the narrow corridor starting 1 m ahead is beyond the 0.8 m reach: still the diagonal
-    assert offset(corridor(0.4, start=1.0)) == pytest.approx(math.pi / 4)
+    assert offset(corridor(0.25, start=1.0)) == pytest.approx(math.pi / 4)
     # a wall straight across the way: facing it, both flanks in view
     assert offset(np.column_stack([np.full(50, 0.5), np.linspace(-1, 1, 50)])) == 0.0
 
 
 def test_travel_behind_the_lasers_view_is_slowed_down():
     nothing = np.zeros((0, 2))
-    # a goal straight behind: the travel is pi off the heading, beyond look_reach (1.8 rad)
+    # a goal straight behind: the travel is pi off the heading, beyond the laser's 2 rad
     (vx, vy, _), _ = PotentialField().step(0.0, (0.0, 0.0, 0.0), (-5.0, 0.0, 0.0), nothing)
-    assert math.hypot(vx, vy) == pytest.approx(0.4 * 0.5)  # blind_scale of 0.5 m/s along -x
+    assert math.hypot(vx, vy) == pytest.approx(0.6 * 0.5)  # blind_scale of 0.5 m/s along -x
     # ahead: full speed (0.5 m/s along x, the diagonal comes with the turn)
     (vx, vy, _), _ = PotentialField().step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), nothing)
     assert math.hypot(vx, vy) == pytest.approx(0.5)
