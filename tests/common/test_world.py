@@ -487,3 +487,268 @@ def test_cabinets_are_checked_against_the_map_naming_the_first_unknown():
     assert world.check_cabinets([known[-1], known[0]]) == [known[-1], known[0]]
     with pytest.raises(ValueError, match=re.escape(f"has no cabinet 99 (it has {known})")):
         world.check_cabinets([known[0], 99, 98])
+
+
+# ---------------------------------------------------------------------------------------------
+# Cabinet.reached off the axes, and on the square's edges
+
+# A cabinet turned by atan2(0.6, 0.8): front (0, 0) -> (0.32, 0.24), 0.4 m long along
+# d = (0.8, 0.6); the body on the left of d, corners (0.08, 0.56) and (-0.24, 0.32) =
+# front + 0.4 * (-0.6, 0.8). Outward normal n = (0.6, -0.8) (away from the centre (0.04, 0.28));
+# target = front middle (0.16, 0.12) + 0.2 * n = (0.28, -0.04), facing -n = (-0.6, 0.8), that is
+# yaw = pi - atan(4 / 3) rad; the square's side directions are n and d.
+SLANTED = Cabinet(5, np.array([[0.0, 0.0], [0.32, 0.24], [0.08, 0.56], [-0.24, 0.32]]))
+SLANTED_YAW = math.pi - math.atan(4.0 / 3.0)
+
+
+def slanted_pose(along, out, yaw=SLANTED_YAW):
+    """The pose ``along`` m along the front (d) and ``out`` m along n from the target."""
+    return (0.28 + 0.8 * along + 0.6 * out, -0.04 + 0.6 * along - 0.8 * out, yaw)
+
+
+def test_slanted_cabinet_target_faces_its_front():
+    assert SLANTED.front_normal.tolist() == pytest.approx([0.6, -0.8], abs=1e-12)
+    assert SLANTED.target == pytest.approx((0.28, -0.04, SLANTED_YAW), abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("along", "out", "reached"),
+    [
+        (0.0, 0.0, True),
+        (0.18, 0.0, True),  # 0.02 m inside the square's side edge
+        (-0.18, 0.18, True),  # near the corner away from the front
+        (0.18, -0.18, True),  # near the corner at the front's end
+        # 0.25 m along d is outside; a square turned by 90 degrees the wrong way (sides along
+        # (-0.8, 0.6) or (0.8, -0.8)) would put it 0.07 or 0.04 m from the centre, inside
+        (0.25, 0.0, False),
+        (-0.25, 0.0, False),
+        (0.0, 0.25, False),  # 0.25 m out from the front, beyond the square
+        (0.0, -0.25, False),  # 0.05 m behind the front edge: inside the cabinet
+    ],
+)
+def test_slanted_cabinet_square_follows_the_front(along, out, reached):
+    assert SLANTED.reached(slanted_pose(along, out)) is reached
+
+
+def test_slanted_cabinet_yaw_tolerance():
+    assert SLANTED.reached(slanted_pose(0.0, 0.0, SLANTED_YAW + 0.19))
+    assert not SLANTED.reached(slanted_pose(0.0, 0.0, SLANTED_YAW - 0.21))
+
+
+# A cabinet x 1.0..1.5, y 0.0..0.5 with its front on x = 1.0: target (0.75, 0.25) facing +x
+# (yaw 0), square x 0.5..1.0, y 0.0..0.5. Every number here is exact in binary (0.25, 0.5, 0.2
+# and their sums), so the edges are hit to the last bit.
+EXACT = Cabinet(2, np.array([[1.0, 0.5], [1.0, 0.0], [1.5, 0.0], [1.5, 0.5]]))
+
+
+@pytest.mark.parametrize(
+    "pose",
+    [
+        (0.5, 0.25, 0.0),  # on the far edge, 0.25 m out from the target
+        (0.75, 0.5, 0.0),  # on a side edge, 0.25 m along the front
+        (0.75, 0.0, 0.0),  # on the other side edge
+        (0.5, 0.5, 0.2),  # a corner, the yaw exactly 0.2 rad off
+        (0.75, 0.25, -0.2),
+    ],
+)
+def test_cabinet_square_and_yaw_limit_are_closed(pose):
+    assert EXACT.target == (0.75, 0.25, 0.0)
+    assert EXACT.reached(pose) is True
+
+
+# ---------------------------------------------------------------------------------------------
+# the geometry a world hands out
+
+
+def test_world_without_walls_has_an_empty_4_column_array(tmp_path):
+    # a map of cabinets only: no walls, 0 segments of [x1, y1, x2, y2]
+    data = {"points": [{"x": x, "y": y} for x, y in GOOD_CABINET], "cabinets": [SQUARE_WALLS]}
+    world = load_world(write(tmp_path, data))
+    assert world.walls.shape == (0, 4)
+    # the cabinet's 4 edges, in chain order: (-1.5, -1.5) -> (-1.1, -1.5) -> ...
+    expected = [
+        [-1.5, -1.5, -1.1, -1.5],
+        [-1.1, -1.5, -1.1, -1.1],
+        [-1.1, -1.1, -1.5, -1.1],
+        [-1.5, -1.1, -1.5, -1.5],
+    ]
+    assert world.static_segments().tolist() == expected
+
+
+def test_object_segments_are_the_closed_outlines():
+    # a triangle and a 1 x 1 m square, each outline closed back to its first corner
+    objects = [
+        {"polygon": [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]},
+        {"polygon": [[-1.5, 0.5], [-0.5, 0.5], [-0.5, 1.5], [-1.5, 1.5]]},
+    ]
+    world = world_from_dict(room(sim={"objects": objects}))
+    assert world.object_segments().tolist() == [
+        [0.0, 0.0, 1.0, 0.0],
+        [1.0, 0.0, 0.0, 1.0],
+        [0.0, 1.0, 0.0, 0.0],
+        [-1.5, 0.5, -0.5, 0.5],
+        [-0.5, 0.5, -0.5, 1.5],
+        [-0.5, 1.5, -1.5, 1.5],
+        [-1.5, 1.5, -1.5, 0.5],
+    ]
+    assert world_from_dict(room()).object_segments().shape == (0, 4)
+
+
+def test_static_segments_are_walls_then_cabinets_then_objects():
+    data = cabinet_room([(0.5, 0.5), (1.0, 0.5), (1.0, 1.0)], [(0, 1), (1, 2), (2, 0)])
+    data["sim"] = {"objects": [{"polygon": [[-1.0, 1.0], [-0.5, 1.0], [-0.5, 1.5]]}]}
+    world = world_from_dict(data)
+    rows = world.static_segments().tolist()
+    # 4 walls, cabinet 0's 4 edges, cabinet 1's 3, the object's 3
+    assert len(rows) == 4 + 4 + 3 + 3
+    assert rows[:4] == [
+        [-2.0, -2.0, 2.0, -2.0],
+        [2.0, -2.0, 2.0, 2.0],
+        [2.0, 2.0, -2.0, 2.0],
+        [-2.0, 2.0, -2.0, -2.0],
+    ]
+    assert rows[4] == [-1.5, -1.5, -1.1, -1.5]
+    assert rows[8:11] == [[0.5, 0.5, 1.0, 0.5], [1.0, 0.5, 1.0, 1.0], [1.0, 1.0, 0.5, 0.5]]
+    assert rows[11:] == [[-1.0, 1.0, -0.5, 1.0], [-0.5, 1.0, -0.5, 1.5], [-0.5, 1.5, -1.0, 1.0]]
+
+
+# ---------------------------------------------------------------------------------------------
+# refusals, the whole message: "<file>: <field and entry>: <problem>"
+
+
+def refused_exactly(path, where, problem):
+    with pytest.raises(WorldError) as info:
+        load_world(path)
+    assert str(info.value) == f"{path}: {where}: {problem}"
+
+
+def test_missing_file_message(tmp_path):
+    path = tmp_path / "nowhere.json"
+    refused_exactly(path, "cannot read world file", "No such file or directory")
+
+
+def test_top_level_array_message(tmp_path):
+    path = write(tmp_path, "[1, 2]")
+    with pytest.raises(WorldError) as info:
+        load_world(path)
+    assert str(info.value) == f"{path}: a world must be a JSON object"
+
+
+def test_unknown_top_level_key_names_the_world(tmp_path):
+    data = room()
+    data["wals"] = data.pop("walls")
+    refused_exactly(write(tmp_path, data), "world", "unknown key 'wals' (did you mean 'walls'?)")
+
+
+def test_wall_index_one_past_the_last_point(tmp_path):
+    # 4 points: index 4 is the first one out of range
+    path = write(tmp_path, room(walls=[[0, 1], [4, 2]]))
+    refused_exactly(path, "walls[1][0]", "point index 4 out of range (4 points)")
+
+
+def test_cabinet_index_out_of_range_names_the_cabinet_segment(tmp_path):
+    square = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+    # cabinet 1's points are 8..11; its segment 2 ends at point 8 + 9 = 17 of 12
+    path = write(tmp_path, cabinet_room(square, [(0, 1), (1, 2), (2, 9), (3, 0)]))
+    refused_exactly(path, "cabinets[1][2][1]", "point index 17 out of range (12 points)")
+
+
+def test_door_index_out_of_range_names_the_door_segment(tmp_path):
+    path = write(tmp_path, room(doors=[[[0, 1]], [[2, 3], [3, 6]]]))
+    refused_exactly(path, "doors[1][1][1]", "point index 6 out of range (4 points)")
+
+
+def test_empty_door_message(tmp_path):
+    path = write(tmp_path, room(doors=[[[0, 1]], []]))
+    refused_exactly(path, "doors[1]", "a door needs at least one segment")
+
+
+def test_two_start_areas_message(tmp_path):
+    square = [[0, 1], [1, 2], [2, 3], [3, 0]]
+    path = write(tmp_path, room(start_area=[square, square, square]))
+    refused_exactly(path, "start_area", "one polygon expected, got 3")
+
+
+def test_start_area_errors_name_start_area_0(tmp_path):
+    path = write(tmp_path, room(start_area=[[[0, 1], [1, 2], [2, 5], [3, 0]]]))
+    refused_exactly(path, "start_area[0][2][1]", "point index 5 out of range (4 points)")
+    path = write(tmp_path, room(start_area=[[[0, 1], [1, 2]]]), "short.json")
+    refused_exactly(path, "start_area[0]", "a polygon needs at least 3 segments, got 2")
+
+
+def test_bow_tie_names_the_two_crossing_segments(tmp_path):
+    # (0, 0) -> (1, 1) -> (1, 0) -> (0, 1): segment 0 (the rising diagonal) crosses segment 2
+    # (the falling one) at (0.5, 0.5)
+    bow_tie = [(0.0, 0.0), (1.0, 1.0), (1.0, 0.0), (0.0, 1.0)]
+    path = write(tmp_path, cabinet_room(bow_tie, [(0, 1), (1, 2), (2, 3), (3, 0)]))
+    refused_exactly(path, "cabinets[1]", "self-crossing polygon (segments 0 and 2 cross)")
+
+
+def test_bow_tie_crossing_the_last_segment(tmp_path):
+    # (0, 0) -> (1, 0) -> (0, 1) -> (1, 1): segment 1 (1, 0)-(0, 1) crosses the closing
+    # segment 3 (1, 1)-(0, 0) at (0.5, 0.5); only the pair (0, 3) is skipped as neighbours
+    bow_tie = [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
+    path = write(tmp_path, cabinet_room(bow_tie, [(0, 1), (1, 2), (2, 3), (3, 0)]))
+    refused_exactly(path, "cabinets[1]", "self-crossing polygon (segments 1 and 3 cross)")
+
+
+def test_self_crossing_object_names_its_polygon(tmp_path):
+    bow_tie = [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]
+    objects = [{"polygon": [[-1.0, -1.0], [-0.5, -1.0], [-0.5, -0.5]]}, {"polygon": bow_tie}]
+    path = write(tmp_path, room(sim={"objects": objects}))
+    refused_exactly(
+        path, "sim.objects[1].polygon", "self-crossing polygon (segments 0 and 2 cross)"
+    )
+
+
+def test_doors_closed_index_one_past_the_last_door(tmp_path):
+    data = door_room([0, 1])
+    data["sim"]["start"] = {"x": -1.0, "y": 0.0}
+    refused_exactly(
+        write(tmp_path, data), "sim.doors_closed[1]", "door index 1 out of range (1 doors)"
+    )
+
+
+def test_mover_that_goes_nowhere_message(tmp_path):
+    movers = [mover([1.0, 1.0, 0.0], [1.0, -1.0, 0.0]), mover([-1.0, 1.0, 0.5], [-1.0, 1.0, 0.5])]
+    path = write(tmp_path, room(sim={"movers": movers}))
+    refused_exactly(path, "sim.movers[1]", "init_pose and final_pose are the same place")
+
+
+def test_zero_length_finish_message(tmp_path):
+    path = write(tmp_path, room(sim={"finish": [[1.0, 1.0], [1.0, 1.0]]}))
+    refused_exactly(path, "sim.finish", "the finish line has zero length")
+
+
+def test_start_on_a_wall_message_gives_the_position(tmp_path):
+    # the inner wall x = 1, |y| <= 1 (walls[4]) through the footprint at (0.95, 0.5)
+    path = write(tmp_path, inner_wall_room("vertical", (0.95, 0.5, 0.0)))
+    refused_exactly(path, "sim.start", "the robot's footprint at (0.95, 0.5) overlaps walls[4]")
+
+
+def test_start_inside_an_object_away_from_the_diagonal(tmp_path):
+    # the object is x 0.5..1.5, y -1.5..-0.5 and the footprint at its centre (1, -1) touches
+    # none of its edges; the point (-1, -1) or (1, 1) is outside it
+    square = [[0.5, -1.5], [1.5, -1.5], [1.5, -0.5], [0.5, -0.5]]
+    data = room(sim={"start": {"x": 1.0, "y": -1.0}, "objects": [{"polygon": square}]})
+    refused_exactly(
+        write(tmp_path, data),
+        "sim.start",
+        "the robot's footprint at (1.0, -1.0) overlaps sim.objects[0]",
+    )
+
+
+def test_teleport_targets_are_checked_like_the_start(tmp_path):
+    # jump 0 lands in the open; jump 1 at (1.0, 0.25) puts the footprint across walls[4] (x = 1)
+    data = inner_wall_room("vertical", (-1.0, 0.0, 0.0))
+    data["sim"]["teleports"] = [
+        {"at_s": 5.0, "x": 0.0, "y": -1.5, "a": 1.0},
+        {"at_s": 9.0, "x": 1.0, "y": 0.25, "a": 0.0},
+    ]
+    path = write(tmp_path, data)
+    refused_exactly(
+        path, "sim.teleports[1]", "the robot's footprint at (1.0, 0.25) overlaps walls[4]"
+    )
+    data["sim"]["teleports"].pop()
+    world = load_world(write(tmp_path, data, "ok.json"))
+    assert [(j.x, j.y, j.a) for j in world.sim.teleports] == [(0.0, -1.5, 1.0)]
