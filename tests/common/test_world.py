@@ -752,3 +752,23 @@ def test_teleport_targets_are_checked_like_the_start(tmp_path):
     data["sim"]["teleports"].pop()
     world = load_world(write(tmp_path, data, "ok.json"))
     assert [(j.x, j.y, j.a) for j in world.sim.teleports] == [(0.0, -1.5, 1.0)]
+
+
+def test_neighbouring_segments_may_overlap_by_the_closing_tolerance(tmp_path):
+    # cabinet 1 is the square 0.5..1.5 m with two corners given twice, 1e-6 m apart (the chain
+    # check accepts ends within about 1e-5 x 0.5 m): segment 1 starts at (1.5 - 1e-6,
+    # 0.5 - 1e-6), just below segment 0, and segment 3 ends at (0.5 + 1e-6, 0.5 - 1e-6), so
+    # each neighbour of segment 0 crosses it 1e-6 m from the shared corner. Neighbours share a
+    # corner and are never compared; only the pairs (0, 2) and (1, 3) are, and they are apart.
+    eps = 1e-6
+    corners = [
+        (0.5, 0.5),
+        (1.5, 0.5),
+        (1.5 - eps, 0.5 - eps),
+        (1.5, 1.5),
+        (0.5, 1.5),
+        (0.5 + eps, 0.5 - eps),
+    ]
+    world = load_world(write(tmp_path, cabinet_room(corners, [(0, 1), (2, 3), (3, 4), (4, 5)])))
+    polygon = world.cabinets[1].polygon.tolist()
+    assert polygon == [[0.5, 0.5], [1.5 - eps, 0.5 - eps], [1.5, 1.5], [0.5, 1.5]]
