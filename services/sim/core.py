@@ -42,10 +42,10 @@ class BaseParams(StrictModel):
     """The base's watchdog, as on a real robot base: with no command for ``cmd_timeout_s``
     (simulated seconds) it brakes to zero, by ``brake_linear`` m/s^2 and ``brake_angular``
     rad/s^2. A controller that dies then costs at most 0.1 m at 0.71 m/s, the diagonal's best
-    (three of its periods at 30 Hz, then three ticks of braking). In lockstep every tick waits
+    (two of its periods at 30 Hz, then three ticks of braking). In lockstep every tick waits
     for its command, so the watchdog fires only when a command is lost."""
 
-    cmd_timeout_s: float = Field(0.1, gt=0, le=5.0)
+    cmd_timeout_s: float = Field(0.067, gt=0, le=5.0)
     brake_linear: float = Field(10.0, gt=0)
     brake_angular: float = Field(10.0, gt=0)
 

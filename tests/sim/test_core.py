@@ -50,11 +50,11 @@ def test_body_motion_integrates_a_constant_twist_exactly():
 
 
 def test_a_command_holds_until_the_watchdog_brakes_the_base_to_a_stop():
-    core = SimCore(square_room(8.0, noise=QUIET))  # watchdog 0.1 s, braking 10 m/s^2
+    core = SimCore(square_room(8.0, noise=QUIET))  # watchdog 0.067 s, braking 10 m/s^2
     core.set_command(0.5, 0.0, 1.0)
-    # full speed for every tick that starts within 0.1 s of the command: 0, 1/30, 2/30, 3/30
-    tick = run(core, 4)
-    assert core.truth[0] == pytest.approx(0.5 * 4 * DT, abs=2e-3)  # (an arc: turning too)
+    # full speed for every tick that starts within 0.067 s of the command: 0, 1/30, 2/30
+    tick = run(core, 3)
+    assert core.truth[0] == pytest.approx(0.5 * 3 * DT, abs=2e-3)  # (an arc: turning too)
     assert tick.events == []
     full = core.distance
     # then 10 m/s^2 takes 1/3 m/s off per tick, 10 rad/s^2 takes 1/3 rad/s: 1/6, 0 m/s
@@ -63,8 +63,8 @@ def test_a_command_holds_until_the_watchdog_brakes_the_base_to_a_stop():
     run(core, 10)
     assert core.command == (0.0, 0.0, 0.0)
     assert core.distance - full == pytest.approx((1 / 6) * DT, rel=1e-4)  # (chords)
-    # killed right after its last command: the base stood within 0.2 s, 0.056 m on
-    assert core.distance - 0.5 * DT == pytest.approx(0.5 * 3 * DT + (1 / 6) * DT, rel=1e-4)
+    # killed right after its last command: the base stood within 0.14 s, 0.039 m on
+    assert core.distance - 0.5 * DT == pytest.approx(0.5 * 2 * DT + (1 / 6) * DT, rel=1e-4)
     stood = core.distance
     run(core, 30)
     assert core.distance == stood  # and stays
