@@ -1,4 +1,7 @@
 import math
+import re
+import struct
+from typing import Annotated
 
 import msgpack
 import numpy as np
@@ -11,6 +14,7 @@ from common.messages import (
     Event,
     Goal,
     Grid,
+    Message,
     MessageError,
     Odometry,
     OpenDoor,
@@ -20,8 +24,13 @@ from common.messages import (
     Scan,
     Speak,
     Twist,
+    _wire_array,
+    array_to_wire,
     decode,
     encode,
+    pack,
+    unpack_map,
+    validated,
 )
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -248,3 +257,210 @@ def test_mangled_messages_never_raise_anything_but_a_message_error(sample, data)
             "data": data.draw(st.binary(max_size=64)),
         }
     decodes_or_refuses(msgpack.packb(fields, use_bin_type=True), type(sample))
+
+
+# ---------------------------------------------------------------------------------------------
+# the wire format byte by byte (contract section 3): msgpack built by hand, with struct for the
+# numbers (">d" is msgpack's float 64, "<f"/"<d" an array's little-endian data)
+
+
+def holder(dtype, *shape):
+    """A message with one array field, ``value``, of the contract's kinds: ranges ("<f4", N),
+    cov ("<f8", 3x3), points ("<f8", Nx2), occupancy ("|u1", NxN). Built here, not at import
+    as the module's own fields are, so that the test calls the array code itself."""
+
+    class Holder(Message):
+        value: Annotated[np.ndarray, *_wire_array(dtype, *shape)]
+
+    return Holder
+
+
+RANGES = ("<f4", None)
+COV = ("<f8", 3, 3)
+POINTS = ("<f8", None, 2)
+OCCUPANCY = ("|u1", None, None)
+
+
+def wire(dtype, shape, data):
+    return msgpack.packb({"value": {"dtype": dtype, "shape": shape, "data": data}})
+
+
+def test_a_pose_encodes_to_a_four_entry_map_of_float64s():
+    # fixmap of 4 (0x84); each key a fixstr (0xa0 + length), each value a float 64 (0xcb,
+    # big-endian), in the model's field order
+    expected = b"\x84"
+    for key, value in (("stamp", 0.5), ("x", 1.0), ("y", -2.0), ("a", 0.25)):
+        expected += bytes([0xA0 + len(key)]) + key.encode() + b"\xcb" + struct.pack(">d", value)
+    assert encode(Pose(stamp=0.5, x=1.0, y=-2.0, a=0.25)) == expected
+    assert decode(expected, Pose) == Pose(stamp=0.5, x=1.0, y=-2.0, a=0.25)
+
+
+def test_an_array_field_encodes_as_a_dtype_shape_data_map_with_binary_data():
+    # {"value": {"dtype": "<f8", "shape": [1, 2], "data": bin 16}}: the data a msgpack bin
+    # (0xc4, length 16) of the two float64s little-endian
+    expected = (
+        b"\x81\xa5value\x83\xa5dtype\xa3<f8\xa5shape\x92\x01\x02\xa4data\xc4\x10"
+        + struct.pack("<2d", 1.0, 2.0)
+    )
+    model = holder(*POINTS)
+    assert encode(model(value=np.array([[1.0, 2.0]]))) == expected
+    np.testing.assert_array_equal(decode(expected, model).value, [[1.0, 2.0]])
+
+
+def test_array_to_wire_makes_big_endian_and_fortran_order_arrays_little_endian_c_order():
+    big = np.array([1.0, -2.0], dtype=">f8")
+    assert array_to_wire(big) == {
+        "dtype": "<f8",
+        "shape": [2],
+        "data": struct.pack("<2d", 1.0, -2.0),
+    }
+    # [[1, 2, 3], [4, 5, 6]] stored column by column still travels row by row
+    fortran = np.asfortranarray(np.array([[1, 2, 3], [4, 5, 6]], dtype=np.float32))
+    assert array_to_wire(fortran) == {
+        "dtype": "<f4",
+        "shape": [2, 3],
+        "data": struct.pack("<6f", 1, 2, 3, 4, 5, 6),
+    }
+
+
+@pytest.mark.parametrize(
+    ("kind", "dtype", "shape", "data", "expected"),
+    [
+        (RANGES, "<f4", [3], struct.pack("<3f", 0.5, 1.0, 10.0), [0.5, 1.0, 10.0]),
+        (RANGES, "<f4", [0], b"", []),  # an empty scan is a valid shape
+        (COV, "<f8", [3, 3], struct.pack("<9d", *range(9)), [[0, 1, 2], [3, 4, 5], [6, 7, 8]]),
+        # C order: the data is row by row, each row a point (x, y)
+        (POINTS, "<f8", [3, 2], struct.pack("<6d", 1, 2, 3, 4, 5, 6), [[1, 2], [3, 4], [5, 6]]),
+        (OCCUPANCY, "|u1", [2, 3], bytes([0, 100, 255, 37, 1, 2]), [[0, 100, 255], [37, 1, 2]]),
+    ],
+)
+def test_hand_built_wire_arrays_decode_to_their_values(kind, dtype, shape, data, expected):
+    value = decode(wire(dtype, shape, data), holder(*kind)).value
+    assert value.dtype == np.dtype(kind[0]) and value.shape == tuple(shape)
+    np.testing.assert_array_equal(value, np.array(expected).reshape(shape))
+
+
+def nan_f4(n=1):
+    return struct.pack("<f", math.nan) * n
+
+
+@pytest.mark.parametrize(
+    ("kind", "value", "message"),
+    [
+        (RANGES, [1.0, 2.0], "an array must be a {dtype, shape, data} map"),
+        (RANGES, {"dtype": "<f4", "shape": [0]}, "an array must be a map with exactly "
+                                                 "dtype, shape and data"),
+        (RANGES, {"dtype": "<f4", "shape": [0], "data": b"", "order": "C"},
+         "an array must be a map with exactly dtype, shape and data"),
+        (RANGES, {"dtype": "<f8", "shape": [1], "data": bytes(8)},
+         "dtype must be '<f4', got '<f8'"),
+        (RANGES, {"dtype": ">f4", "shape": [1], "data": bytes(4)},
+         "dtype must be '<f4', got '>f4'"),  # big-endian is not the contract's
+        (OCCUPANCY, {"dtype": "<u1", "shape": [1, 1], "data": b"\x00"},
+         "dtype must be '|u1', got '<u1'"),
+        (RANGES, {"dtype": "<f4", "shape": 2, "data": bytes(8)},
+         "shape must be a list of non-negative integers"),
+        (RANGES, {"dtype": "<f4", "shape": [-1], "data": b""},
+         "shape must be a list of non-negative integers"),
+        (RANGES, {"dtype": "<f4", "shape": [True], "data": bytes(4)},
+         "shape must be a list of non-negative integers"),
+        (RANGES, {"dtype": "<f4", "shape": [1.0], "data": bytes(4)},
+         "shape must be a list of non-negative integers"),
+        # 2^24 elements are allowed (and need 4 * 2^24 bytes), one more is not
+        (RANGES, {"dtype": "<f4", "shape": [1 << 24], "data": b""},
+         "data must be 67108864 bytes for shape [16777216]"),
+        (RANGES, {"dtype": "<f4", "shape": [(1 << 24) + 1], "data": b""},
+         "array of 16777217 elements is larger than allowed"),
+        # 4096 x 4097 = 16781312 > 2^24
+        (POINTS, {"dtype": "<f8", "shape": [4096, 4097], "data": b""},
+         "array of 16781312 elements is larger than allowed"),
+        (RANGES, {"dtype": "<f4", "shape": [3], "data": bytes(8)},
+         "data must be 12 bytes for shape [3]"),
+        (RANGES, {"dtype": "<f4", "shape": [3], "data": "twelve chars"},
+         "data must be 12 bytes for shape [3]"),  # a msgpack str is not bin data
+        # a shape of [] is one element (4 bytes), not a list of ranges
+        (RANGES, {"dtype": "<f4", "shape": [], "data": bytes(4)}, "shape must be N, got []"),
+        (RANGES, {"dtype": "<f4", "shape": [2, 1], "data": bytes(8)},
+         "shape must be N, got [2, 1]"),
+        (COV, {"dtype": "<f8", "shape": [9], "data": bytes(72)}, "shape must be 3x3, got [9]"),
+        (COV, {"dtype": "<f8", "shape": [3, 2], "data": bytes(48)},
+         "shape must be 3x3, got [3, 2]"),
+        (COV, {"dtype": "<f8", "shape": [3, 3, 1], "data": bytes(72)},
+         "shape must be 3x3, got [3, 3, 1]"),
+        (POINTS, {"dtype": "<f8", "shape": [2, 3], "data": bytes(48)},
+         "shape must be Nx2, got [2, 3]"),
+        (OCCUPANCY, {"dtype": "|u1", "shape": [6], "data": bytes(6)},
+         "shape must be NxN, got [6]"),
+        (RANGES, {"dtype": "<f4", "shape": [2], "data": bytes(4) + nan_f4()},
+         "array values must be finite"),
+        (COV, {"dtype": "<f8", "shape": [3, 3], "data": struct.pack("<9d", *[0] * 8, math.inf)},
+         "array values must be finite"),
+        (POINTS, {"dtype": "<f8", "shape": [1, 2], "data": struct.pack("<2d", -math.inf, 0)},
+         "array values must be finite"),
+    ],
+)  # fmt: skip
+def test_bad_wire_arrays_are_refused_with_the_whole_reason(kind, value, message):
+    with pytest.raises(MessageError) as err:
+        decode(msgpack.packb({"value": value}), holder(*kind))
+    assert str(err.value) == f"Holder: value: {message}"
+
+
+def test_arrays_given_as_numpy_take_the_fields_dtype_and_are_checked_the_same():
+    # float64 ranges become float32, big-endian points little-endian (values kept)
+    ranges = holder(*RANGES)(value=np.array([1.5, 2.5])).value
+    assert ranges.dtype.str == "<f4" and ranges.tolist() == [1.5, 2.5]
+    points = holder(*POINTS)(value=np.array([[1.0, 2.0]], dtype=">f8")).value
+    assert points.dtype.str == "<f8" and points.tolist() == [[1.0, 2.0]]
+    for kind, array, message in (
+        (RANGES, np.zeros((2, 2)), "shape must be N, got [2, 2]"),
+        (COV, np.eye(2), "shape must be 3x3, got [2, 2]"),
+        (RANGES, np.array([0.0, math.nan]), "array values must be finite"),
+    ):
+        with pytest.raises(MessageError) as err:
+            validated({"value": array}, holder(*kind))
+        assert str(err.value) == f"Holder: value: {message}"
+    # occupancy is not float: 255 (unknown) is a value, not a non-finite one
+    grid = holder(*OCCUPANCY)(value=np.full((2, 2), 255, np.uint8)).value
+    assert grid.tolist() == [[255, 255], [255, 255]]
+
+
+def test_refusals_name_the_model_and_what_was_wrong_in_one_line():
+    with pytest.raises(MessageError) as err:
+        decode(msgpack.packb([1.0]), Pose)
+    assert str(err.value) == "Pose: payload must be a map, got list"
+    # keys must be strings (contract section 3): an integer key is refused as not msgpack
+    with pytest.raises(MessageError) as err:
+        decode(msgpack.packb({1: 2.0}), Pose)
+    assert re.fullmatch(r"Pose: payload is not msgpack \(.+\)", str(err.value))
+    # a check of the whole message (the grid's values), not of one field, is "message"
+    bad = Grid.model_construct(
+        stamp=0.0,
+        resolution=0.1,
+        origin_x=0.0,
+        origin_y=0.0,
+        width=1,
+        height=1,
+        occupancy=np.full((1, 1), 101, np.uint8),
+    )
+    with pytest.raises(MessageError) as err:
+        decode(encode(bad), Grid)
+    assert str(err.value) == "Grid: message: occupancy values must be 0..100 or 255 (unknown)"
+    # 2^70 does not fit msgpack's 64-bit integers
+    with pytest.raises(MessageError) as err:
+        encode(Event(stamp=0.0, kind="x", text="", data={"n": 2**70}))
+    assert re.fullmatch(r"Event: cannot encode \(.+\)", str(err.value))
+
+
+def test_free_form_maps_pack_bytes_as_bin_and_unpack_only_maps():
+    # {"b": bin 1 [0x01], "n": 1}: fixmap 2, fixstr keys, bin 8 (0xc4) for the bytes
+    packed = pack({"b": b"\x01", "n": 1})
+    assert packed == b"\x82\xa1b\xc4\x01\x01\xa1n\x01"
+    assert unpack_map(packed) == {"b": b"\x01", "n": 1}
+    assert unpack_map(b"\x80") == {}
+    with pytest.raises(MessageError) as err:
+        unpack_map(b"\x93\x01\x02\x03")  # the array [1, 2, 3]
+    assert str(err.value) == "payload must be a map, got list"
+    for not_msgpack in (b"\xc1", b"\x82\xa1b", msgpack.packb({1: 2})):  # reserved, short, int key
+        with pytest.raises(MessageError) as err:
+            unpack_map(not_msgpack)
+        assert re.fullmatch(r"payload is not msgpack \(.*\)", str(err.value))  # msgpack's text
