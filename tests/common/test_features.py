@@ -245,6 +245,12 @@ def test_a_far_wall_allows_a_wider_step_measured_at_the_nearer_point():
     assert _runs(np.array([[4.0, 0.0], [4.19, 0.0]]), beams, FeatureParams()) == [(0, 1)]
     assert _runs(np.array([[0.0, 4.0], [0.0, 4.19]]), beams, FeatureParams()) == [(0, 1)]
     assert _runs(np.array([[4.0, 0.0], [4.21, 0.0]]), beams, FeatureParams()) == [(0, 0), (1, 1)]
+    # each pair's own nearer point: from 4.19 m to 4.395 m (0.205 m) is no break, since
+    # 0.05 * 4.19 = 0.2095 m, though it would be at the first point's 4 m (0.2 m)
+    three = [0, 1, 2]
+    along_x = np.array([[4.0, 0.0], [4.19, 0.0], [4.395, 0.0]])
+    assert _runs(along_x, np.array(three), FeatureParams()) == [(0, 2)]
+    assert _runs(along_x[:, ::-1], np.array(three), FeatureParams()) == [(0, 2)]  # along y
     # near (1 m) the 0.15 m floor holds: 0.14 m is no break, though 0.05 * 1 m is smaller
     assert _runs(np.array([[1.0, 0.0], [1.0, 0.14]]), beams, FeatureParams()) == [(0, 1)]
 
@@ -259,6 +265,9 @@ def test_split_cuts_a_roof_at_its_ridge_on_either_side_of_the_chord():
     # at a threshold of 0.25 m the 0.2 m ridge stays in one piece (0.2 is the distance, not
     # 0.2 times the 4 m chord)
     assert _split(roof, 0, 4, 0.25) == [(0, 4)]
+    # a split is for a point *above* the threshold: the ridge at exactly 0.2 m (0.2 * 4 / 4,
+    # exact in binary) at a threshold of 0.2 m is no split
+    assert _split(roof, 0, 4, 0.2) == [(0, 4)]
     # in a longer run the split falls on the ridge's own index: points 3 .. 7
     padded = np.vstack([np.full((3, 2), 9.0), roof])
     assert _split(padded, 3, 7, 0.04) == [(3, 5), (5, 7)]
@@ -342,6 +351,14 @@ def test_collinear_needs_two_points_in_each_piece():
     assert not _collinear(points, (3, 3), (3, 9), params, sums)
     assert not _collinear(points, (0, 3), (3, 3), params, sums)
     assert not _collinear(points, (0, 0), (0, 9), params, sums)
+
+
+def test_collinear_limits_are_inclusive():
+    # pieces on the x axis: directions exactly (1, 0), angle acos(1) = 0 and every point 0 m off
+    # the joined line, so they merge even with both limits at 0 ("this collinear are merged")
+    points = np.column_stack([np.arange(10) * 0.1, np.zeros(10)])
+    params = FeatureParams(merge_angle=0.0, split_threshold=0.0)
+    assert _collinear(points, (0, 4), (4, 9), params, _PrefixSums(points))
 
 
 def test_collinear_needs_both_a_small_angle_and_a_close_joined_line():
@@ -433,6 +450,10 @@ def test_a_room_corner_whose_wall_ends_line_up_with_the_robot_is_concave():
     assert corner_kind(np.array([1.0, 1.0]), np.array([1.0, -1.0]), np.array([-1.0, 1.0])) == (
         "concave"
     )
+    # the same with the walls given the other way round (the chord turned round)
+    assert corner_kind(np.array([1.0, 1.0]), np.array([-1.0, 1.0]), np.array([1.0, -1.0])) == (
+        "concave"
+    )
     # a corner on its own chord (walls in line) does not stick out towards the robot
     assert corner_kind(np.array([1.0, 0.0]), np.array([1.0, -1.0]), np.array([1.0, 1.0])) == (
         "concave"
@@ -505,6 +526,15 @@ def test_ends_farther_apart_than_corner_distance_or_parallel_lines_make_no_corne
     gap = [segment_between([2.0, -1.0], [2.0, -0.05]), segment_between([2.0, 0.05], [2.0, 1.0])]
     corners, edges = corners_and_edges(gap)
     assert corners == [] and len(edges) == 4
+    # followed by a room corner (y = 1 from x = 1.95): that pair still meets at (2, 1)
+    corners, edges = corners_and_edges([*gap, segment_between([1.95, 1.0], [0.0, 1.0])])
+    assert [(c.kind, c.segments) for c in corners] == [("concave", (1, 2))]
+    assert [(e.segment, e.side) for e in edges] == [(0, "start"), (0, "end"), (1, "start"),
+                                                    (2, "end")]  # fmt: skip
+    # ends exactly corner_distance apart meet ("this close"): (2, 0.75) and (2, 1), 0.25 m
+    exact = [segment_between([2.0, -1.0], [2.0, 0.75]), segment_between([2.0, 1.0], [0.0, 1.0])]
+    assert float(np.linalg.norm(exact[1].start - exact[0].end)) == 0.25
+    assert len(corners_and_edges(exact, FeatureParams(corner_distance=0.25))[0]) == 1
     # a room corner whose ends are 0.15 m apart: more than 0.12 m, so no corner
     apart = [segment_between([2.0, -1.0], [2.0, 0.85]), segment_between([1.9, 1.0], [0.0, 1.0])]
     assert np.linalg.norm(apart[1].start - apart[0].end) == pytest.approx(math.hypot(0.1, 0.15))
