@@ -69,7 +69,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     print(f"router: listening on {', '.join(listen)}", flush=True)
-    stop.wait()
+    # a timed wait: a signal that lands on one of Zenoh's threads only flags the main thread,
+    # which would sleep through it in an endless wait
+    while not stop.wait(0.2):
+        pass
     router.close()
     return 0
 

@@ -639,8 +639,11 @@ class Service(Generic[C]):
         self.run()
 
     def run(self) -> None:
-        """The service loop; must return soon after ``self.stopping`` is set."""
-        self.stopping.wait()
+        """The service loop; must return soon after ``self.stopping`` is set. The wait is timed:
+        a SIGTERM that lands on one of Zenoh's threads only flags the main thread, and an
+        endless wait would sleep through its handler."""
+        while not self.stopping.wait(0.2):
+            pass
 
     def stop(self) -> None:
         self.stopping.set()
