@@ -20,6 +20,8 @@ XYA = tuple[float, float, float]
 
 FOOTPRINT_HALF_LENGTH = 0.10
 FOOTPRINT_HALF_WIDTH = 0.20
+# m: from the centre to a corner, how far a turn on the spot swings the footprint
+FOOTPRINT_HALF_DIAGONAL = math.hypot(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
 MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2  # the contract's speed caps, m/s and rad/s
 
 

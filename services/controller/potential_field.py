@@ -29,6 +29,7 @@ from pydantic import Field, model_validator
 
 from common.config import StrictModel
 from common.geometry import (
+    FOOTPRINT_HALF_DIAGONAL,
     FOOTPRINT_HALF_LENGTH,
     FOOTPRINT_HALF_WIDTH,
     MAX_VA,
@@ -123,8 +124,7 @@ def repulsive_field(
         return np.zeros(2), math.inf
     offset, distance = footprint_offsets(points)
     side = np.array([-heading[1], heading[0]])
-    strip = FOOTPRINT_HALF_LENGTH * abs(heading[1]) + FOOTPRINT_HALF_WIDTH * abs(heading[0])
-    front = FOOTPRINT_HALF_LENGTH * abs(heading[0]) + FOOTPRINT_HALF_WIDTH * abs(heading[1])
+    strip, front = swept_half_widths(heading)
     lateral = points @ side
     ahead = points @ heading
     in_way = (
@@ -210,12 +210,20 @@ def envelope_velocity(v: FloatArray, envelope: Literal["box", "disc"]) -> tuple[
     return float(v[0]) * scale * norm, float(v[1]) * scale * norm
 
 
+def swept_half_widths(direction: FloatArray) -> tuple[float, float]:
+    """Half the width (m) of the strip the footprint sweeps along the unit vector
+    ``direction`` (robot frame), and how far (m) its front reaches along it."""
+    dx, dy = abs(float(direction[0])), abs(float(direction[1]))
+    return (
+        FOOTPRINT_HALF_LENGTH * dy + FOOTPRINT_HALF_WIDTH * dx,
+        FOOTPRINT_HALF_LENGTH * dx + FOOTPRINT_HALF_WIDTH * dy,
+    )
+
+
 def strip_half_width(offset: float) -> float:
     """Half the width (m) of the strip the footprint sweeps when it travels ``offset`` (rad)
     off its heading: 0.2 m straight ahead, 0.21 m on the diagonal, 0.1 m sideways."""
-    return FOOTPRINT_HALF_LENGTH * abs(math.sin(offset)) + FOOTPRINT_HALF_WIDTH * abs(
-        math.cos(offset)
-    )
+    return swept_half_widths(np.array([math.cos(offset), math.sin(offset)]))[0]
 
 
 def flanks(points: FloatArray, travel: FloatArray, reach: float) -> tuple[float, float]:
@@ -224,8 +232,7 @@ def flanks(points: FloatArray, travel: FloatArray, reach: float) -> tuple[float,
     the robot (as far back as its corners reach, which a turn swings out) to ``reach`` ahead."""
     ahead = points @ travel
     lateral = points @ np.array([-travel[1], travel[0]])
-    back = math.hypot(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
-    near = lateral[(ahead > -back) & (ahead < reach)]
+    near = lateral[(ahead > -FOOTPRINT_HALF_DIAGONAL) & (ahead < reach)]
     left, right = near[near >= 0], -near[near < 0]
     return (
         float(left.min()) if len(left) else math.inf,
@@ -329,7 +336,7 @@ class PotentialField:
             repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(smoothed * scale, repulsive, d_min, self.params)
-        error = self._heading_error(smoothed, pose, look, points, distance)
+        error = self._heading_error(smoothed, travel, pose, look, points, distance)
         va = float(np.clip(self.params.heading_gain * error, -MAX_VA, MAX_VA))
         if abs(math.atan2(v[1], v[0])) > self.params.blind_angle:
             v = v * self.params.blind_scale
@@ -339,13 +346,15 @@ class PotentialField:
     def _heading_error(
         self,
         smoothed: FloatArray,
+        travel_unit: FloatArray,
         pose: tuple[float, float, float],
         look: float | None,
         points: FloatArray,
         distance: float,
     ) -> float:
         """The heading error (rad) to turn by: to the look heading (``look_error``), else to
-        the travel or off it (``travel_offset``, ``diagonal_error``); off it, none within
+        the travel (``smoothed``, or its unit vector ``travel_unit``) or off it
+        (``travel_offset``, ``diagonal_error``); off it, none within
         ``slow_down`` of the goal (``distance``, m), where the travel's direction is noise and
         a turn would only swing the footprint's corners out."""
         travel = math.atan2(smoothed[1], smoothed[0])
@@ -359,8 +368,7 @@ class PotentialField:
             )
         if distance < self.params.slow_down:
             return 0.0
-        unit = smoothed / max(float(np.hypot(*smoothed)), 1e-9)
-        left, right = flanks(points, unit, self.params.narrow_reach)
+        left, right = flanks(points, travel_unit, self.params.narrow_reach)
         error, self.side = diagonal_error(
             travel,
             self.side,

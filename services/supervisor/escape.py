@@ -32,7 +32,7 @@ from common.features import (
     split_and_merge,
 )
 from common.geometry import (
-    FOOTPRINT_HALF_LENGTH,
+    FOOTPRINT_HALF_DIAGONAL,
     FOOTPRINT_HALF_WIDTH,
     FloatArray,
     wrap_angle,
@@ -434,8 +434,9 @@ class EscapeParams(StrictModel):
 def max_tilt(width: float, params: EscapeParams) -> float:
     """Largest heading error (rad) allowed when entering a mouth ``width`` wide: any in a mouth
     the footprint can turn in with room to spare, else the robot must face the corridor."""
-    half_diagonal = math.hypot(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
-    return math.pi if width / 2 >= half_diagonal + params.turn_room else params.narrow_tilt
+    return (
+        math.pi if width / 2 >= FOOTPRINT_HALF_DIAGONAL + params.turn_room else params.narrow_tilt
+    )
 
 
 def escape_target(

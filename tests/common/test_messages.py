@@ -169,27 +169,19 @@ def test_bad_arrays_are_refused(ranges, expected):
     assert expected in str(err.value)
 
 
+def unchecked_grid(width, height, occupancy):
+    """A Grid built without validation (to send one the receiver must refuse)."""
+    return Grid.model_construct(
+        stamp=0.0, resolution=0.1, origin_x=0.0, origin_y=0.0,
+        width=width, height=height, occupancy=occupancy,
+    )  # fmt: skip
+
+
 def test_grid_shape_and_values_are_checked():
-    bad = Grid.model_construct(
-        stamp=0.0,
-        resolution=0.1,
-        origin_x=0.0,
-        origin_y=0.0,
-        width=3,
-        height=2,
-        occupancy=np.full((2, 3), 101, np.uint8),
-    )
+    bad = unchecked_grid(3, 2, np.full((2, 3), 101, np.uint8))
     with pytest.raises(MessageError, match=r"0\.\.100 or 255"):
         decode(encode(bad), Grid)
-    wrong = Grid.model_construct(
-        stamp=0.0,
-        resolution=0.1,
-        origin_x=0.0,
-        origin_y=0.0,
-        width=2,
-        height=2,
-        occupancy=np.zeros((2, 3), np.uint8),
-    )
+    wrong = unchecked_grid(2, 2, np.zeros((2, 3), np.uint8))
     with pytest.raises(MessageError, match=r"\[height, width\]"):
         decode(encode(wrong), Grid)
 
@@ -433,15 +425,7 @@ def test_refusals_name_the_model_and_what_was_wrong_in_one_line():
         decode(msgpack.packb({1: 2.0}), Pose)
     assert re.fullmatch(r"Pose: payload is not msgpack \(.+\)", str(err.value))
     # a check of the whole message (the grid's values), not of one field, is "message"
-    bad = Grid.model_construct(
-        stamp=0.0,
-        resolution=0.1,
-        origin_x=0.0,
-        origin_y=0.0,
-        width=1,
-        height=1,
-        occupancy=np.full((1, 1), 101, np.uint8),
-    )
+    bad = unchecked_grid(1, 1, np.full((1, 1), 101, np.uint8))
     with pytest.raises(MessageError) as err:
         decode(encode(bad), Grid)
     assert str(err.value) == "Grid: message: occupancy values must be 0..100 or 255 (unknown)"
