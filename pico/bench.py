@@ -107,6 +107,14 @@ def bench_ticks(world: World, repeats: int, ticks: int) -> float:
 
 def bench_zenoh_lockstep(world: World, ticks: int) -> float:
     """Lockstep ticks per second through real Zenoh: router, sim and a responder in one process."""
+    return bare_chain_run(world, ticks)[0]
+
+
+def bare_chain_run(world: World, ticks: int) -> tuple[float, dict[str, float]]:
+    """The bare chain (router, sim and a zero-work responder in one process, real Zenoh):
+    lockstep ticks per second, and in ms over the same ticks the simulator's scan-to-command
+    latency (``p50``, ``p99``) and the time between two scans at the responder (``tick_p50``,
+    ``tick_p99``). Ticks per second are 0.0 if the chain stalled."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = open_router([endpoint])
     options = SessionOptions(connect=(endpoint,))
@@ -115,11 +123,13 @@ def bench_zenoh_lockstep(world: World, ticks: int) -> float:
     publish = client.declare_publisher(sim.keys.cmd_vel)
     done = threading.Event()
     count = {"n": 0, "t0": 0.0, "t1": 0.0}
+    arrivals: list[float] = []
 
     def answer(sample: Any) -> None:
         scan = decode(sample.payload.to_bytes(), Scan)
+        arrivals.append(time.perf_counter())
         if count["n"] == 0:
-            count["t0"] = time.perf_counter()
+            count["t0"] = arrivals[-1]
         count["n"] += 1
         if count["n"] > ticks:
             count["t1"] = time.perf_counter()
@@ -135,11 +145,16 @@ def bench_zenoh_lockstep(world: World, ticks: int) -> float:
     done.wait(120)
     sim.stop()
     runner.join()
+    measured = sim.state().get("latency_ms", {}).items()
+    latency = {k: float(v) for k, v in measured if k != "count" and v is not None}
+    if len(arrivals) > 2:
+        ticks_ms = np.percentile(np.diff(arrivals) * 1000, [50, 99])
+        latency |= {"tick_p50": float(ticks_ms[0]), "tick_p99": float(ticks_ms[1])}
     subscriber.undeclare()
     client.close()
     sim.close()
     router.close()
-    return ticks / (count["t1"] - count["t0"]) if done.is_set() else 0.0
+    return (ticks / (count["t1"] - count["t0"]) if done.is_set() else 0.0), latency
 
 
 def run_sim_bench(world_name: str, repeats: int, report: Path | None) -> int:

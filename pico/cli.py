@@ -156,6 +156,15 @@ def _bench_mapper(args: argparse.Namespace) -> int:
     return run_mapper_bench(args.world, args.report)
 
 
+def _bench_stack(args: argparse.Namespace) -> int:
+    from pico.stack_bench import run_stack_bench
+
+    report = args.report or Path("bench-stack.json")
+    return run_stack_bench(
+        args.world, args.cabinets, args.seed, args.rounds, report, args.profile, args.py_spy
+    )
+
+
 def _bench_latency(args: argparse.Namespace) -> int:
     from pico.latency_bench import run_latency_bench
 
@@ -334,6 +343,32 @@ def _add_bench_services(suites: Any) -> None:
     profiles.add_argument(latency)
 
 
+def _add_bench_stack(suites: Any) -> None:
+    """``pico bench stack``: the whole stack against the bare chain, in the same run."""
+    stack = _suite(
+        suites, "stack",
+        "the whole stack against the bare chain: speed, latency, CPU per service, start-up",
+        _bench_stack, " (default: bench-stack.json)",
+    )  # fmt: skip
+    _world_flag(stack)
+    stack.add_argument(
+        "--cabinets", type=int, nargs="+", default=[0, 3], help="cabinets (default 0 3)"
+    )
+    stack.add_argument(
+        "--seed", type=int, default=3, help="the run's seed (default 3, as in the README)"
+    )
+    stack.add_argument(
+        "--rounds", type=positive, default=3,
+        help="bare chain and lockstep stack, alternated this many times (default 3)",
+    )  # fmt: skip
+    stack.add_argument(
+        "--py-spy", type=Path, metavar="DIR",
+        help="then profile one lockstep run and one at --speed 1 with py-spy (speedscope files"
+        " per service in DIR; not in the figures)",
+    )  # fmt: skip
+    profiles.add_argument(stack)
+
+
 def _add_bench_mutation(suites: Any) -> None:
     """``pico bench mutation``: mutmut on one module at a time (hours for all: not for CI)."""
     mutation = _suite(
@@ -371,7 +406,8 @@ def _add_bench(sub: Any) -> None:
     """``pico bench <suite>``: one subcommand per suite, each with only its own flags."""
     bench = sub.add_parser(
         "bench",
-        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), escape, hospital "
+        help="benchmarks: sim, localizer, mapper, planner (micro-benchmarks), stack (the stack "
+        "against its bare chain), escape, hospital "
         "(the missions), latency (per-service time per scan at real time), mutation (mutmut,"
         " module by module)",
     )
@@ -381,6 +417,7 @@ def _add_bench(sub: Any) -> None:
     )
     _world_flag(sim)
     _repeats_flag(sim)
+    _add_bench_stack(suites)
     _add_bench_missions(suites)
     _add_bench_faults(suites)
     _add_bench_localizer(suites)

@@ -311,8 +311,7 @@ def up(args: argparse.Namespace) -> int:
     with Stack(args.endpoint, args.namespace, log_dir=log_dir, config=config) as stack:
         try:
             stack.start_router()
-            for name, flags in services.items():
-                stack.start_service(name, *flags)
+            stack.start_services(services)
         except StackError as exc:
             print(f"pico: {exc}", file=sys.stderr)
             return 1

@@ -472,6 +472,9 @@ class MissionOptions:
     soak: bool = False
     quiet: bool = False
     soak_progress: Callable[[str], None] | None = None
+    # told "running" just before the simulator is resumed and "ended" once it is paused, for
+    # a bench that measures the processes' start-up and steady state apart (pico bench stack)
+    on_phase: Callable[[str], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -644,6 +647,8 @@ class Watch:
 def _observe(watch: Watch, plan: MissionPlan, options: MissionOptions, viewer: bool) -> Outcome:
     """Resume the simulator, follow the run to its end, pause, and ask the services."""
     keys, session, rec = Keys(), watch.session, watch.rec
+    if options.on_phase is not None:
+        options.on_phase("running")
     wall_start = time.monotonic()
     _query(session, keys.sim_control, pack({"cmd": "resume"}))
     still = None if options.give_up_still_s is None else StandStill(options.give_up_still_s)
@@ -652,6 +657,8 @@ def _observe(watch: Watch, plan: MissionPlan, options: MissionOptions, viewer: b
         plan.kills, watch.faults, still,
     )  # fmt: skip
     _query(session, keys.sim_control, pack({"cmd": "pause"}))
+    if options.on_phase is not None:
+        options.on_phase("ended")
     if success and plan.mission == "hospital":
         finish_t = first_tick_of(rec.state, "FINISHED") / RATE_HZ
     if rec.truths:  # what is still on its way up to the last tick, and no later
@@ -687,8 +694,11 @@ def _run_stack(
     say(f"pico run: {named}, {pace}{shown}, router {stack.endpoint}")
     stack.start_router()
     flags = service_flags(plan, options, stack.log_dir)
-    for name in plan.order or flags:
-        stack.start_service(name, *flags[name])
+    if plan.order is None:
+        stack.start_services(flags)
+    else:  # one by one, each up before the next starts: the order is the point
+        for name in plan.order:
+            stack.start_service(name, *flags[name])
     viewer = _start_viewer(stack, plan.world, options, say)
     keys = Keys()
     with contextlib.closing(stack.session(peer=True)) as session:

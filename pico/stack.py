@@ -147,25 +147,26 @@ class Stack:
 
     def start_service(self, name: str, *flags: str) -> None:
         """Start ``python -m services.<name>`` and wait for its liveliness token."""
+        self.start_services({name: flags})
+
+    def start_services(self, flags: Mapping[str, Sequence[str]]) -> None:
+        """Start ``python -m services.<name>`` for each name of ``flags`` (with its flags), all
+        at once, and wait for every liveliness token: their start-ups (imports, sessions) run
+        side by side instead of one after the other."""
+        for name, own in flags.items():
+            self._spawn(name, ["-m", f"services.{name}", *self._service_flags(name, own)])
+        self.wait_alive(list(flags))
+
+    def _service_flags(self, name: str, flags: Sequence[str]) -> tuple[str, ...]:
+        """The command line of a service after its module: the stack's endpoint and namespace,
+        ``flags``, and the config and listening endpoint the stack adds (kept for a restart)."""
         config = self.config if self.secure is None else self._identity(name)
         if config is not None and "--config" not in flags:
             flags = (*flags, "--config", str(config))
         if self.peers and "--listen" not in flags:
             flags = (*flags, "--listen", PEER_LISTEN)
-        self.flags[name] = flags
-        self._spawn(
-            name,
-            [
-                "-m",
-                f"services.{name}",
-                "--connect",
-                self.endpoint,
-                "--namespace",
-                self.namespace,
-                *flags,
-            ],
-        )
-        self.wait_alive([name])
+        self.flags[name] = tuple(flags)
+        return ("--connect", self.endpoint, "--namespace", self.namespace, *flags)
 
     def dead(self) -> list[str]:
         """The services (and router) that have exited."""
@@ -252,13 +253,17 @@ class Stack:
             process.wait()
 
     def stop(self, grace_s: float = 5.0) -> None:
-        """SIGTERM every process (services first, router last), SIGKILL what does not exit."""
-        for name in reversed(list(self.processes)):
-            process = self.processes[name]
-            if process.poll() is None:
+        """SIGTERM every service at once, then the router once they are gone (their sessions
+        close on it); SIGKILL what has not exited ``grace_s`` after its SIGTERM."""
+        services = [n for n in self.processes if n != "router"]
+        for group in (services, ["router"] if "router" in self.processes else []):
+            running = [self.processes[n] for n in group if self.processes[n].poll() is None]
+            for process in running:
                 process.terminate()
+            deadline = time.monotonic() + grace_s
+            for process in running:
                 try:
-                    process.wait(grace_s)
+                    process.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     process.kill()
                     process.wait()

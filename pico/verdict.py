@@ -45,10 +45,9 @@ def verdict_failure(result: dict[str, Any], world: World, cabinets: list[int]) -
     times = [c["t"] for c in entries if c["reached"]]
     if times != sorted(times):
         return "cabinets visited out of order"
-    legs = dict(zip(cabinets, cabinet_legs(world, cabinets), strict=True))
-    for c in entries:
-        if c["reached"]:
-            continue
+    unreached = [c for c in entries if not c["reached"]]
+    legs = dict(zip(cabinets, cabinet_legs(world, cabinets), strict=True)) if unreached else {}
+    for c in unreached:
         if "skipped" not in c:
             return f"cabinet {c['id']} was never reached"
         if math.isfinite(legs[c["id"]]):
