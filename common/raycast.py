@@ -10,6 +10,7 @@ the benchmark.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -46,9 +47,14 @@ def cast(
     usable = np.abs(numerator) > 1e-12
     # An interval that runs past +pi continues from -pi: cast that part again, shifted.
     wraps = usable & (high > math.pi)
-    owner = np.concatenate([np.flatnonzero(usable), np.flatnonzero(wraps)])
-    low = np.concatenate([low[usable], low[wraps] - 2 * math.pi])
-    high = np.concatenate([high[usable], high[wraps] - 2 * math.pi])
+    owner = np.flatnonzero(usable)
+    if wraps.any():
+        shifted = np.flatnonzero(wraps)
+        low = np.concatenate([low[owner], low[shifted] - 2 * math.pi])
+        high = np.concatenate([high[owner], high[shifted] - 2 * math.pi])
+        owner = np.concatenate([owner, shifted])
+    else:  # the common case: no interval runs past +pi
+        low, high = low[owner], high[owner]
     first = np.maximum(np.ceil((low - angle_min) / angle_increment - 1e-9), 0).astype(np.int64)
     last = np.minimum(np.floor((high - angle_min) / angle_increment + 1e-9), beams - 1).astype(
         np.int64
@@ -60,13 +66,25 @@ def cast(
     pair_owner = np.repeat(owner, counts)
     starts = np.cumsum(counts) - counts
     beam = np.arange(total) - np.repeat(starts - first, counts)
-    angle = angle_min + beam * angle_increment
-    denominator = np.cos(angle) * ey[pair_owner] - np.sin(angle) * ex[pair_owner]
+    cos, sin = _beam_directions(angle_min, angle_increment, beams)
+    denominator = cos[beam] * ey[pair_owner] - sin[beam] * ex[pair_owner]
     with np.errstate(divide="ignore", invalid="ignore"):
         ranges = numerator[pair_owner] / denominator
     ranges = np.where(ranges > 0, ranges, np.inf)
     np.minimum.at(out, beam, ranges)
     return out
+
+
+@functools.lru_cache(maxsize=8)
+def _beam_directions(
+    angle_min: float, angle_increment: float, beams: int
+) -> tuple[FloatArray, FloatArray]:
+    """Cosine and sine of every beam's angle in the robot frame (the same numbers for every
+    scan of one laser, so computed once; read-only, as they are shared)."""
+    angle = angle_min + np.arange(beams) * angle_increment
+    cos, sin = np.cos(angle), np.sin(angle)
+    cos.flags.writeable = sin.flags.writeable = False
+    return cos, sin
 
 
 def cast_all_pairs(

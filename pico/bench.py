@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
+import importlib
 import json
 import math
 import os
@@ -14,12 +16,13 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from common.geometry import footprint_clearance
+from common.geometry import FloatArray, footprint_clearance
 from common.messages import Scan, Twist, decode, encode
 from common.raycast import cast, cast_all_pairs
 from common.router import open_router
@@ -30,7 +33,7 @@ from pico.evaluation import pocket_depth_reached
 from pico.profiles import profile_label
 from pico.progress import Progress, sayer
 from pico.stack import StackError, free_port
-from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, RANGE_MAX, SimCore
 from services.sim.service import SimService
 from worlds import load_world
 from worlds.escape import pocket_openings
@@ -62,28 +65,89 @@ def _time_per_pose(
     return (time.perf_counter() - start) / len(poses)
 
 
+SPLIT_PIECES = 100  # the scaling case: every segment cut into this many collinear pieces
+
+
+def split_segments(segments: FloatArray, pieces: int) -> FloatArray:
+    """Each segment ``(x1, y1, x2, y2)`` cut into ``pieces`` equal collinear parts, in order: the
+    same walls from ``pieces`` times the segments (a scan of them is the same scan)."""
+    t = np.linspace(0.0, 1.0, pieces + 1)
+    a, b = segments[:, None, :2], segments[:, None, 2:]
+    points = a + t[None, :, None] * (b - a)  # (S, pieces + 1, 2)
+    return np.concatenate([points[:, :-1], points[:, 1:]], axis=2).reshape(-1, 4)
+
+
+def peer_raycast() -> Callable[[tuple[float, float, float], FloatArray], FloatArray] | None:
+    """irsim-x's C++ ``lidar_raycast`` (its module is ``cpp``) as a cast of this laser against
+    segments, each a two-point linestring; None if irsim-x is not installed."""
+    try:
+        version("irsim-x")
+        lidar = importlib.import_module("cpp").lidar_raycast
+    except (PackageNotFoundError, ImportError, AttributeError):
+        return None
+    angles = (ANGLE_MIN + np.arange(BEAMS) * ANGLE_INCREMENT).astype(np.float32)
+
+    def peer(pose: tuple[float, float, float], segments: FloatArray) -> FloatArray:
+        obstacles = _peer_obstacles(segments.tobytes(), segments.shape)
+        return np.asarray(lidar(*pose, angles, RANGE_MAX, obstacles), dtype=float)
+
+    return peer
+
+
+@functools.lru_cache(maxsize=4)
+def _peer_obstacles(data: bytes, shape: tuple[int, ...]) -> list[dict[str, Any]]:
+    """The peer's obstacle list, built once per segment set (as a user of it would)."""
+    segments = np.frombuffer(data).reshape(shape)
+    return [
+        {"type": "linestring", "x": 0.0, "y": 0.0, "vertices": [[x1, y1], [x2, y2]]}
+        for x1, y1, x2, y2 in segments.tolist()
+    ]
+
+
+def _cast_ms(
+    fn: Callable[[tuple[float, float, float], FloatArray], object],
+    segments: FloatArray,
+    sample: list[tuple[float, float, float]],
+    repeats: int,
+) -> float:
+    return 1e3 * statistics.median(
+        _time_per_pose(lambda pose: fn(pose, segments), sample) for _ in range(repeats)
+    )
+
+
 def bench_raycast(world: World, repeats: int, poses: int) -> dict[str, Any]:
-    """Median time (ms) per 1000-beam scan, fast cast against the all-pairs cast, same process."""
+    """Median time (ms) per 1000-beam scan: the fast cast, the all-pairs cast, and irsim-x's
+    C++ cast if installed, alternated in the same process; and the same with every segment cut
+    in ``SPLIT_PIECES`` (how the time grows with the segments)."""
     segments = SimCore(world).obstacles
     sample = free_poses(world, poses, seed=1)
+    many = split_segments(segments, SPLIT_PIECES)
 
-    def fast_cast(pose: tuple[float, float, float]) -> np.ndarray:
-        return cast(pose, segments, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    def fast_cast(pose: tuple[float, float, float], segs: FloatArray = segments) -> FloatArray:
+        return cast(pose, segs, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
 
-    def naive_cast(pose: tuple[float, float, float]) -> np.ndarray:
+    def naive_cast(pose: tuple[float, float, float]) -> FloatArray:
         return cast_all_pairs(pose, segments, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
 
     fast = [_time_per_pose(fast_cast, sample) for _ in range(repeats)]
     naive = [_time_per_pose(naive_cast, sample) for _ in range(repeats)]
     both_hit = [(fast_cast(p), naive_cast(p)) for p in sample]
     worst = max(float(np.max(np.abs(np.where(np.isfinite(a), a - b, 0.0)))) for a, b in both_hit)
-    return {
+    figures: dict[str, Any] = {
         "segments": len(segments),
         "cast_ms": statistics.median(fast) * 1e3,
         "all_pairs_ms": statistics.median(naive) * 1e3,
         "speedup": statistics.median(naive) / statistics.median(fast),
         "max_difference_m": worst,
+        "split_segments": len(many),
+        "split_cast_ms": _cast_ms(fast_cast, many, sample, repeats),
     }
+    peer = peer_raycast()
+    if peer is not None:
+        figures["peer_ms"] = _cast_ms(peer, segments, sample, repeats)
+        figures["peer_split_ms"] = _cast_ms(peer, many, sample, repeats)
+        figures["cast_ms_again"] = _cast_ms(fast_cast, segments, sample, repeats)  # alternated
+    return figures
 
 
 def _scripted_command(tick: int) -> tuple[float, float, float]:
@@ -157,6 +221,25 @@ def bare_chain_run(world: World, ticks: int) -> tuple[float, dict[str, float]]:
     return (ticks / (count["t1"] - count["t0"]) if done.is_set() else 0.0), latency
 
 
+def _peer_rows(ray: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """The rows of irsim-x's C++ cast beside this one, or a line saying it is not installed."""
+    if "peer_ms" not in ray:
+        return [("irsim-x C++ lidar_raycast", "skipped", "not installed (pip install irsim-x)")]
+    ours = (ray["cast_ms"] + ray["cast_ms_again"]) / 2
+    return [
+        (
+            "irsim-x C++ lidar_raycast, same poses",
+            f"{ray['peer_ms']:.3f} ms",
+            f"this cast takes x{ours / ray['peer_ms']:.2f} its time (<= x1.0)",
+        ),
+        (
+            f"irsim-x, each segment in {SPLIT_PIECES} pieces",
+            f"{ray['peer_split_ms']:.3f} ms",
+            f"this cast takes x{ray['split_cast_ms'] / ray['peer_split_ms']:.2f} its time",
+        ),
+    ]
+
+
 def run_sim_bench(world_name: str, repeats: int, report: Path | None) -> int:
     world = load_world(world_name)
     print(
@@ -179,6 +262,13 @@ def run_sim_bench(world_name: str, repeats: int, report: Path | None) -> int:
             f"{ray['speedup']:.1f} x",
             f"max diff {ray['max_difference_m']:.1e} m",
         ),
+        (
+            f"ray cast, each segment in {SPLIT_PIECES} pieces",
+            f"{ray['split_cast_ms']:.3f} ms",
+            f"{ray['split_segments']} segments: x{ray['split_cast_ms'] / ray['cast_ms']:.1f}"
+            " the time (<= x10)",
+        ),
+        *_peer_rows(ray),
         ("lockstep ticks/s, sim core", f"{ticks:.0f}", ">= 1000 on one core"),
         ("lockstep ticks/s over Zenoh", f"{zenoh_ticks:.0f}", "router+sim+responder, 1 process"),
     ]

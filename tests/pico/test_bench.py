@@ -2,9 +2,12 @@
 
 import math
 
+import numpy as np
 import pytest
 
-from pico.bench import add_ratios, ratio_figures, ratio_text
+from common.raycast import cast
+from pico.bench import add_ratios, peer_raycast, ratio_figures, ratio_text, split_segments
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS
 
 
 def report(world, success, sim_time_s, length_m):
@@ -42,3 +45,47 @@ def test_a_suites_median_and_max_against_both_bounds():
     assert figures["max_ratio"] == pytest.approx(1.5 * math.sqrt(2))
     text = ratio_text({**figures, "worst": [{"world": "b"}]})
     assert text == "median 1.77, max 2.12 (b; against 0.5 m/s: median 1.25, max 1.50)"
+
+
+def test_split_segments_cuts_each_segment_into_equal_collinear_pieces_in_order() -> None:
+    segments = np.array([[0.0, 0.0, 4.0, 0.0], [1.0, 1.0, 1.0, -2.0]])
+    pieces = split_segments(segments, 4)
+    assert pieces.shape == (8, 4)
+    np.testing.assert_allclose(pieces[:4], [[0, 0, 1, 0], [1, 0, 2, 0], [2, 0, 3, 0], [3, 0, 4, 0]])
+    np.testing.assert_allclose(pieces[4:, 1], [1.0, 0.25, -0.5, -1.25])  # each 0.75 m down
+    np.testing.assert_allclose(pieces[4:, 3], [0.25, -0.5, -1.25, -2.0])
+    np.testing.assert_allclose(pieces[4:, [0, 2]], 1.0)
+
+
+def test_a_scan_of_split_walls_is_the_scan_of_the_walls() -> None:
+    # a square room 4 m wide around the laser: every beam hits a wall, split or not
+    room = np.array(
+        [
+            [-2.0, -2.0, 2.0, -2.0],
+            [2.0, -2.0, 2.0, 2.0],
+            [2.0, 2.0, -2.0, 2.0],
+            [-2.0, 2.0, -2.0, -2.0],
+        ]
+    )
+    pose = (0.3, -0.4, 0.7)
+    whole = cast(pose, room, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    split = cast(pose, split_segments(room, 7), ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    assert np.isfinite(whole).all()
+    np.testing.assert_allclose(split, whole, rtol=1e-12)
+
+
+def test_the_c_plus_plus_peer_casts_the_same_walls_where_it_is_installed() -> None:
+    peer = peer_raycast()
+    if peer is None:
+        pytest.skip("irsim-x is not installed (an optional peer of pico bench sim)")
+    room = np.array(
+        [
+            [-2.0, -2.0, 2.0, -2.0],
+            [2.0, -2.0, 2.0, 2.0],
+            [2.0, 2.0, -2.0, 2.0],
+            [-2.0, 2.0, -2.0, -2.0],
+        ]
+    )
+    pose = (0.3, -0.4, 0.7)
+    ours = cast(pose, room, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    np.testing.assert_allclose(peer(pose, room), ours, atol=1e-4)  # its floats are 32-bit
