@@ -647,6 +647,11 @@ class Watch:
 def _observe(watch: Watch, plan: MissionPlan, options: MissionOptions, viewer: bool) -> Outcome:
     """Resume the simulator, follow the run to its end, pause, and ask the services."""
     keys, session, rec = Keys(), watch.session, watch.rec
+    # a service that answers has taken this session's subscriptions (the feeds, the
+    # recorder), which went out before the query on the same link: none of its messages of
+    # the first tick on is missed
+    for name in ["sim", *plan.services]:
+        _query(session, keys.state(name))
     if options.on_phase is not None:
         options.on_phase("running")
     wall_start = time.monotonic()

@@ -326,6 +326,14 @@ class ViewerService(Service[ViewerConfig]):
         cv2.imwrite(f"{stem}_pov.png", render_pov(scene))
         self.snapshots_taken += 1
 
+    def serve(self) -> None:
+        """Ask the running services for their states before the viewer says it is up: one
+        that answers has taken the viewer's subscriptions too (they went out before the query,
+        on the same link), so whoever waits for the viewer's token (``pico run``) knows that
+        the video misses none of their messages from then on."""
+        self._ask_states()
+        super().serve()
+
     def run(self) -> None:
         period = 1.0 / self.config.fps
         next_state = 0.0
