@@ -17,6 +17,7 @@ process ran first, and no service listens to another's tocks.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
@@ -69,6 +70,7 @@ class LockstepConfig(StrictModel):
         return value
 
 
+@functools.cache
 def producer_of(key: str) -> str | None:
     """The lockstep service that puts ``key`` (relative to the namespace), if any."""
     return next((s for s, keys in OUTPUTS.items() if key in keys), None)

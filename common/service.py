@@ -344,6 +344,7 @@ class Service(Generic[C]):
         self._declared: list[Any] = []
         self._debug_publishers: dict[str, zenoh.Publisher] = {}
         self._readers: list[Reader[Any]] = []
+        self._tagged: dict[str, list[Reader[Any]]] = {}  # lockstep: readers by their producer
         self.sent: dict[str, int] = {}  # messages put per output key (relative), for the tocks
         self.tick = -1  # the tick being handled (the scan's seq)
         self.lockstep: LockstepConfig | None = None
@@ -463,16 +464,14 @@ class Service(Generic[C]):
             producer = producer_of(reader.key)
             if producer is not None and producer != self.name:
                 reader.tagged = Tagged(config.latency(producer))
+                self._tagged.setdefault(producer, []).append(reader)
         if self.name in LOCKSTEP_SERVICES:
             self._put_tock = self.publisher(self.keys.lockstep(self.name))
 
     def _received_from(self, producer: str) -> dict[str, int]:
         """How many messages have arrived on each key ``producer`` puts that this one reads."""
-        return {
-            r.key: r.tagged.received
-            for r in self._readers
-            if r.tagged is not None and producer_of(r.key) == producer
-        }
+        tagged = self._tagged.get(producer, [])
+        return {r.key: r.tagged.received for r in tagged if r.tagged is not None}
 
     def _missing(self, clock: Clock) -> list[str]:
         """The producers of which a message that ``clock`` counts has not come yet."""
