@@ -502,12 +502,10 @@ def look_heading(
     reach: float,
     field_of_view: float,
     current: float | None = None,
-    prefer: float | None = None,
 ) -> float | None:
     """The heading (rad) that brings the most unseen sectors into the laser's view while the
     robot travels along ``travel``: at most ``reach`` off it, so that the laser still covers
-    the way ahead; the one nearest ``prefer`` (default ``travel``) among the best: a robot
-    looking round where it stands prefers the least turn. The ``current`` look heading is
+    the way ahead; the one nearest ``travel`` among the best. The ``current`` look heading is
     kept while it is in reach and still has something new to show: a sweep goes on to its end
     instead of swinging to the other side as soon as this one is half seen. None when no
     heading in reach shows anything new (then the robot simply faces its travel).
@@ -526,9 +524,7 @@ def look_heading(
     if current is not None and in_reach and shows(np.array([current]))[0] > 0:
         return current
     offsets = np.linspace(-reach, reach, 65)
-    toward = travel if prefer is None else prefer
-    # the nearest ``prefer`` wins a tie
-    order = np.argsort(np.abs(wrap_angles(travel + offsets - toward)), kind="stable")
+    order = np.argsort(np.abs(offsets), kind="stable")  # the nearest travel wins a tie
     headings = travel + offsets[order]
     shown = shows(headings)
     best = int(np.argmax(shown))
@@ -575,10 +571,7 @@ class EscapeFSM:
             self.rejected.append((stamp, self.mouth.mid))
         self.changes.append((stamp, reason))
         self.mouth, self.entering, self.blocked_scans, self.dead_end_scans = None, False, 0, 0
-        self.seen[:] = False  # look around again from here: what is behind may be the exit,
-        if self.heading is not None:  # but what this scan shows is seen
-            looked_along(self.seen, self.heading, self._field())
-        self.look = None  # by a sweep of its own, not the end of the one on the way
+        self.seen[:] = False  # look around again from here: what is behind may be the exit
         self._go(stamp, "EXPLORING")
 
     def _choose(self, stamp: float, mouth: Mouth) -> None:
@@ -696,15 +689,11 @@ class EscapeFSM:
         looked along, the turn so far (INITIALIZING, rad) and the trail of positions."""
         if len(self.seen) != self.params.look_bins:
             self.seen = np.zeros(self.params.look_bins, dtype=bool)
-        looked_along(self.seen, pose[2], self._field())
+        looked_along(self.seen, pose[2], self.params.field_of_view - self.params.look_margin)
         if self.state == "INITIALIZING" and self.heading is not None:
             self.turned += abs(wrap_angle(pose[2] - self.heading))
         self.heading = pose[2]
         self.trail = [*self.trail[-TRAIL_SCANS + 1 :], position]
-
-    def _field(self) -> float:
-        """The half-angle (rad) of the laser's view that counts as looked along."""
-        return self.params.field_of_view - self.params.look_margin
 
     def _weigh_mouths(
         self,
@@ -863,9 +852,8 @@ class EscapeFSM:
         if centroid is None or float(np.linalg.norm(centroid - position)) < 0.3:
             self.turn_goal = wrap_angle(pose[2] + min(self.params.scan_turn, MAX_TURN_AHEAD))
             return Target(pose[0], pose[1], self.turn_goal)
-        # with no mouth in mind, look all round before setting off (what is behind may be it),
-        # by the least turn: a sweep that turns back over what it has seen loses seconds
-        look = self._look(position, centroid, math.pi, prefer=pose[2])
+        # with no mouth in mind, look all round before setting off (what is behind may be it)
+        look = self._look(position, centroid, math.pi)
         if look is not None:
             return Target(pose[0], pose[1], look)
         self.explore = (stamp, centroid)
@@ -873,20 +861,17 @@ class EscapeFSM:
         return Target(float(centroid[0]), float(centroid[1]), travel)
 
     def _look(
-        self,
-        position: FloatArray,
-        goal: FloatArray,
-        reach: float | None = None,
-        prefer: float | None = None,
+        self, position: FloatArray, goal: FloatArray, reach: float | None = None
     ) -> float | None:
         """The heading to look along on the way to ``goal`` (``look_heading``); ``reach``
-        (rad) how far off the travel it may be (standing: pi); ties go to the heading nearest
-        ``prefer`` (default: the travel)."""
+        (rad) how far off the travel it may be (standing: pi)."""
         if not self.params.look_around:
             return None
         travel = math.atan2(*(goal - position)[::-1])
-        off = self.params.look_reach if reach is None else reach
-        self.look = look_heading(travel, self.seen, off, self._field(), self.look, prefer)
+        p = self.params
+        fov = p.field_of_view - p.look_margin
+        off = p.look_reach if reach is None else reach
+        self.look = look_heading(travel, self.seen, off, fov, self.look)
         return self.look
 
 
