@@ -57,19 +57,16 @@ def test_split_segments_cuts_each_segment_into_equal_collinear_pieces_in_order()
     np.testing.assert_allclose(pieces[4:, [0, 2]], 1.0)
 
 
+# a square room 4 m wide around the laser: every beam hits a wall, split or not
+ROOM = np.array(
+    [[-2.0, -2.0, 2.0, -2.0], [2.0, -2.0, 2.0, 2.0], [2.0, 2.0, -2.0, 2.0], [-2.0, 2.0, -2.0, -2.0]]
+)
+POSE = (0.3, -0.4, 0.7)
+
+
 def test_a_scan_of_split_walls_is_the_scan_of_the_walls() -> None:
-    # a square room 4 m wide around the laser: every beam hits a wall, split or not
-    room = np.array(
-        [
-            [-2.0, -2.0, 2.0, -2.0],
-            [2.0, -2.0, 2.0, 2.0],
-            [2.0, 2.0, -2.0, 2.0],
-            [-2.0, 2.0, -2.0, -2.0],
-        ]
-    )
-    pose = (0.3, -0.4, 0.7)
-    whole = cast(pose, room, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
-    split = cast(pose, split_segments(room, 7), ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    whole = cast(POSE, ROOM, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    split = cast(POSE, split_segments(ROOM, 7), ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
     assert np.isfinite(whole).all()
     np.testing.assert_allclose(split, whole, rtol=1e-12)
 
@@ -78,14 +75,5 @@ def test_the_c_plus_plus_peer_casts_the_same_walls_where_it_is_installed() -> No
     peer = peer_raycast()
     if peer is None:
         pytest.skip("irsim-x is not installed (an optional peer of pico bench sim)")
-    room = np.array(
-        [
-            [-2.0, -2.0, 2.0, -2.0],
-            [2.0, -2.0, 2.0, 2.0],
-            [2.0, 2.0, -2.0, 2.0],
-            [-2.0, 2.0, -2.0, -2.0],
-        ]
-    )
-    pose = (0.3, -0.4, 0.7)
-    ours = cast(pose, room, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
-    np.testing.assert_allclose(peer(pose, room), ours, atol=1e-4)  # its floats are 32-bit
+    ours = cast(POSE, ROOM, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    np.testing.assert_allclose(peer(POSE, ROOM), ours, atol=1e-4)  # its floats are 32-bit
