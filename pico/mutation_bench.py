@@ -37,6 +37,7 @@ from pico.progress import clock_text
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("common", "worlds", "services", "pico")
+DATA = ("deploy",)  # read by the code under test (the profiles), copied beside the packages
 TOOL = "mutmut"
 # the tests of the shells: over real Zenoh, in a browser, or `pico run` as processes
 SHELL_TESTS = ("test_service.py", "test_browser.py", "test_replay.py")
@@ -148,6 +149,7 @@ def mutmut_table(module: str, tests: Sequence[str]) -> str:
     """The ``[tool.mutmut]`` table: copy every package, mutate ``module``, run ``tests``."""
     settings = {
         "source_paths": list(PACKAGES),
+        "also_copy": list(DATA),
         "only_mutate": [module],
         "pytest_add_cli_args_test_selection": list(tests),
         "pytest_add_cli_args": ["-p", "no:cacheprovider"],
@@ -376,9 +378,10 @@ def tool_version() -> str:
 
 
 def prepare(workdir: Path, module: str, tests: Sequence[str], root: Path = ROOT) -> None:
-    """The copy mutmut works in: the packages, the tests, pyproject.toml with its table."""
+    """The copy mutmut works in: the packages, the tests, what they read (``deploy/``), and
+    pyproject.toml with its table."""
     skip = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for name in (*PACKAGES, "tests"):
+    for name in (*PACKAGES, "tests", *DATA):
         shutil.copytree(root / name, workdir / name, ignore=skip)
     text = (root / "pyproject.toml").read_text()
     if "[tool.mutmut]" in text:

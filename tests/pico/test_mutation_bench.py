@@ -111,6 +111,7 @@ def test_the_mutmut_table_is_toml_that_mutates_one_file_over_every_package():
     text = "[project]\nname = 'x'\n" + mutmut_table("common/geometry.py", ["tests/common/x.py"])
     table = tomllib.loads(text)["tool"]["mutmut"]
     assert table["source_paths"] == ["common", "worlds", "services", "pico"]
+    assert table["also_copy"] == ["deploy"]  # the profiles, which the supervisor's tests read
     assert table["only_mutate"] == ["common/geometry.py"]
     assert table["pytest_add_cli_args_test_selection"] == ["tests/common/x.py"]
 
