@@ -221,7 +221,7 @@ def bare_chain_run(world: World, ticks: int) -> tuple[float, dict[str, float]]:
     return (ticks / (count["t1"] - count["t0"]) if done.is_set() else 0.0), latency
 
 
-def _peer_rows(ray: dict[str, Any]) -> list[tuple[str, str, str]]:
+def peer_rows(ray: dict[str, Any]) -> list[tuple[str, str, str]]:
     """The rows of irsim-x's C++ cast beside this one, or a line saying it is not installed."""
     if "peer_ms" not in ray:
         return [("irsim-x C++ lidar_raycast", "skipped", "not installed (pip install irsim-x)")]
@@ -268,7 +268,7 @@ def run_sim_bench(world_name: str, repeats: int, report: Path | None) -> int:
             f"{ray['split_segments']} segments: x{ray['split_cast_ms'] / ray['cast_ms']:.1f}"
             " the time (<= x10)",
         ),
-        *_peer_rows(ray),
+        *peer_rows(ray),
         ("lockstep ticks/s, sim core", f"{ticks:.0f}", ">= 1000 on one core"),
         ("lockstep ticks/s over Zenoh", f"{zenoh_ticks:.0f}", "router+sim+responder, 1 process"),
     ]

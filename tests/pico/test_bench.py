@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from common.raycast import cast
-from pico.bench import add_ratios, peer_raycast, ratio_figures, ratio_text, split_segments
+from pico.bench import (
+    add_ratios,
+    peer_raycast,
+    peer_rows,
+    ratio_figures,
+    ratio_text,
+    split_segments,
+)
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS
 
 
@@ -71,9 +78,15 @@ def test_a_scan_of_split_walls_is_the_scan_of_the_walls() -> None:
     np.testing.assert_allclose(split, whole, rtol=1e-12)
 
 
-def test_the_c_plus_plus_peer_casts_the_same_walls_where_it_is_installed() -> None:
+def test_the_c_plus_plus_peer_casts_the_same_walls_or_its_row_says_it_is_missing() -> None:
     peer = peer_raycast()
-    if peer is None:
-        pytest.skip("irsim-x is not installed (an optional peer of pico bench sim)")
+    if peer is None:  # irsim-x is an optional peer of pico bench sim (not in the dev extras)
+        (row,) = peer_rows({"cast_ms": 0.1})
+        assert row[1:] == ("skipped", "not installed (pip install irsim-x)")
+        return
     ours = cast(POSE, ROOM, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
     np.testing.assert_allclose(peer(POSE, ROOM), ours, atol=1e-4)  # its floats are 32-bit
+    rows = peer_rows({"cast_ms": 0.1, "cast_ms_again": 0.3, "peer_ms": 0.1, "peer_split_ms": 2.0,
+                       "split_cast_ms": 0.5})  # fmt: skip
+    assert rows[0][2] == "this cast takes x2.00 its time (<= x1.0)"  # (0.1 + 0.3) / 2 / 0.1
+    assert rows[1][2] == "this cast takes x0.25 its time"
