@@ -168,3 +168,47 @@ def test_seed_engine_heuristic_is_the_euclidean_distance_to_the_goal():
     cost[1, 1:6] = 1.52
     path = cells_of(astar_seed(cost, (1, 0), (1, 6)))
     assert path[1] == [0, 1]
+
+
+def test_python_engine_expands_only_the_straight_line_on_an_open_grid():
+    # 3 x 9, from (0, 0) to (0, 8): each cell of row 0 has f = g + h = 8; a row-1 neighbour
+    # (1, c + 1) has g = c + sqrt 2 and h = 6 - c + sqrt 2 (octile), f = 6 + 2 sqrt 2 > 8: with
+    # its heuristic A* expands the 9 cells of row 0 and nothing else
+    counter: list[int | None] = [None]
+    path = astar_python(ones(3, 9), (0, 0), (0, 8), counter)
+    assert cells_of(path) == [[0, c] for c in range(9)]
+    assert counter[0] == 9
+
+
+def test_seed_engine_breaks_a_tie_by_the_order_of_evaluation_up_before_down():
+    # 3 x 3, the centre blocked, from (1, 0) to (1, 2). The start evaluates, in the order of
+    # its moves (up, down, left, right, then the diagonals up-left, up-right, down-left,
+    # down-right): (0, 0), (2, 0) (f = 1 + sqrt 5), (0, 1), (2, 1) (f = 2 sqrt 2 each). The tie
+    # goes to (0, 1), evaluated first; it evaluates the goal at f = 2 sqrt 2, which comes after
+    # (2, 1) (evaluated before it) but before anything else. The goal's parent is (0, 1)
+    cost = ones(3, 3)
+    cost[1, 1] = INF
+    counter: list[int | None] = [None]
+    path = cells_of(astar_seed(cost, (1, 0), (1, 2), counter))
+    assert path == [[1, 0], [0, 1], [1, 2]]
+    assert counter[0] == 4  # (1, 0), (0, 1), (2, 1), the goal
+
+
+def test_seed_engine_breaks_a_tie_by_the_order_of_evaluation_left_before_right():
+    # the same turned a quarter: from (0, 1) to (2, 1); (1, 0) (down-left) is evaluated
+    # before (1, 2) (down-right), both at f = 2 sqrt 2
+    cost = ones(3, 3)
+    cost[1, 1] = INF
+    path = cells_of(astar_seed(cost, (0, 1), (2, 1)))
+    assert path == [[0, 1], [1, 0], [2, 1]]
+
+
+def test_seed_engine_breaks_a_tie_by_evaluation_not_by_cell():
+    # 3 x 3, the centre blocked, from (0, 2) to (2, 0). The start evaluates (1, 2) (down) and
+    # then (0, 1) (left), both f = 1 + sqrt 5: (1, 2) is expanded first although (0, 1) is the
+    # smaller cell, and evaluates (2, 1) (f = 1 + sqrt 2 + 1); (0, 1) then evaluates (1, 0), at
+    # the same f: (2, 1), evaluated first, is expanded first and evaluates the goal
+    cost = ones(3, 3)
+    cost[1, 1] = INF
+    path = cells_of(astar_seed(cost, (0, 2), (2, 0)))
+    assert path == [[0, 2], [1, 2], [2, 1], [2, 0]]
