@@ -147,3 +147,32 @@ def test_the_goals_heading_is_held_on_the_face_radius_too():
     assert face_goal(np.array([2.5, 0.0]), goal, params) == 1.5  # 0.5 m: on the edge
     assert face_goal(np.array([3.0, -0.5]), goal, params) == 1.5
     assert face_goal(np.array([2.7, 0.41]), goal, params) is None
+
+
+def test_a_short_segment_is_measured_by_its_own_length():
+    # legs of 0.5 m: from (0.2, 0.1) the projection is at x = 0.2, 0.25 m on is x = 0.45
+    short = np.array([[0.0, 0.0], [0.5, 0.0], [0.5, 0.5]])
+    assert rope_target(short, np.array([0.2, 0.1]), 0.25) == pytest.approx((0.45, 0.0, 0.0))
+    assert rope_target(short, np.array([0.6, 0.2]), 0.25) == pytest.approx((0.5, 0.45, math.pi / 2))
+
+
+def test_a_point_beyond_a_legs_end_projects_onto_the_end_not_the_legs_extension():
+    # (3, 0) lies on the first leg's line 1 m past its end: its projection is the corner (2, 0)
+    # (1 m away, on both legs): 0.5 m on is 0.5 m up the second leg
+    assert rope_target(L_PATH, np.array([3.0, 0.0]), 0.5) == (2.0, 0.5, math.pi / 2)
+
+
+def test_the_smallest_speed_that_counts_as_moving():
+    front = np.array([[0.125, 0.0]])
+    assert blocked_ahead(front, (1e-6, 0.0), 0.05)
+    assert not blocked_ahead(front, (float(np.nextafter(1e-6, 0.0)), 0.0), 0.05)
+
+
+def test_the_goals_distance_counts_both_axes():
+    params = RopeParams(face_radius=0.5, direct_radius=0.5)
+    goal = (3.0, 1.0, 1.5)
+    assert face_goal(np.array([3.0, 0.5]), goal, params) == 1.5
+    assert face_goal(np.array([3.0, 0.4]), goal, params) is None
+    assert face_goal(np.array([2.5, 1.0]), goal, params) == 1.5
+    assert follow_target(np.array([3.0, 0.5]), goal, None, True, params) == goal
+    assert follow_target(np.array([3.0, 0.4]), goal, None, True, params) is None
