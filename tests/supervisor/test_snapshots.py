@@ -69,8 +69,10 @@ def test_the_folder_is_made_with_its_parents_and_the_name_pads_the_stamp(tmp_pat
     folder = SnapshotFolder(tmp_path / "a" / "b")
     SnapshotFolder(tmp_path / "a" / "b")  # already there: fine
     ranges = np.full(BEAMS, 2.0, dtype=np.float32)
-    path = folder.save(scan(ranges, 7.5), 12, None, 1700000000.9)
+    estimate = PoseEstimate(stamp=7.5, x=3.0, y=4.0, a=1.0, cov=np.eye(3), status="tracking")
+    path = folder.save(scan(ranges, 7.5), 12, estimate, 1700000000.9)
     assert path == tmp_path / "a" / "b" / "cabinet12_t0007.50_1700000000.png"
     image = cv2.imread(str(path))
-    assert image is not None
-    assert np.array_equal(image, snapshot_image(scan(ranges, 7.5), 12, None))
+    assert image is not None  # the picture with its caption, losslessly
+    assert np.array_equal(image, snapshot_image(scan(ranges, 7.5), 12, estimate))
+    assert not np.array_equal(image, snapshot_image(scan(ranges, 7.5), 12, None))
