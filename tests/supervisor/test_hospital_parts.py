@@ -93,9 +93,10 @@ def test_a_skip_for_no_path_is_logged_at_its_stamp():
 def test_shift_moves_every_clock_of_the_state_on():
     fsm = executing([1])
     fsm.repel_until = 3.0
+    fsm.anchor = (4.0, 3.0, 0.1)
     fsm.shift(2.5)
     assert fsm.since == 0.1 + 2.5 and fsm.repel_until == 5.5
-    assert fsm.anchor == (5.0, 5.0, 0.1 + 2.5)
+    assert fsm.anchor == (4.0, 3.0, 0.1 + 2.5)
     fresh = HospitalFSM(CABINETS, [1])
     fresh.shift(1.0)
     assert fresh.anchor is None and fresh.since == 1.0 and fresh.repel_until == -math.inf
@@ -232,6 +233,7 @@ def test_pushed_off_the_target_is_more_than_twice_the_radius():
         fsm.update(1.0, (0.5, 0.625, 0.0), True, PATH, False)  # VIII
         fsm.update(2.0, pose, True, PATH, False)
         assert fsm.state == state, pose
+    assert fsm.transitions[-1] == (2.0, "POSITIONING", "PLANNING", "V")
 
 
 def test_positioning_and_planning_time_out_only_past_their_time():
