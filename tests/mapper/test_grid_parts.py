@@ -31,15 +31,15 @@ def cells(geometry: GridGeometry, flat: np.ndarray) -> set[tuple[int, int]]:
 
 def room_with_a_cabinet():
     points = [
-        {"x": 0.0, "y": 0.0}, {"x": 3.0, "y": 0.0}, {"x": 3.0, "y": 2.0}, {"x": 0.0, "y": 2.0},
-        {"x": 2.0, "y": 1.5}, {"x": 2.5, "y": 1.5}, {"x": 2.5, "y": 2.0}, {"x": 2.0, "y": 2.0},
+        {"x": 0.0, "y": 1.0}, {"x": 3.0, "y": 1.0}, {"x": 3.0, "y": 3.0}, {"x": 0.0, "y": 3.0},
+        {"x": 2.0, "y": 2.5}, {"x": 2.5, "y": 2.5}, {"x": 2.5, "y": 3.0}, {"x": 2.0, "y": 3.0},
     ]  # fmt: skip
     return world_from_dict(
         {
             "points": points,
             "walls": [[0, 1], [1, 2], [2, 3], [3, 0]],
             "cabinets": [[[4, 5], [5, 6], [6, 7], [7, 4]]],
-            "sim": {"start": {"x": 1.0, "y": 1.0, "a": 0.0}},
+            "sim": {"start": {"x": 1.0, "y": 2.0, "a": 0.0}},
         },
         "room",
     )
@@ -54,7 +54,7 @@ def test_logit_by_hand():
 def test_the_geometry_spans_the_walls_and_cabinets_plus_the_margin():
     world = room_with_a_cabinet()
     geometry = GridGeometry.around(world, 0.25, 0.5)
-    assert (geometry.origin_x, geometry.origin_y) == (-0.5, -0.5)
+    assert (geometry.origin_x, geometry.origin_y) == (-0.5, 0.5)
     assert (geometry.width, geometry.height) == (16, 12)  # 4 m by 3 m
     assert isinstance(geometry.width, int) and isinstance(geometry.origin_x, float)
     # a size that is not a whole number of cells is rounded up
@@ -71,6 +71,11 @@ def test_cells_centres_and_the_grids_edges():
     np.testing.assert_array_equal(
         WIDE.centres(np.array([0, 3]), np.array([0, 7])), [[1.125, 2.125], [2.875, 2.875]]
     )
+    # a grid of cells in, a grid of centres out: (2, 3) cells, (2, 3, 2) centres
+    rows2, cols2 = np.array([[0, 0, 0], [1, 1, 1]]), np.array([[0, 1, 2], [0, 1, 2]])
+    grid = WIDE.centres(rows2, cols2)
+    assert grid.shape == (2, 3, 2)
+    assert grid[1, 2].tolist() == [1.625, 2.375] and grid[0, 1].tolist() == [1.375, 2.125]
     # each edge alone: row -1 and 4, column -1 and 8 are outside, 0, 3, 0 and 7 inside
     r = np.array([-1, 0, 3, 4, 0, 0, 0, 0])
     c = np.array([0, 0, 0, 0, -1, 0, 7, 8])
@@ -107,7 +112,7 @@ def test_the_prior_marks_the_cabinets_outline_as_well_as_the_walls():
     geometry = GridGeometry.around(world, params.resolution, params.margin)
     logodds = prior(world, geometry, params)
     assert logodds.shape == (12, 16)
-    rows, cols = geometry.cells(np.array([[2.25, 1.5], [1.0, 1.0], [1.5, 0.0], [2.25, 1.75]]))
+    rows, cols = geometry.cells(np.array([[2.25, 2.5], [1.0, 2.0], [1.5, 1.0], [2.25, 2.75]]))
     assert logodds[rows, cols].tolist() == pytest.approx([math.log(4.0), 0.0, math.log(4.0), 0.0])
 
 
