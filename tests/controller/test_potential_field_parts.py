@@ -1,0 +1,188 @@
+"""The potential field's parts (services.controller.potential_field) on hand-worked points: the
+repulsive weights, dodge and fade, the seed's sum with no points, the Dmin weighting at its
+threshold, the swept strip off an axis, the flanks of a point on the line, the side rules'
+edges, the filter's switch count and window, and what ``step`` returns at and near the goal."""
+
+import math
+
+import numpy as np
+import pytest
+
+from services.controller.potential_field import (
+    MAX_VA,
+    MAX_VX,
+    FieldParams,
+    Fields,
+    PotentialField,
+    combine,
+    flank_side,
+    flanks,
+    look_error,
+    repulsive_field,
+    summed_repulsion,
+    swept_half_widths,
+)
+
+AHEAD = np.array([1.0, 0.0])
+NOTHING = np.zeros((0, 2))
+
+
+def test_points_in_the_way_and_beside_it_push_by_their_weights():
+    # A at (0.35, 0) is in the way, 0.25 m from the front: weight 1/0.25 - 1/0.5, pushing
+    # back (-1, 0). B at (0, 0.25) is beside the strip (0.2 + 0.01 m), 0.05 m from the left
+    # side: weight 1/0.05 - 1/0.07 (side_influence), pushing sideways (0, -1). The fade is 1
+    # (the closest, 0.05 m, is within d_min_t); d_min counts only what is in the way
+    params = FieldParams()
+    points = np.array([[0.35, 0.0], [0.0, 0.25]])
+    field, d_min = repulsive_field(points, AHEAD, params)
+    wa, wb = 1 / 0.25 - 1 / 0.5, 1 / 0.05 - 1 / 0.07
+    np.testing.assert_allclose(field, [-wa / (wa + wb), -wb / (wa + wb)], rtol=1e-12)
+    assert d_min == pytest.approx(0.25)
+
+
+def test_the_repulsion_fades_in_between_influence_and_d_min_t():
+    # one point in the way 0.4 m off the front: (0.5 - 0.4) / (0.5 - 0.25) = 0.4 of a push
+    field, d_min = repulsive_field(np.array([[0.5, 0.0]]), AHEAD, FieldParams())
+    np.testing.assert_allclose(field, [-0.4, 0.0], atol=1e-12)
+    assert d_min == pytest.approx(0.4)
+
+
+def test_a_point_in_the_way_off_centre_also_pushes_to_the_side_it_is_not_on():
+    # (0.35, 0.205): inside the strip with its margin (0.21), just beside the footprint's
+    # left side; its push (-0.25, -0.005) / d is dodged by -(0, 1) and scaled to length 1
+    point = np.array([[0.35, 0.205]])
+    field, _ = repulsive_field(point, AHEAD, FieldParams())
+    offset = np.array([0.25, 0.005])
+    d = float(np.hypot(*offset))
+    dodge = -offset / d - np.array([0.0, 1.0])
+    fade = min(1.0, (0.5 - d) / 0.25)
+    np.testing.assert_allclose(field, dodge / np.hypot(*dodge) * fade, rtol=1e-9)
+    # on the right the dodge goes left
+    mirrored, _ = repulsive_field(point * [1, -1], AHEAD, FieldParams())
+    np.testing.assert_allclose(mirrored, field * [1, -1], rtol=1e-9)
+
+
+def test_the_seed_sum_without_points_is_a_zero_vector_of_two():
+    field, d_min = summed_repulsion(NOTHING, 0.5)
+    assert field.shape == (2,) and not field.any() and d_min == math.inf
+
+
+def test_the_dmin_weighting_starts_strictly_below_d_min_t():
+    params = FieldParams(d_min_t=0.25)
+    a, r = np.array([0.3, 0.0]), np.array([0.2, 0.0])
+    np.testing.assert_allclose(combine(a, r, 0.25, params), [0.5, 0.0])  # added
+    # below it: (a * 0.8 + r / 0.8) / 2
+    np.testing.assert_allclose(combine(a, r, 0.2, params), [(0.24 + 0.25) / 2, 0.0])
+
+
+def test_the_swept_strip_off_an_axis():
+    # along (0.6, 0.8): half width 0.1 * 0.8 + 0.2 * 0.6, the front 0.1 * 0.6 + 0.2 * 0.8
+    half, front = swept_half_widths(np.array([0.6, 0.8]))
+    assert half == pytest.approx(0.2) and front == pytest.approx(0.22)
+    half, front = swept_half_widths(np.array([-0.8, -0.6]))
+    assert half == pytest.approx(0.22) and front == pytest.approx(0.2)
+
+
+def test_a_point_on_the_line_of_travel_is_a_left_flank_at_zero():
+    assert flanks(np.array([[0.5, 0.0]]), AHEAD, 1.0) == (0.0, math.inf)
+    assert flanks(np.array([[0.5, -0.3], [0.2, 0.4]]), AHEAD, 1.0) == pytest.approx((0.4, 0.3))
+
+
+def test_a_flank_exactly_flank_near_away_counts_and_a_difference_of_the_margin_does_not():
+    params = FieldParams(flank_near=0.5, flank_margin=0.125)
+    assert flank_side(0.5, 1.0, params) == -1  # exactly flank_near: still near
+    assert flank_side(1.0, 0.5, params) == 1
+    assert flank_side(0.25, 0.375, params) == 0  # exactly the margin apart: leave it free
+    assert flank_side(0.25, 0.5, params) == -1
+
+
+def test_the_look_is_reached_for_within_reach_either_way():
+    assert look_error(0.0, -3.0, 1.8) == pytest.approx(-1.8)
+    assert look_error(0.0, 3.0, 1.8) == pytest.approx(1.8)
+    assert look_error(0.5, 1.0, 1.8) == pytest.approx(1.0)
+
+
+def test_the_filter_slows_down_after_the_switch_count_of_jumps_within_the_window():
+    params = FieldParams(switch_jump=0.5, switch_window=1.0, switch_count=3)
+    pf = PotentialField(params)
+    fast, slow = params.fast_alpha, params.slow_alpha
+    assert pf._alpha(0.0, (0.0, 0.0)) == fast
+    assert pf._alpha(0.1, (0.5, 0.0)) == fast and pf.switches == []  # exactly 0.5: no jump
+    assert pf._alpha(0.25, (1.5, 0.0)) == fast and pf.switches == [0.25]
+    assert pf._alpha(0.5, (2.5, 0.0)) == fast
+    assert pf._alpha(0.75, (3.5, 0.0)) == slow  # the third jump within 1 s
+    assert pf._alpha(1.25, (3.5, 0.0)) == slow  # 1.25 - 0.25 = 1.0: still within the window
+    assert pf.switches == [0.25, 0.5, 0.75]
+    assert pf._alpha(1.3, (3.5, 0.0)) == fast and pf.switches == [0.5, 0.75]
+    assert pf.last_goal == (3.5, 0.0)
+
+
+def test_no_goal_or_the_goal_reached_stands_with_empty_fields():
+    pf = PotentialField()
+    for goal in (None, (0.01, 0.0, 0.0)):
+        command, fields = pf.step(0.0, (0.0, 0.0, 0.0), goal, NOTHING)
+        assert command == (0.0, 0.0, 0.0)
+        for vector in (fields.attractive, fields.repulsive, fields.velocity):
+            assert vector.shape == (2,) and not vector.any()
+        assert fields.d_min == math.inf
+    # at the goal it turns to the goal's heading, at most MAX_VA either way
+    assert pf.step(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 3.0), NOTHING)[0] == (0.0, 0.0, MAX_VA)
+    assert pf.step(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, -3.0), NOTHING)[0] == (0.0, 0.0, -MAX_VA)
+    assert pf.step(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.1), NOTHING)[0] == pytest.approx(
+        (0.0, 0.0, 0.25)
+    )
+
+
+def test_exactly_the_goal_tolerance_away_is_not_there_yet_and_the_filter_starts_afresh():
+    pf = PotentialField(FieldParams(goal_tolerance=0.125))
+    command, _ = pf.step(0.0, (0.0, 0.0, 0.0), (0.125, 0.0, 0.0), NOTHING)
+    assert command[0] > 0.0
+    pf.step(0.1, (0.0, 0.0, 0.0), (0.0625, 0.0, 0.0), NOTHING)  # reached: filter dropped
+    assert pf.filtered is None
+    _, fields = pf.step(0.2, (0.0, 0.0, 0.0), (0.0, 5.0, 0.0), NOTHING)
+    np.testing.assert_allclose(pf.filtered, [0.0, 1.0])  # the new direction, not a blend
+    np.testing.assert_allclose(fields.attractive, [0.0, 1.0])
+    assert pf.last_goal == (0.0, 5.0)
+
+
+def test_near_the_goal_the_speed_shrinks_with_the_distance():
+    # 0.075 m ahead, half of slow_down (0.15 m): half the speed along x, 0.25 m/s
+    pf = PotentialField(FieldParams(heading="travel"))
+    (vx, vy, _), fields = pf.step(0.0, (0.0, 0.0, 0.0), (0.075, 0.0, 0.0), NOTHING)
+    assert (vx, vy) == pytest.approx((0.5 * MAX_VX, 0.0))
+    assert isinstance(fields, Fields)
+    np.testing.assert_allclose(fields.velocity, [vx, vy])
+
+
+def test_the_disc_envelope_caps_each_axis_on_the_diagonal():
+    pf = PotentialField(FieldParams(envelope="disc", heading="travel"))
+    (vx, vy, _), fields = pf.step(0.0, (0.0, 0.0, 0.0), (3.0, 3.0, 0.0), NOTHING)
+    assert (vx, vy) == pytest.approx((MAX_VX / math.sqrt(2), MAX_VX / math.sqrt(2)))
+    np.testing.assert_allclose(fields.velocity, [vx, vy])
+    box = PotentialField(FieldParams(heading="travel"))
+    (bx, by, _), _ = box.step(0.0, (0.0, 0.0, 0.0), (3.0, 3.0, 0.0), NOTHING)
+    assert (bx, by) == pytest.approx((MAX_VX, MAX_VX))
+
+
+def test_a_far_look_is_turned_to_at_most_max_va_either_way():
+    pf = PotentialField()
+    # the pose faces pi / 2; a look at pi / 2 + 3 is 3 rad to the left: clipped to MAX_VA
+    goal = (0.0, 5.0, 0.0)
+    assert pf.step(0.0, (0.0, 0.0, math.pi / 2), goal, NOTHING, look=math.pi / 2 + 1.5)[0][
+        2
+    ] == pytest.approx(MAX_VA)
+    assert pf.step(0.0, (0.0, 0.0, math.pi / 2), goal, NOTHING, look=math.pi / 2 - 1.5)[0][
+        2
+    ] == pytest.approx(-MAX_VA)
+    # a look equal to the pose's heading: no turn, however the pose is turned
+    assert pf.step(0.0, (0.0, 0.0, math.pi / 2), goal, NOTHING, look=math.pi / 2)[0][
+        2
+    ] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_exactly_slow_down_from_the_goal_the_diagonal_heading_still_turns():
+    pf = PotentialField(FieldParams(slow_down=0.125))
+    command, _ = pf.step(0.0, (0.0, 0.0, 0.0), (0.125, 0.0, 0.0), NOTHING)
+    assert abs(command[2]) > 0.1  # turning 45 degrees off the travel
+    nearer = PotentialField(FieldParams(slow_down=0.125))
+    assert nearer.step(0.0, (0.0, 0.0, 0.0), (0.1, 0.0, 0.0), NOTHING)[0][2] == 0.0
