@@ -31,15 +31,15 @@ def cells(geometry: GridGeometry, flat: np.ndarray) -> set[tuple[int, int]]:
 
 def room_with_a_cabinet():
     points = [
-        {"x": 0.0, "y": 1.0}, {"x": 3.0, "y": 1.0}, {"x": 3.0, "y": 3.0}, {"x": 0.0, "y": 3.0},
-        {"x": 2.0, "y": 2.5}, {"x": 2.5, "y": 2.5}, {"x": 2.5, "y": 3.0}, {"x": 2.0, "y": 3.0},
+        {"x": 0.0, "y": 1.5}, {"x": 3.0, "y": 1.5}, {"x": 3.0, "y": 3.5}, {"x": 0.0, "y": 3.5},
+        {"x": 2.0, "y": 3.0}, {"x": 2.5, "y": 3.0}, {"x": 2.5, "y": 3.5}, {"x": 2.0, "y": 3.5},
     ]  # fmt: skip
     return world_from_dict(
         {
             "points": points,
             "walls": [[0, 1], [1, 2], [2, 3], [3, 0]],
             "cabinets": [[[4, 5], [5, 6], [6, 7], [7, 4]]],
-            "sim": {"start": {"x": 1.0, "y": 2.0, "a": 0.0}},
+            "sim": {"start": {"x": 1.0, "y": 2.5, "a": 0.0}},
         },
         "room",
     )
@@ -54,7 +54,7 @@ def test_logit_by_hand():
 def test_the_geometry_spans_the_walls_and_cabinets_plus_the_margin():
     world = room_with_a_cabinet()
     geometry = GridGeometry.around(world, 0.25, 0.5)
-    assert (geometry.origin_x, geometry.origin_y) == (-0.5, 0.5)
+    assert (geometry.origin_x, geometry.origin_y) == (-0.5, 1.0)
     assert (geometry.width, geometry.height) == (16, 12)  # 4 m by 3 m
     assert isinstance(geometry.width, int) and isinstance(geometry.origin_x, float)
     # a size that is not a whole number of cells is rounded up
@@ -100,6 +100,12 @@ def test_a_segment_is_rasterized_into_every_cell_it_passes_and_none_outside():
     assert np.argwhere(both).tolist() == [[0, 0], [3, 7]]
 
 
+def test_a_segment_across_x_0_is_sampled_along_its_length():
+    grid = GridGeometry(origin_x=-1.0, origin_y=0.0, resolution=0.25, width=8, height=2)
+    mask = rasterize(grid, np.array([[-0.5, 0.125, 0.5, 0.125]]))
+    assert np.argwhere(mask).tolist() == [[0, c] for c in range(2, 7)]
+
+
 def test_a_segment_of_a_cell_and_a_bit_reaches_the_next_cell():
     # from the middle of column 0 to just past column 1's start: quarter-cell samples
     mask = rasterize(WIDE, np.array([[1.125, 2.125, 1.26, 2.125]]))
@@ -112,7 +118,7 @@ def test_the_prior_marks_the_cabinets_outline_as_well_as_the_walls():
     geometry = GridGeometry.around(world, params.resolution, params.margin)
     logodds = prior(world, geometry, params)
     assert logodds.shape == (12, 16)
-    rows, cols = geometry.cells(np.array([[2.25, 2.5], [1.0, 2.0], [1.5, 1.0], [2.25, 2.75]]))
+    rows, cols = geometry.cells(np.array([[2.25, 3.0], [1.0, 2.5], [1.5, 1.5], [2.25, 3.25]]))
     assert logodds[rows, cols].tolist() == pytest.approx([math.log(4.0), 0.0, math.log(4.0), 0.0])
 
 
