@@ -136,3 +136,13 @@ def test_a_movers_segments_are_its_box_where_it_stands():
     assert corners == {(0.6, 1.7), (1.4, 1.7), (0.6, 2.3), (1.4, 2.3)}
     # each segment starts where the previous one ends
     np.testing.assert_allclose(segments[:, 2:], np.roll(segments[:, :2], -1, axis=0))
+
+
+def test_the_robots_distance_is_measured_from_where_the_mover_stands():
+    # the mover at (0, 1), the robot 1.5 m below it at (0, -0.5): triggered (2 m), not paused
+    mover = walker(init_pose=(0.0, 1.0, 0.0), final_pose=(0.0, 3.0, 0.0))
+    mover.step(1.0, (0.0, -0.5))
+    assert mover.triggered and (mover.x, mover.y) == pytest.approx((0.0, 1.5))
+    # the robot 0.75 m above it: paused
+    mover.step(1.0, (0.0, 2.25))
+    assert (mover.x, mover.y) == pytest.approx((0.0, 1.5))
