@@ -186,3 +186,57 @@ def test_exactly_slow_down_from_the_goal_the_diagonal_heading_still_turns():
     assert abs(command[2]) > 0.1  # turning 45 degrees off the travel
     nearer = PotentialField(FieldParams(slow_down=0.125))
     assert nearer.step(0.0, (0.0, 0.0, 0.0), (0.1, 0.0, 0.0), NOTHING)[0][2] == 0.0
+
+
+def test_only_points_beside_the_strip_beyond_influence_push_nothing():
+    # with side_influence (0.8) above influence (0.5), a point beside the strip 0.6 m off the
+    # footprint is near, but farther than influence: the fade is 0, not negative
+    params = FieldParams(influence=0.5, side_influence=0.8)
+    field, d_min = repulsive_field(np.array([[0.0, 0.8]]), AHEAD, params)
+    assert field.tolist() == [0.0, 0.0] and d_min == math.inf
+
+
+def test_step_hands_the_field_the_unit_vector_of_a_blended_travel():
+    # a goal ahead, then one to the left: the filter blends them to (0.4, 0.6), length 0.72;
+    # the field is asked for the travel (0.4, 0.6) / 0.72, with the horizon its speed allows
+    params = FieldParams(heading="travel")
+    pf = PotentialField(params)
+    pf.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), NOTHING)
+    unit = np.array([0.4, 0.6]) / math.hypot(0.4, 0.6)
+    point = np.array([[0.35 * unit[0] + 0.1, 0.35 * unit[1] + 0.1]])
+    _, fields = pf.step(0.1, (0.0, 0.0, 0.0), (0.0, 5.0, 0.0), point)
+    np.testing.assert_allclose(pf.filtered, [0.4, 0.6])
+    # along (0.555, 0.832) the box allows 0.5 / 0.832 m/s: fast = that / 0.5
+    fast = (0.5 / unit[1]) / 0.5
+    expected, d_min = repulsive_field(point, unit, params, min(5.0, params.horizon * fast))
+    assert np.abs(expected).max() > 0.1
+    np.testing.assert_allclose(fields.repulsive, expected, rtol=1e-9)
+    assert fields.d_min == pytest.approx(d_min)
+
+
+def test_the_diagonal_keeps_its_side_until_the_other_is_shorter_by_side_switch():
+    # straight ahead both sides are pi / 4 off: the first (+1, the travel on the left) is
+    # taken; turned 0.1 rad left the travel is at -0.1: the other side is 0.2 rad shorter,
+    # less than side_switch (0.35): the side stays, a turn to the right of -0.885 rad
+    pf = PotentialField(FieldParams(side_switch=0.35))
+    pf.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), NOTHING)
+    assert pf.side == 1
+    command, _ = pf.step(0.1, (0.0, 0.0, 0.1), (5.0, 0.0, 0.0), NOTHING)
+    assert pf.side == 1 and command[2] == pytest.approx(-MAX_VA)
+    # with no hysteresis the shorter side is taken at once
+    quick = PotentialField(FieldParams(side_switch=0.0))
+    quick.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), NOTHING)
+    command, _ = quick.step(0.1, (0.0, 0.0, 0.1), (5.0, 0.0, 0.0), NOTHING)
+    assert quick.side == -1 and command[2] == pytest.approx(MAX_VA)  # 2.5 * 0.685, clipped
+
+
+def test_a_near_flank_on_the_left_puts_the_travel_to_the_right_of_the_heading():
+    # a wall 0.4 m to the left along the way (within flank_near 0.6, none on the right): the
+    # side is -1, the heading turned left of the travel by pi / 4 (clipped to MAX_VA)
+    wall = np.column_stack([np.linspace(-0.3, 1.0, 60), np.full(60, 0.4)])
+    pf = PotentialField()
+    command, _ = pf.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), wall)
+    assert pf.side == -1 and command[2] == pytest.approx(MAX_VA)
+    mirrored = PotentialField()
+    command, _ = mirrored.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), wall * [1, -1])
+    assert mirrored.side == 1 and command[2] == pytest.approx(-MAX_VA)
