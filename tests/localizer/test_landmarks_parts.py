@@ -170,3 +170,103 @@ def test_overlaps_seen_from_either_end_and_partly_off_the_map_segment():
     overlaps = line_overlaps(landmarks, seen)
     assert overlaps.shape == (4, 8)
     np.testing.assert_allclose(overlaps[:, bottom[0]], [2.0, 0.5, 0.5, -1.0])
+
+
+def test_a_line_through_the_origin_or_nearer_than_a_metre_keeps_its_normal():
+    lines = segment_lines(np.array([[-1.0, -1.0, 1.0, 1.0], [0.0, 0.5, 1.0, 0.5]]))
+    # through the origin (d = 0): the normal (-1, 1) / sqrt 2 as it comes
+    np.testing.assert_allclose(lines, [[3 * math.pi / 4, 0.0], [math.pi / 2, 0.5]], atol=1e-12)
+
+
+def test_directions_of_a_junction_where_one_wall_passes_through():
+    # (1, 2) is the start of a wall along +x and lies inside a wall from (0, 1) to (2, 3)
+    segments = np.array([[1.0, 2.0, 3.0, 2.0], [0.0, 1.0, 2.0, 3.0]])
+    assert _directions_at(np.array([1.0, 2.0]), segments) == pytest.approx(
+        [0.0, math.pi / 4, 5 * math.pi / 4]
+    )
+    # two walls leaving at the same angle (pi / 2) are one direction; 0 and 0.5 rad are two
+    same = np.array([[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 2.0], [0.0, 0.0, 1.0, 0.0]])
+    assert _directions_at(np.array([0.0, 0.0]), same) == pytest.approx([0.0, math.pi / 2])
+    close = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, math.cos(0.5), math.sin(0.5)]])
+    assert _directions_at(np.array([0.0, 0.0]), close) == pytest.approx([0.0, 0.5])
+    # 0.5 and -0.3 rad (5.98) are 0.8 rad apart across 0: two directions
+    across = np.array(
+        [[0.0, 0.0, math.cos(0.5), math.sin(0.5)], [0.0, 0.0, math.cos(-0.3), math.sin(-0.3)]]
+    )
+    assert _directions_at(np.array([0.0, 0.0]), across) == pytest.approx([0.5, 2 * math.pi - 0.3])
+    # three walls, one of them at 2 pi - 1e-12 (the same as 0): three directions, not four
+    wrap = np.array(
+        [[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, -1.0, 0.0],
+         [0.0, 0.0, 1.0, -1e-12]]
+    )  # fmt: skip
+    assert _directions_at(np.array([0.0, 0.0]), wrap) == pytest.approx([0.0, math.pi / 2, math.pi])
+
+
+def test_a_diamond_cabinet_shows_only_its_outside_corners():
+    # a cabinet turned 45 degrees: its inside bisectors run along the axes
+    points = [
+        {"x": 0.0, "y": 0.0}, {"x": 4.0, "y": 0.0}, {"x": 4.0, "y": 4.0}, {"x": 0.0, "y": 4.0},
+        {"x": 2.0, "y": 1.5}, {"x": 2.5, "y": 2.0}, {"x": 2.0, "y": 2.5}, {"x": 1.5, "y": 2.0},
+    ]  # fmt: skip
+    world = world_from_dict(
+        {
+            "points": points,
+            "walls": [[0, 1], [1, 2], [2, 3], [3, 0]],
+            "cabinets": [[[4, 5], [5, 6], [6, 7], [7, 4]]],
+        },
+        "diamond",
+    )
+    landmarks = map_landmarks(world)
+    cabinet = [
+        (tuple(map(float, p)), str(k))
+        for p, k in zip(landmarks.points, landmarks.kinds, strict=True)
+        if 1.0 < p[0] < 3.0 and 1.0 < p[1] < 3.0
+    ]
+    assert sorted(cabinet) == [
+        ((1.5, 2.0), "convex"), ((2.0, 1.5), "convex"), ((2.0, 2.5), "convex"),
+        ((2.5, 2.0), "convex"),
+    ]  # fmt: skip
+
+
+def test_visibility_range_and_near_occluders():
+    landmarks = map_landmarks(free_cabinet_room())
+    index = {
+        (float(p[0]), float(p[1]), str(k)): i
+        for i, (p, k) in enumerate(zip(landmarks.points, landmarks.kinds, strict=True))
+    }
+    corner = index[(0.0, 0.0, "concave")]
+    # from (3, 0.2) facing the corner, 3.007 m away: out of a 2 m range, in a 3.1 m one
+    pose = np.array([3.0, 0.2, math.pi + math.atan2(0.2, 3.0)])
+    assert not visible_corners(landmarks, pose, 2.0, 1.0, margin=0.05)[corner]
+    assert visible_corners(landmarks, pose, 3.1, 1.0, margin=0.05)[corner]
+    # 0.5 m away: near enough to see (more than 0.1 m)
+    near = np.array([0.3, 0.4, math.pi + math.atan2(0.4, 0.3)])
+    assert visible_corners(landmarks, near, 9.0, 1.0)[corner]
+    # a short wall 0.5 m before the corner (4, 0) hides it from (1, 0.5)
+    points = [
+        {"x": 0.0, "y": 0.0}, {"x": 4.0, "y": 0.0}, {"x": 4.0, "y": 4.0}, {"x": 0.0, "y": 4.0},
+        {"x": 3.5, "y": 0.05}, {"x": 3.5, "y": 0.3},
+    ]  # fmt: skip
+    walled = map_landmarks(
+        world_from_dict({"points": points, "walls": [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]]})
+    )
+    (far,) = [
+        i
+        for i, (p, k) in enumerate(zip(walled.points, walled.kinds, strict=True))
+        if tuple(p) == (4.0, 0.0) and k == "concave"
+    ]
+    heading = math.atan2(-0.5, 3.0)
+    assert not visible_corners(walled, np.array([1.0, 0.5, heading]), 9.0, 1.0)[far]
+    # from (1, 2.5) the line passes x = 3.5 at y = 0.42, above the short wall
+    assert visible_corners(walled, np.array([1.0, 2.5, math.atan2(-2.5, 3.0)]), 9.0, 1.0)[far]
+
+
+def test_overlaps_along_a_map_segment_that_does_not_start_at_the_origin():
+    landmarks = map_landmarks(free_cabinet_room())
+    (right,) = [i for i, s in enumerate(landmarks.segments) if tuple(s) == (4.0, 0.0, 4.0, 4.0)]
+    seen = np.array([[3.9, 1.0, 3.9, 2.5], [4.1, 3.5, 4.1, 5.0], [3.9, -2.0, 3.9, -1.0]])
+    np.testing.assert_allclose(line_overlaps(landmarks, seen)[:, right], [1.5, 0.5, -1.0])
+    # the top wall runs from (4, 4) to (0, 4): measured from (4, 4) along -x
+    (top,) = [i for i, s in enumerate(landmarks.segments) if tuple(s) == (4.0, 4.0, 0.0, 4.0)]
+    seen = np.array([[3.0, 3.9, 1.0, 3.9], [-1.0, 4.0, 0.5, 4.0]])
+    np.testing.assert_allclose(line_overlaps(landmarks, seen)[:, top], [2.0, 0.5])
