@@ -154,3 +154,71 @@ def test_an_empty_scan_has_empty_measurements_of_the_right_shapes():
     assert obs.point_q.shape == (0, 2, 2) and obs.line_z.shape == (0, 2)
     assert obs.line_q.shape == (0, 2, 2) and obs.line_segments.shape == (0, 4)
     assert obs.kinds.shape == (0,) and obs.segments == []
+
+
+def test_a_line_half_a_metre_away_keeps_its_normal():
+    points = np.column_stack([np.full(5, 0.5), np.linspace(-0.2, 0.2, 5)])
+    # drawn downwards: the normal (1, 0) already points away, rho = 0.5 as it comes
+    line = Line(np.array([0.5, 0.0]), np.array([0.0, -1.0]))
+    segment = Segment(0, 4, line, points[0], points[-1])
+    z, _ = line_measurement(segment, points, ObservationParams())
+    np.testing.assert_allclose(z, [0.5, 0.0], atol=1e-12)
+
+
+def test_a_wall_end_next_to_the_first_beam_and_a_nearer_point_at_index_0():
+    params = ObservationParams()
+    # the wall seen by beams 1..4: the start's next beam is beam 0, still in the scan
+    segment, points, beams = wall_y1([1, 2, 3, 4])
+    found = wall_end(segment, "start", points, beams, 10, ANGLE_MIN, INCREMENT, params)
+    assert found is not None
+    np.testing.assert_allclose(found[0], expected_end(points[0], 0, params.end_sigma)[0])
+    # a nearer point of beam 0 at index 0 hides the start: no end
+    ray = np.array([math.cos(ANGLE_MIN), math.sin(ANGLE_MIN)])
+    with_first = np.vstack([[ray * 0.5], points])
+    shifted = Segment(1, 4, segment.line, segment.start, segment.end)
+    beams0 = np.concatenate([[0], beams])
+    assert wall_end(shifted, "start", with_first, beams0, 10, ANGLE_MIN, INCREMENT, params) is None
+
+
+def test_a_wall_end_within_a_metre():
+    # the wall y = 0.5: the next ray meets it 0.5 / sin(1.6) = 0.5 m away
+    params = ObservationParams()
+    _, points, beams = wall_y1([2, 3, 4, 5])
+    half = points * 0.5
+    near = Segment(0, 3, Line(np.array([0.0, 0.5]), np.array([1.0, 0.0])), half[0], half[-1])
+    found = wall_end(near, "end", half, beams, 10, ANGLE_MIN, INCREMENT, params)
+    assert found is not None
+    beyond = np.array([math.cos(1.6), math.sin(1.6)]) * 0.5 / math.sin(1.6)
+    np.testing.assert_allclose(found[0], (half[-1] + beyond) / 2, atol=1e-12)
+
+
+def corner_scan() -> tuple[np.ndarray, np.ndarray, float]:
+    """A room's corner: the walls x = 2 and y = 1.5 seen from the origin, a beam every 0.01
+    rad from -0.5 to 1.3 rad."""
+    angles = np.arange(-0.5, 1.3, 0.01)
+    c, s = np.cos(angles), np.sin(angles)
+    r = np.minimum(np.where(c > 0, 2.0 / np.maximum(c, 1e-9), np.inf), 1.5 / np.maximum(s, 1e-9))
+    r = np.where(s > 0, r, 2.0 / c)
+    return np.column_stack([r * c, r * s]), np.arange(len(angles)), float(angles[0])
+
+
+def test_a_corners_covariance_and_the_feature_parameters_are_used():
+    points, beams, start = corner_scan()
+    params = ObservationParams(corner_sigma=0.03)
+    obs = observe(points, beams, len(beams), start, 0.01, FeatureParams(), params)
+    concave = np.flatnonzero(obs.kinds == "concave")
+    assert len(concave) == 1
+    k = concave[0]
+    np.testing.assert_allclose(obs.points[k], [2.0, 1.5], atol=0.01)
+    _, q = polar_covariance(obs.points[k], 0.03**2 * np.eye(2))
+    np.testing.assert_allclose(obs.point_q[k], q, rtol=1e-9)
+    assert len(obs.line_z) == 2
+    # the segments' ends 2.5 cm apart are no corner within 1 mm
+    apart = observe(
+        points, beams, len(beams), start, 0.01, FeatureParams(corner_distance=0.001), params
+    )
+    assert "concave" not in apart.kinds.tolist() and len(apart.line_z) == 2
+    # segments need more points than the scan has: nothing found
+    strict = FeatureParams(min_points=len(beams) + 1)
+    none = observe(points, beams, len(beams), start, 0.01, strict, params)
+    assert none.segments == [] and len(none.line_z) == 0 and len(none.points) == 0
