@@ -1,0 +1,192 @@
+"""The pose search's parts (services.localizer.search) on hand-worked cases: the likelihood
+field's raster, cells and kernel, the candidate grid, scores against a brute force on exact
+cells, points to the world, the inlier fraction, each beam's evidence, the subsample, what is
+distinct, and search's refusals and decision."""
+
+import math
+
+import numpy as np
+import pytest
+
+from common.geometry import point_segment_distance
+from services.localizer.search import (
+    LaserScan,
+    LikelihoodField,
+    SearchParams,
+    beam_evidence,
+    distinct,
+    grid_positions,
+    inlier_fraction,
+    positions_in_polygon,
+    score_poses,
+    search,
+    subsample,
+    to_world,
+)
+
+# a 4 x 2 m room with walls on its border
+ROOM = np.array(
+    [[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 2.0], [4.0, 2.0, 0.0, 2.0], [0.0, 2.0, 0.0, 0.0]]
+)
+
+
+def test_the_field_is_the_distance_to_the_nearest_wall_on_its_raster():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    assert field.origin.tolist() == [-1.0, -1.0] and field.resolution == 0.25
+    assert field.distance.shape == (17, 25)  # (2 + 2) / 0.25 + 1 rows, (4 + 2) / 0.25 + 1 cols
+    assert field.distance.dtype == np.float32
+    # every cell centre against the exact distance to the walls (raster cells at 0.25 m)
+    rows, cols = np.indices(field.distance.shape)
+    centres = np.column_stack([cols.ravel() * 0.25 - 1.0, rows.ravel() * 0.25 - 1.0])
+    exact = point_segment_distance(centres, ROOM).min(axis=1)
+    np.testing.assert_allclose(field.distance.ravel(), exact, atol=1e-6)
+
+
+def test_cells_round_to_the_nearest_and_clip_to_the_raster():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    cols = field.distance.shape[1]
+    xy = np.array([[-1.0, -1.0], [-0.9, -1.1], [0.13, 0.37], [50.0, -50.0], [-50.0, 50.0]])
+    flat = field.cells(xy)
+    assert flat.dtype == np.int64
+    assert flat.tolist() == [0, 0, 5 * cols + 5, cols - 1, 16 * cols]
+    assert field.lookup(np.array([[1.0, 0.5]])).tolist() == [0.5]
+    assert field.lookup(np.array([[1.0, 0.5]])).dtype == np.float32
+
+
+def test_the_kernel_is_computed_once_per_width():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    kernel = field.kernel(0.5)
+    assert field.kernel(0.5) is kernel and field.kernel(0.25) is not kernel
+    d = field.distance.ravel().astype(float)
+    np.testing.assert_allclose(kernel, np.exp(-0.5 * (d / 0.5) ** 2), rtol=1e-6)
+    assert kernel.dtype == np.float32
+
+
+def test_the_candidate_grid_keeps_its_clearance_inclusive():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    grid = grid_positions(field, np.array([0.5, 0.5]), np.array([3.5, 1.5]), 0.5, 0.5)
+    # x 0.5 .. 3.5, y 0.5 .. 1.5 by 0.5; 0.5 m from the walls at least: all but none
+    assert {tuple(p) for p in grid.tolist()} == {
+        (x, y) for x in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5) for y in (0.5, 1.0, 1.5)
+    }
+    narrow = grid_positions(field, np.array([0.5, 0.5]), np.array([3.5, 1.5]), 0.5, 0.75)
+    assert {tuple(p) for p in narrow.tolist()} == {(x, 1.0) for x in (1.0, 1.5, 2.0, 2.5, 3.0)}
+
+
+def test_positions_inside_a_polygon_only():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    triangle = np.array([[0.5, 0.5], [3.5, 0.5], [0.5, 1.5]])
+    inside = positions_in_polygon(field, triangle, 0.5, 0.0)
+    for x, y in inside.tolist():
+        assert y - 0.5 <= (3.5 - x) / 3.0 + 1e-9  # below the hypotenuse
+    assert (2.0, 1.5) not in {tuple(p) for p in inside.tolist()}
+    assert (1.0, 1.0) in {tuple(p) for p in inside.tolist()}
+    empty = positions_in_polygon(field, triangle, 0.5, 5.0)  # no position that far from walls
+    assert empty.shape == (0, 2)
+
+
+def test_scores_are_the_mean_kernel_of_the_points_at_each_candidate():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    # points and positions on whole cells, yaws of quarter turns: no rounding anywhere
+    points = np.array([[0.5, 0.0], [0.0, 0.75], [-0.25, -0.5], [1.0, 0.25]])
+    positions = np.array([[1.0, 1.0], [2.5, 0.5], [3.75, 1.75]])
+    yaws = np.array([0.0, math.pi / 2, math.pi])
+    got = score_poses(field, points, positions, yaws, kernel=0.3)
+    kernel = field.kernel(0.3)
+    for i, (x, y) in enumerate(positions):
+        for k, yaw in enumerate(yaws):
+            world = to_world(points, (x, y, yaw))
+            expected = kernel[field.cells(world)].mean()
+            assert got[i, k] == pytest.approx(expected, rel=1e-6), (i, k)
+    # chunked one position at a time: the same
+    np.testing.assert_allclose(score_poses(field, points, positions, yaws, 0.3, chunk=1), got)
+
+
+def test_points_to_the_world_of_a_pose():
+    world = to_world(np.array([[1.0, 0.0], [0.0, 2.0]]), (1.0, -1.0, math.pi / 2))
+    np.testing.assert_allclose(world, [[1.0, 0.0], [-1.0, -1.0]], atol=1e-12)
+
+
+def test_the_inlier_fraction_counts_points_within_the_distance_inclusive():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    pose = (1.0, 1.0, 0.0)
+    # to (1, 0), (1, 2), (3, 1.75) and (2, 1): 0, 0, 0.25 and 1 m from a wall
+    points = np.array([[0.0, -1.0], [0.0, 1.0], [2.0, 0.75], [1.0, 0.0]])
+    assert inlier_fraction(field, points, pose, 0.25) == 0.75
+    assert inlier_fraction(field, points, pose, 0.1) == 0.5
+    assert inlier_fraction(field, np.zeros((0, 2)), pose, 0.25) == 0.0
+
+
+def room_scan(ranges: list[float], range_max: float = 5.0) -> LaserScan:
+    """Beams at -pi / 2, 0, pi / 2 and pi from (1, 1) in the room: the walls at 1, 3, 1, 1."""
+    return LaserScan(np.array(ranges), -math.pi / 2, math.pi / 2, 0.05, range_max)
+
+
+def test_each_beams_evidence():
+    pose = (1.0, 1.0, 0.0)
+    # all four as the map has them
+    assert beam_evidence(room_scan([1.0, 3.0, 1.0, 1.0]), ROOM, pose, 0.05) == (1.0, 0.0)
+    # within the tolerance (inclusive) still agrees; a shorter beam is neither; a longer one
+    # reaches through the wall; no return (0) where the map has a wall counts as beyond
+    agree, beyond = beam_evidence(room_scan([0.0, 3.0625, 0.5, 1.5]), ROOM, pose, 0.0625)
+    assert (agree, beyond) == (0.25, 0.5)
+    # every second beam only: beams 0 and 2 (-pi / 2 and pi / 2)
+    assert beam_evidence(room_scan([0.0, 3.0, 1.0, 1.5]), ROOM, pose, 0.05, stride=2) == (
+        0.5,
+        0.5,
+    )
+
+
+def test_beyond_the_lasers_range_agrees_with_no_return():
+    # range_max 2: the wall 3 m ahead is out of range; no return there agrees
+    pose = (1.0, 1.0, 0.0)
+    assert beam_evidence(room_scan([1.0, 0.0, 1.0, 1.0], 2.0), ROOM, pose, 0.05) == (1.0, 0.0)
+    # 2.5 is beyond range_max: no return too
+    assert beam_evidence(room_scan([1.0, 2.5, 1.0, 1.0], 2.0), ROOM, pose, 0.05) == (1.0, 0.0)
+    # a beam below range_min is no return
+    assert beam_evidence(room_scan([1.0, 0.01, 1.0, 1.0], 2.0), ROOM, pose, 0.05) == (1.0, 0.0)
+    # exactly range_min and range_max are returns: 2.0 where the map has nothing in range
+    # reaches beyond it; 0.05 where the wall is at 1 is shorter (neither)
+    assert beam_evidence(room_scan([1.0, 2.0, 1.0, 1.0], 2.0), ROOM, pose, 0.05) == (0.75, 0.0)
+    assert beam_evidence(room_scan([0.05, 0.0, 1.0, 1.0], 2.0), ROOM, pose, 0.05) == (0.75, 0.0)
+
+
+def test_a_door_agrees_open_or_shut_and_only_what_passes_its_wall_counts_against():
+    door = np.array([[2.0, 0.0, 2.0, 2.0]])  # across the room at x = 2
+    pose = (1.0, 1.0, 0.0)
+    shut = room_scan([1.0, 1.0, 1.0, 1.0])
+    opened = room_scan([1.0, 3.0, 1.0, 1.0])
+    assert beam_evidence(shut, ROOM, pose, 0.05, door) == (1.0, 0.0)
+    assert beam_evidence(opened, ROOM, pose, 0.05, door) == (1.0, 0.0)
+    assert beam_evidence(shut, ROOM, pose, 0.05, np.zeros((0, 4))) == (0.75, 0.0)
+
+
+def test_a_subsample_spreads_about_count_points():
+    points = np.arange(20.0).reshape(10, 2)
+    assert subsample(points, 5).tolist() == points[::2].tolist()
+    assert subsample(points, 3).tolist() == points[::3].tolist()
+    assert subsample(points, 50).tolist() == points.tolist()
+
+
+def test_distinct_is_strictly_farther_in_position_or_yaw():
+    params = SearchParams(distinct_position=0.5, distinct_yaw=0.25)
+    here = (1.0, 1.0, 0.0)
+    assert not distinct(here, [(1.5, 1.0, 0.0)], params)  # exactly 0.5 m: the same
+    assert distinct(here, [(1.5, 1.125, 0.0)], params)
+    assert not distinct(here, [(1.0, 1.0, 0.25)], params)
+    assert distinct(here, [(1.0, 1.0, 0.375)], params)
+    assert distinct(here, [(1.0, 1.0, -0.375)], params)
+    assert not distinct(here, [(9.0, 9.0, 0.0), (1.0, 1.25, 0.125)], params)
+    assert distinct(here, [], params)
+
+
+def test_search_needs_positions_and_ten_points():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    scan = room_scan([1.0, 3.0, 1.0, 1.0])
+    points = np.column_stack([np.linspace(-0.5, 2.0, 10), np.full(10, 1.0)])
+    params = SearchParams()
+    yaws = np.array([0.0])
+    assert search(field, ROOM, scan, points, np.zeros((0, 2)), yaws, params) is None
+    assert search(field, ROOM, scan, points[:9], np.array([[1.0, 1.0]]), yaws, params) is None
+    result = search(field, ROOM, scan, points, np.array([[1.0, 1.0], [3.0, 1.0]]), yaws, params)
+    assert result is not None and result.candidates == 2
