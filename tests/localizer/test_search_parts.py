@@ -9,15 +9,18 @@ import numpy as np
 import pytest
 
 from common.geometry import point_segment_distance
+from common.raycast import cast
 from services.localizer.search import (
     LaserScan,
     LikelihoodField,
     SearchParams,
+    beam_agreement,
     beam_evidence,
     distinct,
     grid_positions,
     inlier_fraction,
     positions_in_polygon,
+    refine,
     score_poses,
     search,
     subsample,
@@ -190,3 +193,84 @@ def test_search_needs_positions_and_ten_points():
     assert search(field, ROOM, scan, points[:9], np.array([[1.0, 1.0]]), yaws, params) is None
     result = search(field, ROOM, scan, points, np.array([[1.0, 1.0], [3.0, 1.0]]), yaws, params)
     assert result is not None and result.candidates == 2
+
+
+def robot_frame(world_points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """World points in the frame of ``pose`` (the inverse of ``to_world``)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    d = world_points - np.array(pose[:2])
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+
+
+TRUTH = (1.5, 1.0, 0.2)
+# points on the four walls
+ON_WALLS = np.array(
+    [[x, 0.0] for x in (0.5, 1.0, 2.0, 3.0)] + [[4.0, y] for y in (0.5, 1.5)]
+    + [[x, 2.0] for x in (0.5, 2.5, 3.5)] + [[0.0, y] for y in (0.4, 1.6)]
+)  # fmt: skip
+
+
+def test_refine_finds_the_pose_exactly_and_ignores_a_point_far_from_every_wall():
+    # a point in the middle of the room (1 m from every wall) is beyond the trim throughout
+    points = robot_frame(np.vstack([ON_WALLS, [[2.0, 1.0]]]), TRUTH)
+    got = refine(points, ROOM, (1.6, 0.92, 0.26), 12)
+    np.testing.assert_allclose(got, TRUTH, atol=1e-6)
+    # a point 0.2 m off a wall is within the first trim (0.3 m) and pulls the pose off
+    near = robot_frame(np.vstack([ON_WALLS, [[2.5, 0.2]]]), TRUTH)
+    off = refine(near, ROOM, (1.6, 0.92, 0.26), 12)
+    assert abs(off[1] - TRUTH[1]) > 1e-3
+
+
+def test_refine_with_three_points_and_with_fewer():
+    three = robot_frame(np.array([[0.0, 1.0], [2.0, 0.0], [4.0, 1.5]]), TRUTH)
+    got = refine(three, ROOM, (1.55, 1.03, 0.21), 12)
+    np.testing.assert_allclose(got, TRUTH, atol=1e-6)
+    two = three[:2]
+    assert refine(two, ROOM, (1.55, 1.03, 0.21), 12) == (1.55, 1.03, 0.21)
+
+
+def test_beam_agreement_is_the_agreement_less_what_reaches_beyond_with_the_doors_given():
+    door = np.array([[2.0, 0.0, 2.0, 2.0]])
+    pose = (1.0, 1.0, 0.0)
+    opened = room_scan([1.0, 3.0, 1.0, 1.0])
+    assert beam_agreement(opened, ROOM, pose, 0.05, door) == 1.0
+    # no door given: 3 m ahead is what the map has too
+    assert beam_agreement(opened, ROOM, pose, 0.05) == 1.0
+    # a beam through the wall: 0.75 agree, 0.25 beyond
+    through = room_scan([1.0, 3.5, 1.0, 1.0])
+    assert beam_agreement(through, ROOM, pose, 0.05) == 0.5
+
+
+def scan_from(pose: tuple[float, float, float], segments: np.ndarray) -> LaserScan:
+    ranges = cast(pose, segments, -2.0, 4.0 / 199, 200)
+    return LaserScan(np.where(np.isfinite(ranges), ranges, 0.0), -2.0, 4.0 / 199, 0.01, 10.0)
+
+
+def test_search_picks_the_pose_the_beams_agree_with_and_names_the_runner_up():
+    # a 4 x 2 room looks the same turned half round: the two poses are told apart only by
+    # what lies off-centre, here a short wall inside it
+    inner = np.array([[3.0, 1.5, 3.0, 2.0]])
+    walls = np.vstack([ROOM, inner])
+    field = LikelihoodField(walls, resolution=0.05, margin=11.0)
+    truth = (1.0, 0.8, 0.0)
+    scan = scan_from(truth, walls)
+    angles = -2.0 + np.arange(200) * (4.0 / 199)
+    valid = scan.ranges > 0
+    points = np.column_stack(
+        [scan.ranges[valid] * np.cos(angles[valid]), scan.ranges[valid] * np.sin(angles[valid])]
+    )
+    positions = np.array([[1.0, 0.8], [3.0, 1.2]])  # the truth and its mirror image
+    yaws = np.array([0.0, math.pi])
+    params = SearchParams(refine_candidates=4)
+    result = search(field, walls, scan, points, positions, yaws, params)
+    assert result is not None and result.candidates == 4
+    np.testing.assert_allclose(result.pose, truth, atol=1e-3)
+    assert result.fit > 0.95
+    assert result.runner_up_pose is not None
+    assert result.runner_up < result.fit
+    assert result.confident == (
+        result.fit >= params.min_fit and result.fit - result.runner_up >= params.margin
+    )
+    # a margin as large as the lead: not confident
+    tight = SearchParams(refine_candidates=4, margin=result.fit - result.runner_up + 1e-9)
+    assert not search(field, walls, scan, points, positions, yaws, tight).confident  # type: ignore[union-attr]
