@@ -270,3 +270,22 @@ def test_overlaps_along_a_map_segment_that_does_not_start_at_the_origin():
     (top,) = [i for i, s in enumerate(landmarks.segments) if tuple(s) == (4.0, 4.0, 0.0, 4.0)]
     seen = np.array([[3.0, 3.9, 1.0, 3.9], [-1.0, 4.0, 0.5, 4.0]])
     np.testing.assert_allclose(line_overlaps(landmarks, seen)[:, top], [2.0, 0.5])
+
+
+def test_an_occluder_a_few_centimetres_before_a_far_corner_hides_it():
+    # a short wall up from (3.9, 0): 0.1 m before the corner (4, 0), 3 m from (1, 0.5); the
+    # line of sight stops 0.03 m before the corner, so the wall still cuts it
+    points = [
+        {"x": 0.0, "y": 0.0}, {"x": 4.0, "y": 0.0}, {"x": 4.0, "y": 4.0}, {"x": 0.0, "y": 4.0},
+        {"x": 3.9, "y": 0.0}, {"x": 3.9, "y": 0.3},
+    ]  # fmt: skip
+    walled = map_landmarks(
+        world_from_dict({"points": points, "walls": [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]]})
+    )
+    (far,) = [
+        i
+        for i, (p, k) in enumerate(zip(walled.points, walled.kinds, strict=True))
+        if tuple(p) == (4.0, 0.0) and k == "concave"
+    ]
+    pose = np.array([1.0, 0.5, math.atan2(-0.5, 3.0)])
+    assert not visible_corners(walled, pose, 9.0, 1.0)[far]
