@@ -7,18 +7,24 @@ import math
 import numpy as np
 import pytest
 
-from common.features import Line
+from common.features import Line, Segment
 from services.supervisor.escape import (
+    Beams,
+    EscapeFSM,
     EscapeParams,
     Mouth,
     bin_bearings,
+    corridor_middle,
     escape_target,
     look_heading,
     looked_along,
     max_tilt,
+    mouth_blocked,
+    perceive,
     seed_case,
     sees_through,
     slope,
+    walls_ahead,
 )
 
 # a mouth 1 m wide, 2 m ahead of the robot, facing away from it (+x)
@@ -165,3 +171,172 @@ def test_the_look_heading_shows_the_most_unseen_nearest_the_travel():
 
 def wrap_to(angle: float) -> float:
     return math.remainder(angle, 2 * math.pi)
+
+
+def test_beams_of_a_scan_beam_by_beam():
+
+    beams = Beams.of(np.array([0.0, 1.0, 20.0, 0.5, 10.0]), -1.0, 0.5, 0.01, 10.0)
+    assert beams.reach.tolist() == [10.0, 1.0, 10.0, 0.5, 10.0]  # no return: the range's end
+    assert beams.valid.tolist() == [False, True, False, True, True]  # 10.0 itself returns
+    np.testing.assert_allclose(beams.angles, [-1.0, -0.5, 0.0, 0.5, 1.0])
+    assert beams.indices.tolist() == [1, 3, 4]
+    np.testing.assert_allclose(
+        beams.points,
+        [[math.cos(-0.5), math.sin(-0.5)], [0.5 * math.cos(0.5), 0.5 * math.sin(0.5)],
+         [10 * math.cos(1.0), 10 * math.sin(1.0)]],
+    )  # fmt: skip
+    # just under range_min is no return
+    assert Beams.of(np.array([0.009, 0.01]), 0.0, 0.1, 0.01, 10.0).valid.tolist() == [False, True]
+
+
+def test_walls_ahead_are_segments_reaching_in_front():
+
+    def seg(x0: float, x1: float) -> Segment:
+        start, end = np.array([x0, 1.0]), np.array([x1, 1.0])
+        return Segment(0, 1, Line(start, np.array([1.0, 0.0])), start, end)
+
+    assert walls_ahead([seg(-2.0, 0.1)]) and walls_ahead([seg(0.1, -2.0)])
+    assert not walls_ahead([seg(-2.0, 0.0), seg(-1.0, -0.5)])
+    assert not walls_ahead([])
+
+
+def test_the_corridors_middle_from_the_walls_on_either_side():
+
+    # 0.5 m into a corridor behind a mouth 1 m wide: the mouth's middle 0.5 m behind the
+    # robot, the walls at y = 0.45 and y = -0.55 beside it
+    inside = Mouth(np.array([-0.5, -0.5]), np.array([-0.5, 0.5]), np.array([1.0, 0.0]))
+    xs = np.linspace(-0.6, 1.2, 10)
+    walls = np.vstack(
+        [np.column_stack([xs, np.full(10, 0.45)]), np.column_stack([xs, np.full(10, -0.55)])]
+    )
+    assert corridor_middle(walls, inside) == pytest.approx(-0.05)
+    # only between 0.2 m behind and 1 m ahead count: the points at x = -0.6 .. -0.3 and past
+    # 1.0 do not; with two on a side left, nothing
+    near = np.vstack([np.column_stack([xs, np.full(10, 0.45)]), [[0.0, -0.55], [0.5, -0.55]]])
+    assert corridor_middle(near, inside) is None
+    # more than 1.5 m sideways is not the corridor's wall
+    far = walls.copy()
+    far[10:, 1] = -1.6
+    assert corridor_middle(far, inside) is None
+
+
+def test_a_mouth_is_blocked_by_a_point_in_front_of_its_middle():
+
+    assert mouth_blocked(np.array([[1.0, 0.0]]), MOUTH)
+    assert not mouth_blocked(np.array([[1.9, 0.0]]), MOUTH)  # within 0.15 m of the mouth
+    assert mouth_blocked(np.array([[1.84, 0.0]]), MOUTH)
+    assert not mouth_blocked(np.array([[1.0, 0.1]]), MOUTH)  # 0.1 rad off its bearing
+    assert not mouth_blocked(np.zeros((0, 2)), MOUTH)
+    # between the jambs' lines, 0.12 m inside them: a point on the line towards a jamb-side
+    # spot does not count; towards the middle of a wide mouth it does
+    wide = Mouth(np.array([2.0, -1.0]), np.array([2.0, 1.0]), np.array([1.0, 0.0]))
+    assert mouth_blocked(np.array([[1.0, 0.0]]), wide)
+    # out of view (more than 1.9 rad off) or farther than `within`: never blocked
+    behind = Mouth(np.array([-2.0, 0.5]), np.array([-2.0, -0.5]), np.array([-1.0, 0.0]))
+    assert not mouth_blocked(np.array([[-1.0, 0.0]]), behind)
+    assert not mouth_blocked(np.array([[1.0, 0.0]]), MOUTH, within=1.9)
+    assert mouth_blocked(np.array([[1.0, 0.0]]), MOUTH, within=2.0)
+
+
+def test_perceive_heads_for_the_far_part_of_the_points():
+
+    points = np.column_stack([np.arange(1.0, 11.0), np.zeros(10)])
+    mouths, centroid = perceive(points, np.arange(10), (1.0, 2.0, math.pi / 2), segments=[])
+    # the 70th percentile of 1 .. 10 is 7.3: the points at 8, 9, 10, their mean (9, 0),
+    # turned by pi / 2 and moved to (1, 2)
+    assert mouths == [] and centroid is not None
+    np.testing.assert_allclose(centroid, [1.0, 11.0], atol=1e-12)
+    assert perceive(
+        np.zeros((0, 2)), np.zeros(0, dtype=np.int64), (0.0, 0.0, 0.0), segments=[]
+    ) == (
+        [],
+        None,
+    )
+
+
+def executing_fsm(**params: float) -> EscapeFSM:
+    fsm = EscapeFSM(EscapeParams(**params))
+    fsm.seen = np.ones(fsm.params.look_bins, dtype=bool)
+    fsm._choose(0.0, MOUTH)
+    assert fsm.state == "EXECUTING"
+    return fsm
+
+
+def test_the_chosen_mouth_is_dropped_after_enough_scans_seeing_it_closed():
+    fsm = executing_fsm(blocked_scans=2, stall_s=100.0)
+    fsm._check(1.0, np.array([0.0, 0.0]), "unknown", True)
+    assert fsm.blocked_scans == 1 and fsm.mouth is not None
+    fsm._check(1.1, np.array([0.0, 0.0]), "unknown", False)  # open again: counted afresh
+    assert fsm.blocked_scans == 0
+    fsm._check(1.2, np.array([0.0, 0.0]), "unknown", True)
+    fsm._check(1.3, np.array([0.0, 0.0]), "unknown", True)
+    assert fsm.mouth is None and fsm.state == "EXPLORING"
+    assert fsm.changes == [(1.3, "a wall stands in the mouth")]
+    assert len(fsm.rejected) == 1 and fsm.rejected[0][0] == 1.3
+    np.testing.assert_array_equal(fsm.rejected[0][1], MOUTH.mid)
+    assert fsm.dead_ends == [] and not fsm.seen.any()
+    assert (fsm.blocked_scans, fsm.dead_end_scans, fsm.entering) == (0, 0, False)
+    assert fsm.transitions[-1] == (1.3, "EXECUTING", "EXPLORING")
+
+
+def test_the_chosen_mouth_is_dropped_as_a_dead_end_after_enough_scans():
+    fsm = executing_fsm(dead_end_scans=2, stall_s=100.0)
+    fsm._check(1.0, np.array([0.0, 0.0]), "dead_end", False)
+    assert fsm.dead_end_scans == 1 and fsm.mouth is not None
+    fsm._check(1.1, np.array([0.0, 0.0]), "unknown", False)
+    assert fsm.dead_end_scans == 0
+    fsm._check(1.2, np.array([0.0, 0.0]), "dead_end", False)
+    fsm._check(1.3, np.array([0.0, 0.0]), "dead_end", False)
+    assert fsm.mouth is None and fsm.dead_ends == [MOUTH] and fsm.rejected == []
+    assert fsm.changes == [(1.3, "a dead end: a wall across it within the exit depth")]
+
+
+def test_an_exit_verdict_settles_the_mouth_and_progress_is_timed_towards_its_goal():
+    fsm = executing_fsm(stall_s=1.0, progress_m=0.125, deep=4.0)
+    fsm._check(0.5, np.array([0.0, 0.0]), "exit", False)
+    assert fsm.mouth is not None and fsm.mouth.verdict == "exit"
+    # the goal is 4 m beyond the mouth's middle, (6, 0): 6 m away, the first progress
+    assert fsm._progress == (0.5, 6.0)
+    fsm._check(1.0, np.array([0.0625, 0.0]), "unknown", False)  # 0.0625 m nearer: not enough
+    assert fsm._progress == (0.5, 6.0)
+    fsm._check(1.4, np.array([0.125, 0.0]), "unknown", False)  # 0.125 m: still not more
+    assert fsm._progress == (0.5, 6.0)
+    fsm._check(1.5, np.array([0.25, 0.0]), "unknown", False)  # exactly stall_s since: kept
+    assert fsm._progress == (1.5, 5.75) and fsm.mouth is not None
+    fsm._check(2.5, np.array([0.25, 0.0]), "unknown", False)  # 1.0 s without: not yet
+    assert fsm.mouth is not None
+    fsm._check(2.75, np.array([0.25, 0.0]), "unknown", False)
+    assert fsm.mouth is None and fsm.changes == [(2.75, "no progress for 1 s")]
+    assert len(fsm.rejected) == 1 and fsm.dead_ends == []
+
+
+def test_a_rejected_mouth_is_forgotten_after_a_while_and_near_ones_count_as_it():
+    fsm = EscapeFSM(EscapeParams(forget_after=6.0, same_mouth=0.5))
+    fsm.rejected = [(1.0, np.array([2.0, 0.0]))]
+    near = Mouth(np.array([2.4, -0.5]), np.array([2.4, 0.5]), np.array([1.0, 0.0]))
+    far = Mouth(np.array([2.5, -0.5]), np.array([2.5, 0.5]), np.array([1.0, 0.0]))
+    assert fsm._rejected(6.9, near) and not fsm._rejected(6.9, far)
+    assert not fsm._rejected(7.0, near) and fsm.rejected == []
+
+
+def test_which_mouth_refines_another_and_how_mouths_rank():
+    fsm = EscapeFSM(EscapeParams(same_mouth=0.5, same_width=0.25, same_normal=0.35))
+    turned = Mouth(MOUTH.near, MOUTH.far, np.array([math.cos(0.3), math.sin(0.3)]))
+    assert fsm._refines(turned, MOUTH)
+    too_turned = Mouth(MOUTH.near, MOUTH.far, np.array([math.cos(0.4), math.sin(0.4)]))
+    assert not fsm._refines(too_turned, MOUTH)
+    wider = Mouth(np.array([2.0, -0.6]), np.array([2.0, 0.6]), MOUTH.normal)  # 0.2 m wider
+    assert fsm._refines(wider, MOUTH)
+    much_wider = Mouth(np.array([2.0, -0.65]), np.array([2.0, 0.65]), MOUTH.normal)
+    assert not fsm._refines(much_wider, MOUTH)
+    shift = np.array([0.5, 0.0])
+    moved = Mouth(MOUTH.near + shift, MOUTH.far + shift, MOUTH.normal)
+    assert not fsm._refines(moved, MOUTH) and not fsm._same(moved, MOUTH)
+    # exits first, then those seen deeper than a pocket can be (1 m)
+    exit_ = Mouth(MOUTH.near, MOUTH.far, MOUTH.normal, verdict="exit")
+    deep = Mouth(MOUTH.near, MOUTH.far, MOUTH.normal, depth=1.5)
+    exactly = Mouth(MOUTH.near, MOUTH.far, MOUTH.normal, depth=1.0)
+    assert fsm._rank(exit_) < fsm._rank(deep) < fsm._rank(exactly) == fsm._rank(MOUTH)
+    # a dead end rules out a mouth near it and as wide, not a much wider one
+    fsm.dead_ends = [MOUTH]
+    assert fsm._dead(wider) and not fsm._dead(much_wider) and not fsm._dead(moved)
