@@ -13,6 +13,7 @@ from services.supervisor.escape import (
     EscapeFSM,
     EscapeParams,
     Mouth,
+    Target,
     bin_bearings,
     corridor_middle,
     escape_target,
@@ -340,3 +341,68 @@ def test_which_mouth_refines_another_and_how_mouths_rank():
     # a dead end rules out a mouth near it and as wide, not a much wider one
     fsm.dead_ends = [MOUTH]
     assert fsm._dead(wider) and not fsm._dead(much_wider) and not fsm._dead(moved)
+
+
+def exploring(**params: object) -> EscapeFSM:
+    fsm = EscapeFSM(EscapeParams.model_validate(params))
+    fsm.state = "EXPLORING"
+    fsm.seen = np.ones(fsm.params.look_bins, dtype=bool)
+    return fsm
+
+
+def test_exploring_without_a_far_part_to_head_for_turns_on_the_spot():
+    fsm = exploring(scan_turn=2.4)
+    assert fsm._explore(0.0, (1.0, 2.0, 0.5), None) == Target(1.0, 2.0, pytest.approx(2.9))
+    # a centroid within 0.3 m is no place to head for either; scan_turn is capped below pi
+    fsm = exploring(scan_turn=2 * math.pi)
+    target = fsm._explore(0.0, (1.0, 2.0, 0.5), np.array([1.2, 2.2]))
+    assert target == Target(1.0, 2.0, pytest.approx(0.5 + math.pi - 0.1 - 2 * math.pi))
+    assert fsm.explore is None
+
+
+def test_exploring_heads_for_the_far_part_and_keeps_to_it_until_there_or_for_explore_s():
+    fsm = exploring(explore_s=8.0, explore_reached=0.5)
+    target = fsm._explore(0.0, (0.0, 0.0, 0.0), np.array([3.0, 4.0]))
+    assert target == Target(3.0, 4.0, pytest.approx(math.atan2(4.0, 3.0)))
+    assert fsm.explore is not None and fsm.explore[0] == 0.0
+    # on the way a new centroid does not change the place; the travel is from here
+    target = fsm._explore(2.0, (3.0, 0.0, 0.0), np.array([-5.0, 0.0]))
+    assert target == Target(3.0, 4.0, pytest.approx(math.pi / 2))
+    # within explore_reached (0.5 m, inclusive): a new place
+    target = fsm._explore(3.0, (3.0, 3.5, 0.0), np.array([-5.0, 3.5]))
+    assert target == Target(-5.0, 3.5, pytest.approx(math.pi))
+    # after explore_s (exactly 8 s on): a new place too
+    target = fsm._explore(11.0, (0.0, 3.5, 0.0), np.array([0.0, 0.0]))
+    assert target == Target(0.0, 0.0, pytest.approx(-math.pi / 2))
+    target = fsm._explore(18.9, (0.0, 2.0, 0.0), np.array([9.0, 9.0]))
+    assert target == Target(0.0, 0.0, pytest.approx(-math.pi / 2))
+
+
+def test_exploring_with_sectors_unseen_looks_round_before_setting_off():
+    fsm = exploring()
+    fsm.seen[:] = False
+    target = fsm._explore(0.0, (0.0, 0.0, 0.0), np.array([3.0, 0.0]))
+    assert (target.x, target.y) == (0.0, 0.0) and target.a == fsm.look is not None
+    assert fsm.explore is None
+    # without looking around it sets off at once
+    blind = exploring(look_around=False)
+    blind.seen[:] = False
+    assert blind._explore(0.0, (0.0, 0.0, 0.0), np.array([3.0, 0.0])) == Target(3.0, 0.0, 0.0)
+
+
+def test_initializing_turns_its_scan_turn_in_all_then_explores():
+    fsm = EscapeFSM(EscapeParams(scan_turn=2.4))
+    # more than MAX_TURN_AHEAD left would be reached backwards: 1.5 rad at a time
+    big = EscapeFSM(EscapeParams(scan_turn=5.0))
+    assert big._not_executing(0.0, (1.0, 2.0, 0.5), None) == Target(1.0, 2.0, pytest.approx(2.0))
+    # 2.4 rad left: aim at the turn's end, kept while turning
+    assert fsm._not_executing(0.0, (1.0, 2.0, 0.5), None) == Target(1.0, 2.0, pytest.approx(2.9))
+    fsm.turned = 1.0
+    assert fsm._not_executing(0.1, (1.0, 2.0, 1.5), None) == Target(1.0, 2.0, pytest.approx(2.9))
+    fsm.turned = 2.31  # less than 0.1 left: explore
+    fsm.seen = np.ones(fsm.params.look_bins, dtype=bool)
+    fsm._not_executing(0.2, (1.0, 2.0, 2.8), None)
+    assert fsm.state == "EXPLORING" and fsm.transitions == [(0.2, "INITIALIZING", "EXPLORING")]
+    # reached: stand
+    fsm.state = "REACHED"
+    assert fsm._not_executing(0.3, (1.0, 2.0, 2.8), np.array([5.0, 5.0])) == Target(1.0, 2.0, 2.8)
