@@ -3,21 +3,28 @@ middle, width, tangent and frames, looking through it, the seed's slopes and cas
 mouth allows, the entry point and the carrot, the look sectors, and the look heading."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from common.features import Line, Segment
+from common.features import FeatureParams, Line, Segment, split_and_merge
+from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
 from services.supervisor.escape import (
     Beams,
     EscapeFSM,
     EscapeParams,
+    ExitParams,
     Mouth,
     Target,
     bin_bearings,
     corridor_middle,
+    decide,
     escape_target,
+    find_exits,
     look_heading,
+    look_into,
+    look_through,
     looked_along,
     max_tilt,
     mouth_blocked,
@@ -27,6 +34,7 @@ from services.supervisor.escape import (
     slope,
     walls_ahead,
 )
+from worlds import load_world
 
 # a mouth 1 m wide, 2 m ahead of the robot, facing away from it (+x)
 MOUTH = Mouth(np.array([2.0, -0.5]), np.array([2.0, 0.5]), np.array([1.0, 0.0]))
@@ -406,3 +414,63 @@ def test_initializing_turns_its_scan_turn_in_all_then_explores():
     # reached: stand
     fsm.state = "REACHED"
     assert fsm._not_executing(0.3, (1.0, 2.0, 2.8), np.array([5.0, 5.0])) == Target(1.0, 2.0, 2.8)
+
+
+def small_exit_scan() -> Beams:
+    core = SimCore(load_world("escape_small_exit"), seed=0)
+    tick = core.observe()
+    return Beams.of(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)
+
+
+def test_perceive_gives_each_mouth_what_a_look_through_it_shows_in_the_poses_frame():
+    scan = small_exit_scan()
+    pose = (1.0, -2.0, 0.3)
+    segments = split_and_merge(scan.points, scan.indices, FeatureParams())
+    seen = find_exits(segments, ExitParams(), scan.points)
+    assert len(seen) >= 1
+    mouths, _ = perceive(scan.points, scan.indices, pose, scan=scan)
+    assert len(mouths) == len(seen)
+    for mouth, robot in zip(mouths, seen, strict=True):
+        verdict, depth = look_into(scan.reach, scan.angles, scan.valid, robot)
+        assert (mouth.verdict, mouth.depth) == (verdict, depth)
+        np.testing.assert_allclose(mouth.mid, robot.from_frame(pose).mid)
+    assert mouths[0].verdict == "exit" and mouths[0].depth > 1.5
+    # without the scan the verdicts stay unknown
+    bare, _ = perceive(scan.points, scan.indices, pose)
+    assert [m.verdict for m in bare] == ["unknown"] * len(seen)
+
+
+def test_decide_is_perception_then_the_state_machine():
+    scan = small_exit_scan()
+    pose = (0.5, 0.25, 0.1)
+    segments = split_and_merge(scan.points, scan.indices, FeatureParams())
+    mouths, centroid = perceive(scan.points, scan.indices, pose, scan=scan, segments=segments)
+    # no mouth chosen yet
+    fsm, manual = EscapeFSM(), EscapeFSM()
+    target = decide(fsm, 1.0, pose, scan)
+    assert target == manual.update(1.0, pose, mouths, centroid, False, "unknown", None, True)
+    assert fsm.state == manual.state and fsm.transitions == manual.transitions
+    # a mouth chosen (odometry frame): checked in the robot's frame, blocked and looked through
+    for chosen in (mouths[0], replace(mouths[0], near=mouths[0].near * 0.5)):
+        fsm, manual = EscapeFSM(), EscapeFSM()
+        for machine in (fsm, manual):
+            machine.seen = np.ones(machine.params.look_bins, dtype=bool)
+            machine._choose(0.0, chosen)
+        target = decide(fsm, 1.0, pose, scan)
+        local = chosen.into_frame(pose)
+        expected = manual.update(
+            1.0,
+            pose,
+            mouths,
+            centroid,
+            mouth_blocked(scan.points, local),
+            look_through(scan.reach, scan.angles, scan.valid, local),
+            None,
+            True,
+        )
+        assert target == expected
+        assert (fsm.mouth is None) == (manual.mouth is None)
+        if fsm.mouth is not None and manual.mouth is not None:
+            np.testing.assert_array_equal(fsm.mouth.mid, manual.mouth.mid)
+            assert fsm.mouth.verdict == manual.mouth.verdict
+        assert fsm.state == manual.state and fsm.blocked_scans == manual.blocked_scans
