@@ -474,3 +474,51 @@ def test_decide_is_perception_then_the_state_machine():
             np.testing.assert_array_equal(fsm.mouth.mid, manual.mouth.mid)
             assert fsm.mouth.verdict == manual.mouth.verdict
         assert fsm.state == manual.state and fsm.blocked_scans == manual.blocked_scans
+
+
+def fan(ranges: list[float], angles: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r = np.array(ranges)
+    return r, np.array(angles), r < 9.9  # 10 m: no return
+
+
+def test_a_look_through_a_mouth_beam_by_beam():
+    # MOUTH at x = 2, 1 m wide: beams count that cross it 0.12 m inside the jambs (|y| < 0.38
+    # at x = 2: |angle| < 0.19 rad) and, for "exit", still within that band at x = 3.5
+    # (|angle| < 0.108): five beams at 0, +-0.05, +-0.1
+    angles = [-0.1, -0.05, 0.0, 0.05, 0.1]
+    assert look_through(*fan([10.0] * 5, angles), MOUTH) == "exit"
+    # three of them are enough (settle_beams), two are not
+    assert look_through(*fan([10.0, 10.0, 10.0, 1.0, 1.0], angles), MOUTH) == "exit"
+    assert look_through(*fan([10.0, 10.0, 1.0, 1.0, 1.0], angles), MOUTH) == "unknown"
+    # a wall across it within the exit depth (hit at 3 m): a dead end, from three beams
+    assert look_through(*fan([3.0, 3.0, 3.0, 1.0, 1.0], angles), MOUTH) == "dead_end"
+    assert look_through(*fan([3.0, 3.0, 1.0, 1.0, 1.0], angles), MOUTH) == "unknown"
+    # exactly at the exit depth (3.5 m straight ahead) the beam runs on: it counts as deep
+    assert look_through(*fan([3.5, 3.6, 3.6, 1.0, 1.0], [0.0, 0.01, -0.01, 1.0, -1.0]), MOUTH) == (
+        "exit"
+    )
+    # beams stopped in the room (before x = 2) see nothing of it
+    assert look_through(*fan([1.5] * 5, angles), MOUTH) == "unknown"
+    # beams outside the band (0.3 rad: y = 0.62 at x = 2) do not count
+    assert look_through(*fan([10.0] * 3, [0.3, 0.35, -0.3]), MOUTH) == "unknown"
+    # a mouth no wider than twice the band margin: nothing can be told
+    slim = Mouth(np.array([2.0, -0.12]), np.array([2.0, 0.12]), np.array([1.0, 0.0]))
+    assert look_through(*fan([10.0] * 5, angles), slim) == "unknown"
+    # a mouth behind the robot (facing away, along -x): no beam crosses it ahead
+    assert look_through(*fan([10.0] * 5, angles), MOUTH.from_frame((0.0, 0.0, math.pi))) == (
+        "unknown"
+    )
+
+
+def test_the_depth_seen_inside_a_mouth():
+    # hits inside the mouth's band (within jamb_slack 0.1 of its lines) beyond its line: their
+    # depth beyond it; the deepest is what was seen
+    r, a, valid = fan([2.5, 3.0, 10.0, 1.5], [0.0, 0.1, 0.0, 0.0])
+    _, depth = look_into(r, a, valid, MOUTH)
+    assert depth == pytest.approx(3.0 * math.cos(0.1) - 2.0)
+    # a side hit at y = 0.59 (0.09 past the jamb's line) counts, at 0.61 it does not
+    angles = np.arctan2([0.59, 0.61], [2.5, 2.75])
+    ranges = np.hypot([0.59, 0.61], [2.5, 2.75])
+    _, depth = look_into(ranges, angles, np.array([True, True]), MOUTH)
+    assert depth == pytest.approx(0.5)
+    assert look_into(np.array([1.0]), np.array([0.0]), np.array([True]), MOUTH)[1] == 0.0
