@@ -522,3 +522,85 @@ def test_the_depth_seen_inside_a_mouth():
     _, depth = look_into(ranges, angles, np.array([True, True]), MOUTH)
     assert depth == pytest.approx(0.5)
     assert look_into(np.array([1.0]), np.array([0.0]), np.array([True]), MOUTH)[1] == 0.0
+
+
+def test_the_seeds_targeting_heads_for_the_mouth_most_nearly_ahead():
+    fsm = EscapeFSM(EscapeParams(targeting="detected", reached="no_walls", reached_radius=0.3))
+    fsm.seen = np.ones(fsm.params.look_bins, dtype=bool)
+    ahead = Mouth(np.array([3.0, -0.5]), np.array([3.0, 0.5]), np.array([1.0, 0.0]))
+    aside = Mouth(np.array([1.0, 1.5]), np.array([2.0, 1.5]), np.array([0.0, 1.0]))
+    farther = Mouth(np.array([5.0, -0.5]), np.array([5.0, 0.5]), np.array([1.0, 0.0]))
+    target = fsm.update(0.0, (0.0, 0.0, 0.0), [aside, farther, ahead], None)
+    assert fsm.state == "EXECUTING" and fsm.mouth is ahead
+    assert target == Target(3.0, 0.0, 0.0)
+    # no mouth seen now: the last one; from (1, 1) the heading to (3, 0)
+    target = fsm.update(0.1, (1.0, 1.0, 0.0), [], None)
+    assert target == Target(3.0, 0.0, pytest.approx(math.atan2(-1.0, 2.0)))
+    # within reached_radius and no wall ahead: out
+    fsm.update(0.2, (2.8, 0.0, 0.0), [], None, walls=False)
+    assert fsm.state == "REACHED"
+    assert fsm.update(0.3, (2.8, 0.0, 0.0), [ahead], None) == Target(2.8, 0.0, 0.0)
+    # with a wall still ahead it is not out
+    other = EscapeFSM(EscapeParams(targeting="detected", reached="no_walls"))
+    other.seen = np.ones(other.params.look_bins, dtype=bool)
+    other.update(0.0, (2.8, 0.0, 0.0), [ahead], None, walls=True)
+    assert other.state == "EXECUTING"
+
+
+def test_the_seeds_exploring_heads_ahead_along_the_way_it_moved():
+    fsm = EscapeFSM(EscapeParams(explore="straight", explore_ahead=1.0, look_around=False))
+    fsm.state = "EXPLORING"
+    # standing: along its heading
+    fsm.trail = [np.array([1.0, 1.0])]
+    assert fsm._explore_straight((1.0, 1.0, math.pi / 2)) == Target(1.0, 2.0, math.pi / 2, None)
+    # moved from (0, 0) to (0.3, 0.4): 1 m further along (0.6, 0.8)
+    fsm.trail = [np.array([0.0, 0.0]), np.array([0.3, 0.4])]
+    target = fsm._explore_straight((0.3, 0.4, 0.0))
+    assert (target.x, target.y) == pytest.approx((0.9, 1.2))
+    assert target.a == pytest.approx(math.atan2(0.8, 0.6))
+    # a move of 2 cm or less is standing
+    fsm.trail = [np.array([0.0, 0.0])]
+    assert fsm._explore_straight((0.01, 0.01, 0.0)).a == 0.0
+
+
+def test_a_chosen_mouth_not_settled_is_swapped_for_an_exit_seen_elsewhere():
+    fsm = executing_fsm()
+    exit_ = Mouth(np.array([0.0, 3.0]), np.array([1.0, 3.0]), np.array([0.0, 1.0]), "exit")
+    fsm._prefer(1.0, [exit_])
+    assert fsm.mouth is exit_ and fsm.changes == [(1.0, "a corridor that runs on, seen elsewhere")]
+    deep = Mouth(np.array([0.0, -3.0]), np.array([1.0, -3.0]), np.array([0.0, -1.0]), depth=1.5)
+    fsm = executing_fsm()
+    fsm._prefer(1.0, [deep])
+    assert fsm.mouth is deep
+    assert fsm.changes == [(1.0, "a mouth seen deeper than a pocket can be, elsewhere")]
+    # a refined estimate of the chosen one raises its depth and is no swap
+    fsm = executing_fsm()
+    seen_deeper = replace(MOUTH, depth=2.0)
+    fsm._prefer(1.0, [seen_deeper])
+    assert fsm.mouth is not None and fsm.mouth.depth == 2.0 and fsm.changes == []
+    np.testing.assert_array_equal(fsm.mouth.mid, MOUTH.mid)
+
+
+def test_the_chosen_mouth_is_refined_from_the_room_and_recentred_inside():
+    fsm = executing_fsm(update_until=-0.6, in_mouth=0.1)
+    better = Mouth(np.array([2.1, -0.45]), np.array([2.1, 0.55]), np.array([1.0, 0.0]))
+    # 1 m before the mouth: a refined estimate replaces it
+    fsm._refine_mouth(np.array([1.0, 0.0]), [better], None)
+    assert fsm.mouth is better
+    # an exit stays one when refined
+    fsm.mouth = replace(MOUTH, verdict="exit")
+    fsm._refine_mouth(np.array([1.0, 0.0]), [better], None)
+    assert fsm.mouth is not None and fsm.mouth.verdict == "exit"
+    np.testing.assert_array_equal(fsm.mouth.mid, better.mid)
+    # 0.5 m before it (past update_until): kept as it is
+    fsm.mouth = MOUTH
+    fsm._refine_mouth(np.array([1.5, 0.0]), [better], None)
+    assert fsm.mouth is MOUTH
+    # inside (0.3 m in): moved across by the corridor's middle, 0.1 m along its tangent
+    fsm._refine_mouth(np.array([2.3, 0.0]), [], 0.1)
+    np.testing.assert_allclose(fsm.mouth.near, [2.0, -0.4])
+    np.testing.assert_allclose(fsm.mouth.far, [2.0, 0.6])
+    # exactly in_mouth deep (0.125 with in_mouth 0.125): not yet inside
+    fsm = executing_fsm(in_mouth=0.125)
+    fsm._refine_mouth(np.array([2.125, 0.0]), [], 0.1)
+    assert fsm.mouth is MOUTH
