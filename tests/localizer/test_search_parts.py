@@ -38,10 +38,17 @@ def test_the_field_is_the_distance_to_the_nearest_wall_on_its_raster():
     assert field.origin.tolist() == [-1.0, -1.0] and field.resolution == 0.25
     assert field.distance.shape == (17, 25)  # (2 + 2) / 0.25 + 1 rows, (4 + 2) / 0.25 + 1 cols
     assert field.distance.dtype == np.float32
-    # every cell centre against the exact distance to the walls (raster cells at 0.25 m)
+
+
+@pytest.mark.parametrize("shift", [(0.0, 0.0), (0.5, 1.25), (-2.0, -1.0)])
+def test_every_cell_holds_the_exact_distance_to_the_walls(shift):
+    # the room as it is, moved off the diagonal (its lowest x and y differ), and centred on
+    # the origin (walls from x = -2 to 2: x1 + x2 = 0)
+    room = ROOM + np.array([*shift, *shift])
+    field = LikelihoodField(room, resolution=0.25, margin=1.0)
     rows, cols = np.indices(field.distance.shape)
-    centres = np.column_stack([cols.ravel() * 0.25 - 1.0, rows.ravel() * 0.25 - 1.0])
-    exact = point_segment_distance(centres, ROOM).min(axis=1)
+    centres = field.origin + np.column_stack([cols.ravel(), rows.ravel()]) * 0.25
+    exact = point_segment_distance(centres, room).min(axis=1)
     np.testing.assert_allclose(field.distance.ravel(), exact, atol=1e-6)
 
 
@@ -162,6 +169,8 @@ def test_a_door_agrees_open_or_shut_and_only_what_passes_its_wall_counts_against
     assert beam_evidence(shut, ROOM, pose, 0.05, door) == (1.0, 0.0)
     assert beam_evidence(opened, ROOM, pose, 0.05, door) == (1.0, 0.0)
     assert beam_evidence(shut, ROOM, pose, 0.05, np.zeros((0, 4))) == (0.75, 0.0)
+    assert beam_agreement(shut, ROOM, pose, 0.05, door) == 1.0
+    assert beam_agreement(shut, ROOM, pose, 0.05) == 0.75
 
 
 def test_a_subsample_spreads_about_count_points():
@@ -274,3 +283,14 @@ def test_search_picks_the_pose_the_beams_agree_with_and_names_the_runner_up():
     # a margin as large as the lead: not confident
     tight = SearchParams(refine_candidates=4, margin=result.fit - result.runner_up + 1e-9)
     assert not search(field, walls, scan, points, positions, yaws, tight).confident  # type: ignore[union-attr]
+
+
+def test_a_search_with_one_candidate_has_no_runner_up():
+    field = LikelihoodField(ROOM, resolution=0.25, margin=1.0)
+    scan = room_scan([1.0, 3.0, 1.0, 1.0])
+    points = np.column_stack([np.linspace(-0.5, 2.0, 10), np.full(10, 1.0)])
+    found = search(
+        field, ROOM, scan, points, np.array([[1.0, 1.0]]), np.array([0.0]), SearchParams()
+    )
+    assert found is not None and found.runner_up == 0.0 and found.runner_up_pose is None
+    assert found.candidates == 1
