@@ -604,3 +604,85 @@ def test_the_chosen_mouth_is_refined_from_the_room_and_recentred_inside():
     fsm = executing_fsm(in_mouth=0.125)
     fsm._refine_mouth(np.array([2.125, 0.0]), [], 0.1)
     assert fsm.mouth is MOUTH
+
+
+class Spy(EscapeFSM):
+    """A state machine that records what ``decide`` hands it."""
+
+    def update(self, *args, **kwargs):  # type: ignore[no-untyped-def, override]
+        self.args = (*args, *kwargs.values())
+        return Target(0.0, 0.0, 0.0)
+
+
+def corridor_scan() -> Beams:
+    """Inside a corridor: its walls at y = 0.45 and y = -0.55 from x = -0.6 to 1.2."""
+    xs = np.linspace(-0.6, 1.2, 19)
+    points = np.vstack(
+        [np.column_stack([xs, np.full(19, 0.45)]), np.column_stack([xs, np.full(19, -0.55)])]
+    )
+    angles = np.arctan2(points[:, 1], points[:, 0])
+    order = np.argsort(angles)
+    points, angles = points[order], angles[order]
+    reach = np.hypot(points[:, 0], points[:, 1])
+    return Beams(reach, angles, np.ones(len(reach), dtype=bool), points, np.arange(len(reach)))
+
+
+def test_decide_hands_the_state_machine_what_it_perceives():
+    scan = small_exit_scan()
+    pose = (0.5, 0.25, 0.1)
+    segments = split_and_merge(scan.points, scan.indices, FeatureParams())
+    mouths, centroid = perceive(scan.points, scan.indices, pose, scan=scan, segments=segments)
+    spy = Spy()
+    decide(spy, 2.0, pose, scan)
+    stamp, got_pose, got_mouths, got_centroid, blocked, verdict, middle, walls = spy.args
+    assert (stamp, got_pose, blocked, verdict, middle, walls) == (
+        2.0,
+        pose,
+        False,
+        "unknown",
+        None,
+        True,
+    )
+    assert [m.verdict for m in got_mouths] == [m.verdict for m in mouths]
+    np.testing.assert_allclose(got_centroid, centroid)
+    # a mouth chosen ahead: whether it is blocked and what a look through it shows, in the
+    # robot's frame
+    spy = Spy()
+    spy.mouth = replace(mouths[0], verdict="unknown")
+    decide(spy, 2.0, pose, scan)
+    local = spy.mouth.into_frame(pose)
+    assert spy.args[4] == mouth_blocked(scan.points, local)
+    assert spy.args[5] == look_through(scan.reach, scan.angles, scan.valid, local) == "exit"
+    assert spy.args[6] is None  # not inside it yet
+    # the exit parameters passed on: with settle_beams above the beams there, no verdict
+    strict = ExitParams(settle_beams=10_000)
+    decide(spy, 2.0, pose, scan, exits=strict)
+    assert spy.args[5] == "unknown"
+    assert all(m.verdict == "unknown" for m in spy.args[2])
+    # the feature parameters passed on: no segment of a million points, so no mouth
+    decide(spy, 2.0, pose, scan, features=FeatureParams(min_points=1_000_000))
+    assert spy.args[2] == []
+
+
+def test_decide_inside_a_corridor_hands_on_its_middle_and_the_walls_ahead():
+    scan = corridor_scan()
+    inside = Mouth(np.array([-0.5, -0.5]), np.array([-0.5, 0.5]), np.array([1.0, 0.0]))
+    spy = Spy(EscapeParams(in_mouth=0.1))
+    spy.mouth = inside
+    decide(spy, 1.0, (0.0, 0.0, 0.0), scan)
+    assert spy.args[6] == pytest.approx(-0.05) == corridor_middle(scan.points, inside)
+    assert spy.args[7] is True  # the default `reached` does not ask
+    # 0.5 m in with in_mouth 0.5: not inside yet
+    shallow = Spy(EscapeParams(in_mouth=0.5))
+    shallow.mouth = inside
+    decide(shallow, 1.0, (0.0, 0.0, 0.0), scan)
+    assert shallow.args[6] is None
+    # the seed's `reached`: whether walls are seen ahead (here they are)
+    seed = Spy(EscapeParams(reached="no_walls"))
+    decide(seed, 1.0, (0.0, 0.0, 0.0), scan)
+    assert seed.args[7] is True
+    behind = Beams(
+        scan.reach, scan.angles, scan.valid, scan.points * [-1, 1] - [1.3, 0], scan.indices
+    )
+    decide(seed, 1.0, (0.0, 0.0, 0.0), behind)
+    assert seed.args[7] is False
