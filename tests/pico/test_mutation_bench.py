@@ -64,7 +64,11 @@ def test_a_service_module_is_mirrored_by_its_services_tests_but_the_shells():
     assert "tests/planner/test_service.py" not in tests  # real Zenoh: the shell's
     assert all(t.startswith("tests/planner/test_") for t in tests)
     viewer = mirror_tests("services/viewer/timeline.py")
-    assert viewer == ["tests/viewer/test_timeline.py"]  # not the browser's nor the replay's
+    assert viewer == [  # not the browser's, the replay's nor the service's
+        "tests/viewer/test_timeline.py",
+        "tests/viewer/test_timeline_parts.py",
+        "tests/viewer/test_video.py",
+    ]
 
 
 def test_a_module_without_a_mirror_is_refused_naming_the_way_out(tmp_path):
