@@ -3,6 +3,7 @@ line, the directions that leave a point, the straight tolerance, a free-standing
 corners, the edges of what is visible and overlaps seen from either end."""
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,6 +18,22 @@ from services.localizer.landmarks import (
     segment_lines,
     visible_corners,
 )
+
+
+def short_wall_room(a: tuple[float, float], b: tuple[float, float]) -> tuple[Any, int]:
+    """The 4 m square room with a short wall from ``a`` to ``b``, as landmarks, and the index of
+    its concave corner at (4, 0)."""
+    corners = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0), a, b]
+    points = [{"x": x, "y": y} for x, y in corners]
+    walled = map_landmarks(
+        world_from_dict({"points": points, "walls": [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]]})
+    )
+    (far,) = [
+        i
+        for i, (p, k) in enumerate(zip(walled.points, walled.kinds, strict=True))
+        if tuple(p) == (4.0, 0.0) and k == "concave"
+    ]
+    return walled, far
 
 
 def test_each_segments_line_has_its_normal_away_from_the_origin():
@@ -243,18 +260,7 @@ def test_visibility_range_and_near_occluders():
     near = np.array([0.3, 0.4, math.pi + math.atan2(0.4, 0.3)])
     assert visible_corners(landmarks, near, 9.0, 1.0)[corner]
     # a short wall 0.5 m before the corner (4, 0) hides it from (1, 0.5)
-    points = [
-        {"x": 0.0, "y": 0.0}, {"x": 4.0, "y": 0.0}, {"x": 4.0, "y": 4.0}, {"x": 0.0, "y": 4.0},
-        {"x": 3.5, "y": 0.05}, {"x": 3.5, "y": 0.3},
-    ]  # fmt: skip
-    walled = map_landmarks(
-        world_from_dict({"points": points, "walls": [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]]})
-    )
-    (far,) = [
-        i
-        for i, (p, k) in enumerate(zip(walled.points, walled.kinds, strict=True))
-        if tuple(p) == (4.0, 0.0) and k == "concave"
-    ]
+    walled, far = short_wall_room((3.5, 0.05), (3.5, 0.3))
     heading = math.atan2(-0.5, 3.0)
     assert not visible_corners(walled, np.array([1.0, 0.5, heading]), 9.0, 1.0)[far]
     # from (1, 2.5) the line passes x = 3.5 at y = 0.42, above the short wall
@@ -275,17 +281,6 @@ def test_overlaps_along_a_map_segment_that_does_not_start_at_the_origin():
 def test_an_occluder_a_few_centimetres_before_a_far_corner_hides_it():
     # a short wall up from (3.9, 0): 0.1 m before the corner (4, 0), 3 m from (1, 0.5); the
     # line of sight stops 0.03 m before the corner, so the wall still cuts it
-    points = [
-        {"x": 0.0, "y": 0.0}, {"x": 4.0, "y": 0.0}, {"x": 4.0, "y": 4.0}, {"x": 0.0, "y": 4.0},
-        {"x": 3.9, "y": 0.0}, {"x": 3.9, "y": 0.3},
-    ]  # fmt: skip
-    walled = map_landmarks(
-        world_from_dict({"points": points, "walls": [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5]]})
-    )
-    (far,) = [
-        i
-        for i, (p, k) in enumerate(zip(walled.points, walled.kinds, strict=True))
-        if tuple(p) == (4.0, 0.0) and k == "concave"
-    ]
+    walled, far = short_wall_room((3.9, 0.0), (3.9, 0.3))
     pose = np.array([1.0, 0.5, math.atan2(-0.5, 3.0)])
     assert not visible_corners(walled, pose, 9.0, 1.0)[far]
