@@ -23,6 +23,9 @@ class VideoFile:
         self.padded = (width + width % 2, height + height % 2)
         self.frames = 0
         try:
+            path.open(
+                "wb"
+            ).close()  # PyAV opens the file lazily: a bad path fails here, not at close
             self._container = av.open(
                 str(path), mode="w", format="mp4", options={"movflags": "+faststart"}
             )

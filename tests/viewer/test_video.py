@@ -7,6 +7,7 @@ from pathlib import Path
 
 import av
 import numpy as np
+import pytest
 
 from services.viewer.video import VideoFile
 
@@ -72,3 +73,10 @@ def test_the_same_frames_give_the_same_file(tmp_path):
     write(tmp_path / "a.mp4", (65, 49), 4)
     write(tmp_path / "b.mp4", (65, 49), 4)
     assert (tmp_path / "a.mp4").read_bytes() == (tmp_path / "b.mp4").read_bytes()
+
+
+@pytest.mark.parametrize("where", ["missing/run.mp4", "."])
+def test_a_path_that_cannot_be_written_is_refused_at_once(tmp_path, where):
+    path = tmp_path / where  # a folder that is not there, and a folder itself
+    with pytest.raises(ValueError, match=f"cannot write {path}"):
+        VideoFile(path, 10.0, (64, 48))
