@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import functools
 import hashlib
 import importlib
 import json
@@ -77,9 +76,13 @@ def split_segments(segments: FloatArray, pieces: int) -> FloatArray:
     return np.concatenate([points[:, :-1], points[:, 1:]], axis=2).reshape(-1, 4)
 
 
-def peer_raycast() -> Callable[[tuple[float, float, float], FloatArray], FloatArray] | None:
-    """irsim-x's C++ ``lidar_raycast`` (its module is ``cpp``) as a cast of this laser against
-    segments, each a two-point linestring; None if irsim-x is not installed."""
+Pose = tuple[float, float, float]
+
+
+def peer_raycast() -> Callable[[FloatArray], Callable[[Pose], FloatArray]] | None:
+    """irsim-x's C++ ``lidar_raycast`` (its module is ``cpp``) for this laser: given segments,
+    a cast from a pose against them, each a two-point linestring built once (as a user of it
+    would, and outside what is timed); None if irsim-x is not installed."""
     try:
         version("irsim-x")
         lidar = importlib.import_module("cpp").lidar_raycast
@@ -87,32 +90,23 @@ def peer_raycast() -> Callable[[tuple[float, float, float], FloatArray], FloatAr
         return None
     angles = (ANGLE_MIN + np.arange(BEAMS) * ANGLE_INCREMENT).astype(np.float32)
 
-    def peer(pose: tuple[float, float, float], segments: FloatArray) -> FloatArray:
-        obstacles = _peer_obstacles(segments.tobytes(), segments.shape)
-        return np.asarray(lidar(*pose, angles, RANGE_MAX, obstacles), dtype=float)
+    def against(segments: FloatArray) -> Callable[[Pose], FloatArray]:
+        obstacles = [
+            {"type": "linestring", "x": 0.0, "y": 0.0, "vertices": [[x1, y1], [x2, y2]]}
+            for x1, y1, x2, y2 in segments.tolist()
+        ]
 
-    return peer
+        def peer(pose: Pose) -> FloatArray:
+            return np.asarray(lidar(*pose, angles, RANGE_MAX, obstacles), dtype=float)
 
+        return peer
 
-@functools.lru_cache(maxsize=4)
-def _peer_obstacles(data: bytes, shape: tuple[int, ...]) -> list[dict[str, Any]]:
-    """The peer's obstacle list, built once per segment set (as a user of it would)."""
-    segments = np.frombuffer(data).reshape(shape)
-    return [
-        {"type": "linestring", "x": 0.0, "y": 0.0, "vertices": [[x1, y1], [x2, y2]]}
-        for x1, y1, x2, y2 in segments.tolist()
-    ]
+    return against
 
 
-def _cast_ms(
-    fn: Callable[[tuple[float, float, float], FloatArray], object],
-    segments: FloatArray,
-    sample: list[tuple[float, float, float]],
-    repeats: int,
-) -> float:
-    return 1e3 * statistics.median(
-        _time_per_pose(lambda pose: fn(pose, segments), sample) for _ in range(repeats)
-    )
+def _cast_ms(fn: Callable[[Pose], object], sample: list[Pose], repeats: int) -> float:
+    """Median time (ms) of ``fn`` per pose over ``sample``, ``repeats`` times."""
+    return 1e3 * statistics.median(_time_per_pose(fn, sample) for _ in range(repeats))
 
 
 def bench_raycast(world: World, repeats: int, poses: int) -> dict[str, Any]:
@@ -140,13 +134,13 @@ def bench_raycast(world: World, repeats: int, poses: int) -> dict[str, Any]:
         "speedup": statistics.median(naive) / statistics.median(fast),
         "max_difference_m": worst,
         "split_segments": len(many),
-        "split_cast_ms": _cast_ms(fast_cast, many, sample, repeats),
+        "split_cast_ms": _cast_ms(lambda pose: fast_cast(pose, many), sample, repeats),
     }
     peer = peer_raycast()
     if peer is not None:
-        figures["peer_ms"] = _cast_ms(peer, segments, sample, repeats)
-        figures["peer_split_ms"] = _cast_ms(peer, many, sample, repeats)
-        figures["cast_ms_again"] = _cast_ms(fast_cast, segments, sample, repeats)  # alternated
+        figures["peer_ms"] = _cast_ms(peer(segments), sample, repeats)
+        figures["peer_split_ms"] = _cast_ms(peer(many), sample, repeats)
+        figures["cast_ms_again"] = _cast_ms(fast_cast, sample, repeats)  # alternated
     return figures
 
 

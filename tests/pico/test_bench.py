@@ -85,7 +85,7 @@ def test_the_c_plus_plus_peer_casts_the_same_walls_or_its_row_says_it_is_missing
         assert row[1:] == ("skipped", "not installed (pip install irsim-x)")
         return
     ours = cast(POSE, ROOM, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
-    np.testing.assert_allclose(peer(POSE, ROOM), ours, atol=1e-4)  # its floats are 32-bit
+    np.testing.assert_allclose(peer(ROOM)(POSE), ours, atol=1e-4)  # its floats are 32-bit
     rows = peer_rows({"cast_ms": 0.1, "cast_ms_again": 0.3, "peer_ms": 0.1, "peer_split_ms": 2.0,
                        "split_cast_ms": 0.5})  # fmt: skip
     assert rows[0][2] == "this cast takes x2.00 its time (<= x1.0)"  # (0.1 + 0.3) / 2 / 0.1
