@@ -581,10 +581,15 @@ class EscapeFSM:
             self._go(stamp, "EXECUTING")
 
     def _check(self, stamp: float, position: FloatArray, verdict: Verdict, blocked: bool) -> None:
-        """Keep checking the chosen mouth: closed, a dead end, or no nearer its goal lately."""
+        """Keep checking the chosen mouth: closed, a dead end, or no nearer its goal lately.
+        A mouth once seen to run on past the exit depth is no dead end, whatever a later look
+        shows: no pocket is that deep, and from the side a wider estimate's band takes in the
+        corridor's own walls (a 0.52 m exit estimated 0.67 m wide, seen 47 degrees off its
+        axis)."""
         assert self.mouth is not None
         self.blocked_scans = self.blocked_scans + 1 if blocked else 0
-        self.dead_end_scans = self.dead_end_scans + 1 if verdict == "dead_end" else 0
+        dead = verdict == "dead_end" and self.mouth.verdict != "exit"
+        self.dead_end_scans = self.dead_end_scans + 1 if dead else 0
         if verdict == "exit" and self.mouth.verdict != "exit":
             self.mouth = replace(self.mouth, verdict="exit")
         goal = self.mouth.mid + self.mouth.normal * self.params.deep

@@ -300,6 +300,15 @@ def test_the_chosen_mouth_is_dropped_as_a_dead_end_after_enough_scans():
     assert fsm.changes == [(1.3, "a dead end: a wall across it within the exit depth")]
 
 
+def test_a_mouth_seen_to_run_on_is_not_dropped_as_a_dead_end_later():
+    fsm = executing_fsm(dead_end_scans=2, stall_s=100.0)
+    fsm._check(1.0, np.array([0.0, 0.0]), "exit", False)
+    for k in range(5):  # a look from the side that calls its own walls a wall across
+        fsm._check(1.1 + 0.1 * k, np.array([0.0, 0.0]), "dead_end", False)
+    assert fsm.dead_end_scans == 0 and fsm.mouth is not None and fsm.mouth.verdict == "exit"
+    assert fsm.state == "EXECUTING" and fsm.dead_ends == [] and fsm.changes == []
+
+
 def test_an_exit_verdict_settles_the_mouth_and_progress_is_timed_towards_its_goal():
     fsm = executing_fsm(stall_s=1.0, progress_m=0.125, deep=4.0)
     fsm._check(0.5, np.array([0.0, 0.0]), "exit", False)
