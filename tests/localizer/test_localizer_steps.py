@@ -763,3 +763,35 @@ def test_a_view_is_new_after_the_move_measured_from_where_it_was_counted(
     assert not square._new_view(then, (1.0, 3.1, 0.0))
     assert not square._new_view(then, (1.12, 3.12, 0.1))
     assert square._new_view(then, (1.0, 3.2, 0.0))
+
+
+def test_a_weak_lead_in_the_start_area_is_confirmed_there_from_new_views(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the robot turns on the spot in the start area; its search there (scripted) leads, but
+    # weakly, at the robot's pose each time
+    loc = Localizer(ROOM)
+    searched: list[FloatArray] = []
+    truth = IN_START
+
+    def leads(
+        scan: LaserScan, points: FloatArray, positions: FloatArray, params: SearchParams
+    ) -> SearchResult:
+        searched.append(positions)
+        return weak(truth)
+
+    monkeypatch.setattr(loc, "_run_search", leads)
+    statuses = []
+    for stamp, turned in ((0.0, 0.0), (0.25, 0.2), (0.5, 0.4), (1.0, 0.8)):
+        truth = (IN_START[0], IN_START[1], IN_START[2] + turned)
+        odom = (0.0, 0.0, turned)
+        statuses.append(loc.step(stamp, scan_at(truth), odom).status)
+        assert not loc.start_area_failed  # a lead there: not the whole map yet
+    assert statuses == ["initializing", "initializing", "initializing", "tracking"]
+    assert len(searched) == 3  # every retry_s (0.5 s), in the start area each time
+    assert ROOM.start_area is not None
+    p = loc.params.search
+    area = positions_in_polygon(loc.field, ROOM.start_area, p.position_step, p.clearance)
+    for positions in searched:
+        np.testing.assert_array_equal(positions, area)
+    assert near(loc.mu, truth)
