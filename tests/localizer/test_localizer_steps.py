@@ -409,9 +409,11 @@ def in_world(xy: FloatArray, pose: XYA) -> FloatArray:
 def hand_made(
     lines: list[tuple[float, float, float, float]] | None = None,
     points: list[tuple[float, float, str]] | None = None,
+    line_z: tuple[float, float] = (2.0, 0.0),
 ) -> Observations:
     """Observations seen from the origin facing +x: measured lines ``(x1, y1, x2, y2)`` of the
-    room's east wall x = 2 (so rho 2, alpha 0), and corners ``(x, y, kind)``; 1 cm spreads."""
+    room's east wall x = 2 (so rho 2, alpha 0, unless ``line_z`` says otherwise), and corners
+    ``(x, y, kind)``; 1 cm spreads."""
     lines, points = lines or [], points or []
     xy = np.array([(x, y) for x, y, _ in points]).reshape(-1, 2)
     return Observations(
@@ -419,7 +421,7 @@ def hand_made(
         kinds=np.array([k for _, _, k in points], dtype=np.str_),
         point_z=np.column_stack([np.hypot(*xy.T), np.arctan2(xy[:, 1], xy[:, 0])]),
         point_q=np.tile(np.diag([1e-4, 1e-4]), (len(points), 1, 1)),
-        line_z=np.tile([2.0, 0.0], (len(lines), 1)),
+        line_z=np.tile(line_z, (len(lines), 1)),
         line_q=np.tile(np.diag([1e-4, 1e-4]), (len(lines), 1, 1)),
         line_segments=np.array(lines).reshape(-1, 4),
         segments=[],
@@ -467,6 +469,14 @@ def test_a_matched_line_pulls_the_estimate_across_it_as_the_kalman_gain_says() -
     assert loc.sigma[0, 0] == pytest.approx(1 / (1 / 0.03**2 + 1 / 0.01**2))
 
 
+def test_the_maps_first_wall_pulls_the_estimate_like_any_other() -> None:
+    loc = at_origin(Localizer(square_room(4.0)), (0.0, 0.03, 0.0))  # 3 cm off along y
+    assert loc.landmarks.segments[0].tolist() == [-2.0, -2.0, 2.0, -2.0]  # y = -2
+    south = hand_made([(-1.0, -2.0, 1.0, -2.0)], line_z=(2.0, -math.pi / 2))
+    assert loc._fuse_lines(south).tolist() == [0]
+    np.testing.assert_allclose(loc.mu, [0.0, 0.003, 0.0], atol=1e-12)  # the gain of 0.9
+
+
 def corner_index(loc: Localizer, xy: tuple[float, float], kind: str = "concave") -> int:
     """The map's corner of ``kind`` at ``xy`` (a room's corner is concave inside, convex out)."""
     at = np.hypot(*(loc.landmarks.points - np.array(xy)).T) < 1e-9
@@ -501,6 +511,21 @@ def test_a_matched_corner_pulls_the_estimate_towards_where_it_was_seen_from() ->
     loc = at_origin(Localizer(square_room(4.0)), (0.02, -0.01, 0.0))
     loc._fuse_points(hand_made(points=[(2.0, 2.0, "concave"), (2.0, -2.0, "concave")]))
     assert math.hypot(loc.mu[0], loc.mu[1]) < 0.005  # was 2.2 cm off the origin
+
+
+def test_the_maps_first_corner_pulls_the_estimate_like_any_other() -> None:
+    # facing -x from near the origin: the corner (-2, -2) is 2 m ahead and 2 m to the left
+    loc = at_origin(Localizer(square_room(4.0)), (0.02, -0.01, math.pi))
+    assert corner_index(loc, (-2.0, -2.0)) == 0
+    seen = hand_made(points=[(2.0, 2.0, "concave")])  # as from the origin, facing -x
+
+    def off() -> float:  # how far the corner is from where the estimate expects it
+        expected, _ = ekf.expected_points(loc.mu, loc.landmarks.points[:1])
+        return float(np.linalg.norm(ekf.innovations(seen.point_z, expected)))
+
+    before = off()
+    assert loc._fuse_points(seen).tolist() == [0]
+    assert off() < 0.5 * before
 
 
 def test_lines_and_corners_of_a_scan_are_matched_to_the_walls_and_corners_they_lie_on() -> None:
@@ -795,3 +820,36 @@ def test_a_weak_lead_in_the_start_area_is_confirmed_there_from_new_views(
     for positions in searched:
         np.testing.assert_array_equal(positions, area)
     assert near(loc.mu, truth)
+
+
+def test_a_start_area_fit_refined_past_the_slack_is_not_taken_one_within_it_is() -> None:
+    # the area ends at y = -0.5, its slack is 0.3 m: the robot 0.45 m and 0.2 m beyond it
+    loc = Localizer(ROOM)
+    beyond = (-1.0, -0.05, 0.5)
+    first = loc.step(0.0, scan_at(beyond), ODOM)
+    assert first.status == "initializing" and loc.last_search is None
+    assert first.mu.tolist() == [0.0, 0.0, 0.0]  # no guess at all
+    assert loc.start_area_failed and loc.searches == 1
+    assert loc.step(1 / 30, scan_at(beyond), ODOM).status == "tracking"
+    assert near(loc.mu, beyond)
+    within = (-1.0, -0.3, 0.5)
+    assert Localizer(ROOM).step(0.0, scan_at(within), ODOM).status == "tracking"
+
+
+def test_a_lead_of_exactly_min_fit_or_weak_margin_is_kept_for_confirmation() -> None:
+    loc = Localizer(square_room(4.0), LocalizerParams(weak_margin=0.25))  # min_fit 0.7
+    assert loc._accept(SearchResult((1.0, 1.0, 0.0), 0.7, 0.25, None, False, 10), ODOM) is None
+    assert loc.pending is not None and loc.pending[2] == 1
+    loc.pending = None
+    assert loc._accept(SearchResult((1.0, 1.0, 0.0), 0.75, 0.5, None, False, 10), ODOM) is None
+    assert loc.pending is not None and loc.pending[2] == 1
+
+
+@pytest.mark.parametrize("found", [(1.25, 0.2, 0.0), (1.25, 0.0, 0.2), (1.25, 0.0, -0.2)])
+def test_a_weak_lead_exactly_two_decimetres_or_radians_off_is_another_pose(
+    square: Localizer, found: XYA
+) -> None:
+    square.pending = None
+    square._accept(weak((1.0, 0.0, 0.0)), (2.0, 3.0, 0.0))
+    square._accept(weak(found), (2.25, 3.0, 0.0))  # expected at (1.25, 0, 0): a new view
+    assert square.pending is not None and square.pending[2] == 1
