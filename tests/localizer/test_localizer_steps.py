@@ -386,7 +386,8 @@ def test_a_pose_found_around_a_lost_estimate_is_refused_when_the_map_is_not_sure
 
 def test_the_whole_map_is_the_box_of_its_walls_on_the_coarse_grid() -> None:
     # a 4 x 2 m room from (1, 3): x and y spans differ, and neither starts at 0
-    walls = {"points": [{"x": 1, "y": 3}, {"x": 5, "y": 3}, {"x": 5, "y": 5}, {"x": 1, "y": 5}],
+    # (its first wall from its south-east corner, so that no wall end alone gives the box)
+    walls = {"points": [{"x": 5, "y": 3}, {"x": 5, "y": 5}, {"x": 1, "y": 5}, {"x": 1, "y": 3}],
              "walls": [[0, 1], [1, 2], [2, 3], [3, 0]]}  # fmt: skip
     loc = Localizer(world_from_dict(walls, "wide_room"))
     positions = loc._global_positions()
@@ -459,6 +460,11 @@ def test_each_line_is_matched_to_the_wall_it_overlaps_by_enough(square: Localize
     # seen from where the estimate is: 1 m further along the wall, the line is off its end
     shifted = at_origin(Localizer(square_room(4.0)), (0.0, 1.0, 0.0))
     assert shifted._fuse_lines(hand_made([(2.0, 1.0, 2.0, 1.5)])).tolist() == [-1]
+    # the same along the north wall y = 2 (index 2), from 1 m east of the origin
+    east = at_origin(Localizer(square_room(4.0)), (1.0, 0.0, 0.0))
+    north = (2.0, math.pi / 2)
+    assert east._fuse_lines(hand_made([(0.2, 2.0, 1.0, 2.0)], line_z=north)).tolist() == [2]
+    assert east._fuse_lines(hand_made([(1.2, 2.0, 2.2, 2.0)], line_z=north)).tolist() == [-1]
 
 
 def test_a_matched_line_pulls_the_estimate_across_it_as_the_kalman_gain_says() -> None:
@@ -580,11 +586,12 @@ def check(loc: Localizer, scan: LaserScan, stamp: float) -> float:
 
 
 def test_a_scan_that_fits_keeps_tracking_and_marks_the_pose_good() -> None:
-    loc = checked_at(IN_START)
+    pose = (-1.2, -0.7, 0.4)
+    loc = checked_at(pose)
     loc.bad_since, loc.driven_since_good, loc.last_good = 0.5, 2.0, None
-    assert check(loc, scan_at(IN_START), 1.0) == 1.0  # every point on a wall
+    assert check(loc, scan_at(pose), 1.0) == 1.0  # every point on a wall
     assert loc.status == "tracking" and loc.beyond == 0.0 and loc.bad_since is None
-    assert loc.last_good == IN_START and all(type(v) is float for v in loc.last_good)
+    assert loc.last_good == pose and all(type(v) is float for v in loc.last_good)
     assert loc.driven_since_good == 0.0 and loc.times_lost == 0
 
 
@@ -620,10 +627,10 @@ def beyond_share(scan: LaserScan, pose: XYA, walls: FloatArray, stride: int) -> 
 
 def test_beams_through_walls_make_a_scan_fit_badly_past_lost_beyond() -> None:
     # the inner wall is gone (the map is out of date, or the pose wrong): beams pass it
-    pose = (-1.0, -1.0, 0.3)
+    pose = (-1.2, -0.9, 0.2)
     scan = scan_at(pose, ROOM.walls[:4])
     share = beyond_share(scan, pose, ROOM.walls, 4)
-    assert 0.05 < share < 0.5
+    assert 0.05 < share < 0.5 and share != beyond_share(scan, pose, ROOM.walls, 1)
     at_limit = checked_at(pose, LocalizerParams(lost_beyond=share))
     assert check(at_limit, scan, 1.0) == 1.0  # the points still lie on walls (outer ones)
     assert at_limit.beyond == share and at_limit.bad_since is None
@@ -853,3 +860,17 @@ def test_a_weak_lead_exactly_two_decimetres_or_radians_off_is_another_pose(
     square._accept(weak((1.0, 0.0, 0.0)), (2.0, 3.0, 0.0))
     square._accept(weak(found), (2.25, 3.0, 0.0))  # expected at (1.25, 0, 0): a new view
     assert square.pending is not None and square.pending[2] == 1
+
+
+def test_lost_a_weak_lead_around_the_estimate_waits_for_confirmation_on_odometry_alone(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the box's search (scripted) leads weakly, and the whole map agrees with it
+    loc = Localizer(ROOM)
+    lost_at(loc, IN_START, since=5.0, driven=0.0)
+    lead = SearchResult((-0.9, -1.0, 0.5), 0.95, 0.9, None, False, 10)
+    monkeypatch.setattr(loc, "_run_search", lambda scan, points, positions, params: lead)
+    scripted_whole_map(loc, monkeypatch, SearchResult(lead.pose, 0.95, 0.5, None, True, 10))
+    estimate = loc.step(5.0, scan_at(lead.pose), ODOM)
+    assert estimate.status == "lost" and loc.last_search is lead and loc.pending is not None
+    assert estimate.mu.tolist() == list(IN_START)  # not the lead: it is not confirmed yet
