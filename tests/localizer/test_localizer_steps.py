@@ -208,7 +208,7 @@ def test_a_whole_map_search_that_is_not_sure_is_retried_after_global_retry_s() -
     params = LocalizerParams(retry_s=0.5, global_retry_s=1.0)
     loc = Localizer(square_room(4.0), params)
     scan = scan_at((0.8, 0.5, 0.3), square_room(4.0).walls)
-    counts, guesses = [], []
+    counts = []
     for stamp in (0.0, 0.5, 0.9, 1.0, 1.5):
         estimate = loc.step(stamp, scan, (0.1 * stamp, 0.0, 0.0))  # odometry drifts on
         assert estimate.status == "initializing" and not estimate.corrected
@@ -217,7 +217,6 @@ def test_a_whole_map_search_that_is_not_sure_is_retried_after_global_retry_s() -
         assert loc.last_search is not None and not loc.last_search.confident
         np.testing.assert_array_equal(estimate.mu, loc.last_search.pose)
         counts.append(loc.searches)
-        guesses.append(loc.last_search)
     assert counts == [1, 1, 1, 2, 2]
     assert loc.last_search_stamp == 1.0 and loc.driven_since_good == 0.0
     assert loc.start_area_failed is False  # there is none to fail
