@@ -253,12 +253,20 @@ def intersect(a: Line, b: Line) -> FloatArray | None:
 def corner_kind(
     corner: FloatArray, before: FloatArray, after: FloatArray
 ) -> Literal["convex", "concave"]:
-    """Concave: the corner lies beyond the chord of its two walls, seen from the robot (a room
-    corner seen from inside). Convex: it sticks out towards the robot (an entrance's jamb)."""
-    chord = after - before
-    side_corner = chord[0] * (corner[1] - before[1]) - chord[1] * (corner[0] - before[0])
-    side_robot = chord[0] * (0.0 - before[1]) - chord[1] * (0.0 - before[0])
-    return "convex" if side_corner * side_robot > 0 else "concave"
+    """Concave: a room's corner seen from inside, where the robot (the origin) stands within
+    the angle its two walls make, from the corner towards their far ends ``before`` and
+    ``after``. Convex: outside it, the corner sticking out towards the robot (an entrance's
+    jamb). Walls in line make no angle: concave, nothing sticks out. Which side of the chord
+    between the two ends the robot is on does not tell: near a room's corner, with the ends far
+    off at the edges of the laser's view, the chord passes behind the robot."""
+    v, w, robot = before - corner, after - corner, -corner
+    det = float(v[0] * w[1] - v[1] * w[0])
+    if abs(det) < 1e-12:
+        return "concave"
+    # robot = alpha * v + beta * w: inside the angle when both are positive
+    alpha = float(robot[0] * w[1] - robot[1] * w[0]) / det
+    beta = float(v[0] * robot[1] - v[1] * robot[0]) / det
+    return "concave" if alpha > 0 and beta > 0 else "convex"
 
 
 def corners_and_edges(

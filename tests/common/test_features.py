@@ -460,12 +460,11 @@ def test_a_room_corner_whose_wall_ends_line_up_with_the_robot_is_concave():
     )
 
 
-def corner_kind_by_ray(corner, before, after):
-    """Reference: the ray from the robot (origin) through the corner meets the chord's line at
-    robot + u * corner; the corner lies beyond the chord (concave) when 0 < u < 1."""
-    chord = after - before
-    u, _ = np.linalg.solve(np.column_stack([corner, -chord]), before)
-    return "concave" if 0 < u < 1 else "convex"
+def corner_kind_by_wedge(corner, before, after):
+    """Reference: the robot (origin) as corner + a * (before - corner) + b * (after - corner);
+    it stands within the walls' angle (concave) when a > 0 and b > 0."""
+    a, b = np.linalg.solve(np.column_stack([before - corner, after - corner]), -corner)
+    return "concave" if a > 0 and b > 0 else "convex"
 
 
 point = st.tuples(st.floats(-3, 3), st.floats(-3, 3)).map(np.array)
@@ -473,15 +472,23 @@ point = st.tuples(st.floats(-3, 3), st.floats(-3, 3)).map(np.array)
 
 @given(corner=point, before=point, after=point)
 @settings(max_examples=200, deadline=None, phases=NO_SHRINK)
-def test_corner_kind_matches_where_the_ray_through_the_corner_meets_the_chord(
-    corner, before, after
-):
-    chord = after - before
-    det = corner[0] * -chord[1] + chord[0] * corner[1]
-    assume(abs(det) > 1e-3 and np.linalg.norm(corner) > 1e-3)
-    u, _ = np.linalg.solve(np.column_stack([corner, -chord]), before)
-    assume(abs(u) > 1e-6 and abs(u - 1) > 1e-6)  # not on the chord's line, nor the robot
-    assert corner_kind(corner, before, after) == corner_kind_by_ray(corner, before, after)
+def test_corner_kind_matches_whether_the_robot_stands_within_the_walls_angle(corner, before, after):
+    v, w = before - corner, after - corner
+    assume(abs(v[0] * w[1] - v[1] * w[0]) > 1e-3)
+    a, b = np.linalg.solve(np.column_stack([v, w]), -corner)
+    assume(min(abs(a), abs(b)) > 1e-6)  # not on a wall's line
+    assert corner_kind(corner, before, after) == corner_kind_by_wedge(corner, before, after)
+
+
+def test_a_room_corner_seen_from_near_it_with_far_wall_ends_is_concave():
+    # the robot at the origin, 1.41 m from the room's corner (-1, -1); the walls' seen ends far
+    # off at the edges of the laser's view, (6, -1) and (-1, 1.19): the chord between them
+    # passes the corner's side of the robot, yet the robot stands within the walls' right angle
+    corner = np.array([-1.0, -1.0])
+    assert corner_kind(corner, np.array([6.0, -1.0]), np.array([-1.0, 1.19])) == "concave"
+    assert corner_kind(corner, np.array([-1.0, 1.19]), np.array([6.0, -1.0])) == "concave"
+    # a box's corner at (-1, -1) whose sides run away from the robot: convex
+    assert corner_kind(corner, np.array([-3.0, -1.0]), np.array([-1.0, -3.0])) == "convex"
 
 
 def test_corners_where_neighbours_meet_and_edges_at_every_other_end():

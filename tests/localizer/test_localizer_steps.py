@@ -554,12 +554,6 @@ def test_lines_and_corners_of_a_scan_are_matched_to_the_walls_and_corners_they_l
     assert near(loc.mu, truth, 0.003, 0.003)  # was 2.2 cm and 0.01 rad off
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug in common.features.corner_kind: a room's corner seen from inside is called"
-    " convex when the robot stands between the corner and the chord of the two walls' seen"
-    " ends (here 1.4 m from the corner); the localizer then matches it to no map corner",
-)
 def test_a_rooms_corner_seen_from_inside_is_concave_wherever_the_robot_stands() -> None:
     truth = (-1.0, -1.0, -2.0)  # the south-west corner (-2, -2) 0.36 rad right of ahead
     loc = Localizer(ROOM)
