@@ -57,7 +57,13 @@ IMPROVEMENTS = (
     ),
     Improvement(
         "envelope",
-        ("controller.field.envelope", "controller.field.heading", "controller.field.blind_scale"),
+        (
+            "controller.field.envelope",
+            "controller.field.heading",
+            "controller.field.blind_scale",
+            "controller.field.heading_gain",
+            "controller.field.near_heading_gain",
+        ),
         ("escape", "hospital"),
         "the caps' box, diagonal",
     ),

@@ -47,7 +47,11 @@ class FieldParams(StrictModel):
     )  # m from the footprint within which points in the way repel ...
     side_influence: float = Field(0.07, gt=0)  # ... and points beside the swept strip
     d_min_t: float = Field(0.25, gt=0)  # the seed's Dmint
-    heading_gain: float = 2.5  # rad/s per rad of heading error
+    heading_gain: float = 6.0  # rad/s per rad of heading error, with nothing near (``turn_gain``)
+    # ... with something within ``turn_clearance`` (m) of the footprint, whose corners a turn
+    # swings out; None: ``heading_gain`` everywhere (the seed's one gain)
+    near_heading_gain: float | None = Field(2.5, gt=0)
+    turn_clearance: float = Field(0.3, ge=0)
     fast_alpha: float = 0.6  # low-pass weight of a new attractive vector, normally
     slow_alpha: float = 0.15  # ... and while the goal switches rapidly
     switch_window: float = Field(1.0, gt=0)  # s: goals that jump this often are "switching rapidly"
@@ -196,6 +200,17 @@ def combine(
     return np.asarray(v / norm if norm > 1.0 else v)
 
 
+def turn_gain(points: FloatArray, params: FieldParams) -> float:
+    """The heading gain (rad/s per rad) for this scan's ``points`` (robot frame): the brisk
+    ``heading_gain`` in the open, where the heading settles on the diagonal in a sixth of a
+    second instead of 0.4 s (the speed is 18 % lower 15 degrees off it); the gentler
+    ``near_heading_gain`` with a point within ``turn_clearance`` of the footprint."""
+    if params.near_heading_gain is None or len(points) == 0:
+        return params.heading_gain
+    near = float(footprint_offsets(points)[1].min()) < params.turn_clearance
+    return params.near_heading_gain if near else params.heading_gain
+
+
 def envelope_velocity(v: FloatArray, envelope: Literal["box", "disc"]) -> tuple[float, float]:
     """Robot-frame velocity (m/s) of the field's vector ``v`` (length <= 1): ``"disc"``, each
     component times its cap (0.5 m/s at length 1 in any direction); ``"box"``, ``|v|`` times
@@ -315,7 +330,7 @@ class PotentialField:
         alpha = self._alpha(stamp, (goal[0], goal[1]))
         if distance < self.params.goal_tolerance:
             self.filtered = None
-            va = float(np.clip(self.params.heading_gain * ga, -MAX_VA, MAX_VA))
+            va = float(np.clip(turn_gain(points, self.params) * ga, -MAX_VA, MAX_VA))
             return (0.0, 0.0, va), Fields(np.zeros(2), np.zeros(2), np.zeros(2), math.inf)
         attractive = np.array([gx, gy]) / distance
         # filter in the odometry frame, so that turning does not make the filtered vector lag
@@ -337,7 +352,7 @@ class PotentialField:
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(smoothed * scale, repulsive, d_min, self.params)
         error = self._heading_error(smoothed, travel, pose, look, points, distance)
-        va = float(np.clip(self.params.heading_gain * error, -MAX_VA, MAX_VA))
+        va = float(np.clip(turn_gain(points, self.params) * error, -MAX_VA, MAX_VA))
         if abs(math.atan2(v[1], v[0])) > self.params.blind_angle:
             v = v * self.params.blind_scale
         vx, vy = envelope_velocity(v, self.params.envelope)

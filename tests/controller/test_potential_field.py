@@ -83,8 +83,8 @@ def test_goal_is_held_in_the_odometry_frame():
     )
     assert (vx, vy, va) == pytest.approx((MAX_VX, 0.0, 0.0), abs=1e-9)
     # at the goal it only turns to the goal's heading
-    (vx, vy, va), _ = controller.step(0.1, (1.0, 3.0, 0.0), (1.0, 3.0, 0.3), np.zeros((0, 2)))
-    assert (vx, vy) == (0.0, 0.0) and va == pytest.approx(controller.params.heading_gain * 0.3)
+    (vx, vy, va), _ = controller.step(0.1, (1.0, 3.0, 0.0), (1.0, 3.0, 0.1), np.zeros((0, 2)))
+    assert (vx, vy) == (0.0, 0.0) and va == pytest.approx(controller.params.heading_gain * 0.1)
     assert controller.step(0.2, (0.0, 0.0, 0.0), None, np.zeros((0, 2)))[0] == (0.0, 0.0, 0.0)
 
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
 from services.controller.potential_field import (
     MAX_VA,
     MAX_VX,
@@ -21,6 +22,7 @@ from services.controller.potential_field import (
     repulsive_field,
     summed_repulsion,
     swept_half_widths,
+    turn_gain,
 )
 
 AHEAD = np.array([1.0, 0.0])
@@ -129,6 +131,11 @@ def test_no_goal_or_the_goal_reached_stands_with_empty_fields():
     assert pf.step(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 3.0), NOTHING)[0] == (0.0, 0.0, MAX_VA)
     assert pf.step(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, -3.0), NOTHING)[0] == (0.0, 0.0, -MAX_VA)
     assert pf.step(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.1), NOTHING)[0] == pytest.approx(
+        (0.0, 0.0, 0.6)
+    )
+    # in front of a cabinet 0.05 m away: the gentle gain, 2.5 * 0.1
+    front = np.array([[FOOTPRINT_HALF_LENGTH + 0.05, 0.0]])
+    assert pf.step(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.1), front)[0] == pytest.approx(
         (0.0, 0.0, 0.25)
     )
 
@@ -227,7 +234,7 @@ def test_the_diagonal_keeps_its_side_until_the_other_is_shorter_by_side_switch()
     quick = PotentialField(FieldParams(side_switch=0.0))
     quick.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), NOTHING)
     command, _ = quick.step(0.1, (0.0, 0.0, 0.1), (5.0, 0.0, 0.0), NOTHING)
-    assert quick.side == -1 and command[2] == pytest.approx(MAX_VA)  # 2.5 * 0.685, clipped
+    assert quick.side == -1 and command[2] == pytest.approx(MAX_VA)  # 6 * 0.685, clipped
 
 
 def test_a_near_flank_on_the_left_puts_the_travel_to_the_right_of_the_heading():
@@ -240,3 +247,25 @@ def test_a_near_flank_on_the_left_puts_the_travel_to_the_right_of_the_heading():
     mirrored = PotentialField()
     command, _ = mirrored.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), wall * [1, -1])
     assert mirrored.side == 1 and command[2] == pytest.approx(-MAX_VA)
+
+
+def test_the_heading_gain_is_brisk_in_the_open_and_gentle_near_something():
+    params = FieldParams(heading_gain=6.0, near_heading_gain=2.5, turn_clearance=0.15)
+    assert turn_gain(NOTHING, params) == 6.0
+    # beside the footprint's long side, 0.14 m and 0.16 m away, and off its front corner
+    beside = np.array([[0.0, FOOTPRINT_HALF_WIDTH + 0.14]])
+    assert turn_gain(beside, params) == 2.5
+    assert turn_gain(np.array([[0.0, FOOTPRINT_HALF_WIDTH + 0.16]]), params) == 6.0
+    corner = np.array([[FOOTPRINT_HALF_LENGTH + 0.06, -FOOTPRINT_HALF_WIDTH - 0.08]])  # 0.10 m
+    assert turn_gain(corner, params) == 2.5
+    assert turn_gain(beside, params.model_copy(update={"near_heading_gain": None})) == 6.0
+
+
+def test_step_turns_by_the_gain_that_fits_what_is_near():
+    # facing 0.1 rad left of a goal straight along +x: the travel is 0.1 rad to the right
+    params = FieldParams(heading="travel", heading_gain=6.0, near_heading_gain=2.5)
+    open_va = PotentialField(params).step(0.0, (0.0, 0.0, 0.1), (5.0, 0.0, 0.0), NOTHING)[0][2]
+    assert open_va == pytest.approx(-0.6)
+    beside = np.array([[0.0, FOOTPRINT_HALF_WIDTH + 0.14]])  # beyond side_influence: no push
+    near_va = PotentialField(params).step(0.0, (0.0, 0.0, 0.1), (5.0, 0.0, 0.0), beside)[0][2]
+    assert near_va == pytest.approx(-0.25)
