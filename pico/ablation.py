@@ -63,6 +63,7 @@ IMPROVEMENTS = (
             "controller.field.blind_scale",
             "controller.field.heading_gain",
             "controller.field.near_heading_gain",
+            "controller.field.turn_margin",
         ),
         ("escape", "hospital"),
         "the caps' box, diagonal",

@@ -52,6 +52,10 @@ class FieldParams(StrictModel):
     # swings out; None: ``heading_gain`` everywhere (the seed's one gain)
     near_heading_gain: float | None = Field(2.5, gt=0)
     turn_clearance: float = Field(0.3, ge=0)
+    # s and m: while moving, no turn that would bring the footprint within ``turn_margin`` of a
+    # point within ``turn_horizon`` (``turn_guard``); a margin of 0: none (the seed's)
+    turn_horizon: float = Field(0.1, gt=0)
+    turn_margin: float = Field(0.05, ge=0)
     fast_alpha: float = 0.6  # low-pass weight of a new attractive vector, normally
     slow_alpha: float = 0.15  # ... and while the goal switches rapidly
     switch_window: float = Field(1.0, gt=0)  # s: goals that jump this often are "switching rapidly"
@@ -211,6 +215,22 @@ def turn_gain(points: FloatArray, params: FieldParams) -> float:
     return params.near_heading_gain if near else params.heading_gain
 
 
+def turn_guard(points: FloatArray, va: float, params: FieldParams) -> float:
+    """``va`` (rad/s), or 0 where turning at it for ``turn_horizon`` (s) would bring the
+    footprint nearer than ``turn_margin`` (m) to a laser point (robot frame) that it is
+    farther from now: a turn swings the corners out by up to 0.22 m per rad, which is how a
+    door's jamb beside the robot gets touched as it turns back to the diagonal. Travel goes on,
+    and the turn follows once the jamb is behind."""
+    if params.turn_margin <= 0 or len(points) == 0 or va == 0.0:
+        return va
+    angle = -va * params.turn_horizon  # the points as the turned robot would see them
+    c, s = math.cos(angle), math.sin(angle)
+    turned = points @ np.array([[c, s], [-s, c]])
+    now = float(footprint_offsets(points)[1].min())
+    then = float(footprint_offsets(turned)[1].min())
+    return 0.0 if then < params.turn_margin and then < now else va
+
+
 def envelope_velocity(v: FloatArray, envelope: Literal["box", "disc"]) -> tuple[float, float]:
     """Robot-frame velocity (m/s) of the field's vector ``v`` (length <= 1): ``"disc"``, each
     component times its cap (0.5 m/s at length 1 in any direction); ``"box"``, ``|v|`` times
@@ -353,6 +373,7 @@ class PotentialField:
         v = combine(smoothed * scale, repulsive, d_min, self.params)
         error = self._heading_error(smoothed, travel, pose, look, points, distance)
         va = float(np.clip(turn_gain(points, self.params) * error, -MAX_VA, MAX_VA))
+        va = turn_guard(points, va, self.params)
         if abs(math.atan2(v[1], v[0])) > self.params.blind_angle:
             v = v * self.params.blind_scale
         vx, vy = envelope_velocity(v, self.params.envelope)

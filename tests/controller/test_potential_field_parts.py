@@ -23,6 +23,7 @@ from services.controller.potential_field import (
     summed_repulsion,
     swept_half_widths,
     turn_gain,
+    turn_guard,
 )
 
 AHEAD = np.array([1.0, 0.0])
@@ -269,3 +270,22 @@ def test_step_turns_by_the_gain_that_fits_what_is_near():
     beside = np.array([[0.0, FOOTPRINT_HALF_WIDTH + 0.14]])  # beyond side_influence: no push
     near_va = PotentialField(params).step(0.0, (0.0, 0.0, 0.1), (5.0, 0.0, 0.0), beside)[0][2]
     assert near_va == pytest.approx(-0.25)
+
+
+def test_no_turn_that_swings_a_corner_into_a_point_it_is_clear_of_now():
+    params = FieldParams(turn_horizon=0.1, turn_margin=0.05)
+    # 6 cm in front of the front-right corner (0.1, -0.2). Turning left 0.12 rad swings that
+    # corner forward to (0.1 cos + 0.2 sin, 0.1 sin - 0.2 cos) = (0.1232, -0.1866): 3.9 cm
+    # from the point, under the margin: no turn
+    point = np.array([[0.16, -0.2]])
+    assert turn_guard(point, 1.2, params) == 0.0
+    # turning right swings it back: the front edge is then 8.3 cm from the point
+    assert turn_guard(point, -1.2, params) == -1.2
+    # 20 cm in front: still clear after the turn
+    assert turn_guard(np.array([[0.3, -0.2]]), 1.2, params) == 1.2
+    # already 3 cm away, and the turn takes the corner off it: allowed
+    assert turn_guard(np.array([[0.13, -0.2]]), -1.2, params) == -1.2
+    # a margin of 0 turns the guard off
+    no_guard = params.model_copy(update={"turn_margin": 0.0})
+    assert turn_guard(point, 1.2, no_guard) == 1.2
+    assert turn_guard(NOTHING, 1.2, params) == 1.2
