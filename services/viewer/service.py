@@ -55,8 +55,7 @@ class ViewerConfig(StrictModel):
     fps: float = Field(10.0, gt=0, le=30)  # the live page's drawing rate, wall clock
     video_fps: float = Field(10.0, gt=0, le=30)  # video frames per second of simulated time
     lag_s: float = Field(2.0, ge=0)  # simulated time the video and snapshots stay behind ...
-    lag_wall_s: float = Field(2.0, ge=0)  # ... and wall time (a starved viewer hears late) ...
-    quiet_s: float = Field(0.5, gt=0)  # ... or wall time without messages before they catch up
+    lag_wall_s: float = Field(2.0, ge=0)  # ... and wall time (a starved viewer hears late)
     width_px: int = Field(720, ge=200, le=2000)  # the world map's width
     state_every_s: float = Field(1.0, gt=0)  # how often the states are asked for
     watch_s: float = Field(2.0, gt=0)  # the live views are drawn this long after a page asks
@@ -94,7 +93,6 @@ class ViewerService(Service[ViewerConfig]):
         self.video_frames = 0
         self._inbox: list[tuple[str, Any]] = []
         self._inbox_lock = threading.Lock()
-        self.last_input = time.monotonic()
         self._subscribe_inputs()
         self.views: bytes | None = None  # both live views side by side, JPEG
         self.map_image: np.ndarray | None = None
@@ -194,8 +192,6 @@ class ViewerService(Service[ViewerConfig]):
         """Fold what arrived into the live scene, and queue it on the timeline."""
         with self._inbox_lock:
             inbox, self._inbox = self._inbox, []
-        if inbox:
-            self.last_input = time.monotonic()
         for kind, message in inbox:
             last_odom = self.live.latest.get("odom")
             if kind == "odom" and last_odom is not None and message.seq < last_odom.seq:
@@ -285,8 +281,10 @@ class ViewerService(Service[ViewerConfig]):
             self._draw_live()
         else:
             self.skipped_draws += 1
-        quiet = time.monotonic() - self.last_input >= self.config.quiet_s
-        self._follow_timeline(flush=quiet)
+        # no flush while the run goes on: in lockstep the whole stack falls quiet while it
+        # waits for one slow service, whose messages for the ticks before then are still to
+        # come (``close`` draws the rest)
+        self._follow_timeline(flush=False)
 
     def _draw_live(self) -> None:
         scene = self.live.scene()

@@ -14,12 +14,13 @@ import pytest
 import zenoh
 
 from common.keys import Keys
-from common.messages import Event, encode
+from common.messages import Event, Odometry, Pose, encode
 from common.session import SessionOptions
 from pico.stack import alive_services, free_port
 from services.sim.service import SimService
 from services.viewer.service import ViewerService
 from tests.conftest import wait_until
+from tests.viewer.test_replay import frames
 from worlds import load_world
 
 KEYS = Keys()
@@ -94,3 +95,46 @@ def test_the_viewer_serves_both_views_the_states_and_snapshots_at_a_cabinet(
         for service in (sim, viewer):
             with contextlib.suppress(zenoh.ZError):  # (the sim may be closed already)
                 service.close()
+
+
+def test_the_video_waits_for_late_messages_however_long_the_stack_falls_quiet(
+    router, tmp_path, monkeypatch
+):
+    # in lockstep the whole stack falls quiet while it waits for one slow service, whose
+    # messages for the ticks before then come later: the video must still show them
+    world = load_world("hospital")
+    assert world.sim.start is not None
+    x, y = world.sim.start.x, world.sim.start.y
+    stamps = [round(0.1 * k, 1) for k in range(41)]  # 4 s of simulated time
+    truths = {t: Pose(stamp=t, x=x + 0.3 * t, y=y, a=0.0) for t in stamps}
+    odoms = {t: Odometry(seq=k, stamp=t, x=0.3 * t, y=0.0, a=0.0) for k, t in enumerate(stamps)}
+    clock = [1000.0]  # the viewer's wall clock, moved on by hand: no sleeping
+    monkeypatch.setattr("services.viewer.service.time.monotonic", lambda: clock[0])
+
+    def video_of(name, batches):
+        viewer = ViewerService(
+            SessionOptions(connect=(router,)), world=world, video=tmp_path / f"{name}.mp4"
+        )
+        try:
+            for batch, wall_s in batches:
+                for kind, message in batch:
+                    viewer._receiver(kind)(message)
+                clock[0] += wall_s
+                viewer.draw()
+        finally:
+            viewer.close()
+        return frames(tmp_path / f"{name}.mp4")
+
+    def messages(ts):
+        return [m for t in ts for m in (("odom", odoms[t]), ("truth", truths[t]))]
+
+    steady = video_of("steady", [(messages([t]), 0.05) for t in stamps])
+    early = [m for m in messages(stamps[:11]) if m[1] is not truths[0.5]]
+    late = video_of(
+        "late",
+        [(early, 0.05), ([], 3.0), ([("truth", truths[0.5])], 0.05), (messages(stamps[11:]), 0.05)],
+    )
+    assert len(late) == len(steady) >= 39  # 10 frames per simulated second, give or take an end
+    assert steady[3].tobytes() != steady[10].tobytes()  # the robot moves from frame to frame
+    different = [k for k, (a, b) in enumerate(zip(steady, late, strict=True)) if not (a == b).all()]
+    assert different == []
