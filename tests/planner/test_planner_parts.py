@@ -40,7 +40,7 @@ def cells(*rc: tuple[int, int]) -> NDArray[np.int64]:
     return np.array(rc, dtype=np.int64)
 
 
-def test_the_cost_grid_keeps_its_origin_resolution_and_blocking_distance():
+def test_the_cost_grid_keeps_its_origin_resolution_and_blocking_distance() -> None:
     occupancy = np.zeros((6, 8), dtype=np.uint8)
     occupancy[2, 3] = 100
     params = CostParams(robot_radius=0.25)
@@ -55,7 +55,7 @@ def test_the_cost_grid_keeps_its_origin_resolution_and_blocking_distance():
     assert math.isinf(grid.cost[2, 5]) and grid.cost[2, 6] > 1.0
 
 
-def test_cell_and_centre_convert_world_metres_and_cells():
+def test_cell_and_centre_convert_world_metres_and_cells() -> None:
     grid = room(4, 6, 0.5)
     grid.origin = np.array([1.0, 2.0])
     # x picks the column, y the row, by floor; outside the grid: its nearest cell
@@ -69,7 +69,7 @@ def test_cell_and_centre_convert_world_metres_and_cells():
     np.testing.assert_array_equal(grid.centres(cells((0, 0), (3, 5))), [[1.25, 2.25], [3.75, 3.75]])
 
 
-def test_the_compressed_grids_are_made_once_each():
+def test_the_compressed_grids_are_made_once_each() -> None:
     grid = room(20, 22)
     hard, soft = grid.compressed(2), grid.compressed(2, optimistic=True)
     assert hard is grid.compressed(2) and soft is grid.compressed(2, True)
@@ -79,7 +79,7 @@ def test_the_compressed_grids_are_made_once_each():
     assert grid.compressed(3).shape == (7, 8)
 
 
-def test_polyline_cells_by_hand():
+def test_polyline_cells_by_hand() -> None:
     # (0, 0) to (1, 2): 7 samples at t = (k + 0.5) / 7, rounded: (0, 0) (0, 0) (0, 1) (1, 1)
     # (1, 1) (1, 2) (1, 2), then the last cell
     assert polyline_cells(cells((0, 0), (1, 2))).tolist() == [
@@ -96,7 +96,7 @@ def test_polyline_cells_by_hand():
     ]  # fmt: skip
 
 
-def test_a_path_is_valid_only_with_cells_and_off_the_blocked_ones():
+def test_a_path_is_valid_only_with_cells_and_off_the_blocked_ones() -> None:
     blocked = np.zeros((5, 5), dtype=bool)
     blocked[2, 2] = True
     assert not path_valid(blocked, np.zeros((0, 2), dtype=np.int64))
@@ -107,19 +107,19 @@ def test_a_path_is_valid_only_with_cells_and_off_the_blocked_ones():
     assert path_valid(blocked, cells((1, 0), (1, 4), (4, 4)))
 
 
-def test_the_length_of_a_polyline_of_cells():
+def test_the_length_of_a_polyline_of_cells() -> None:
     assert _length(cells((0, 0), (3, 4), (3, 10))) == 11.0
     assert _length(cells((2, 2))) == 0.0
     assert _length(cells((0, 0), (1, 1))) == pytest.approx(math.sqrt(2))
 
 
-def test_the_block_of_a_cell():
+def test_the_block_of_a_cell() -> None:
     assert _block((7, 12), 4) == (1, 3)
     assert _block((8, 3), 4) == (2, 0)
     assert _block((5, 6), 1) == (5, 6)
 
 
-def test_a_blocked_cell_snaps_to_the_nearest_free_one_within_the_radius():
+def test_a_blocked_cell_snaps_to_the_nearest_free_one_within_the_radius() -> None:
     grid = room(12, 12, 0.1)  # blocked within 0.2 + 0.05 m of the walls: rows/cols 0 to 2
     assert _snap(grid, (5, 5), 0.0) == (5, 5)  # free: itself
     assert _snap(grid, (1, 6), 0.2) == (3, 6)  # 0.2 m straight in
@@ -132,7 +132,7 @@ def test_a_blocked_cell_snaps_to_the_nearest_free_one_within_the_radius():
     assert isinstance(_snap(grid, (1, 6), 0.2)[0], int)  # type: ignore[index]
 
 
-def test_the_search_on_a_compressed_grid_runs_between_the_fine_start_and_goal():
+def test_the_search_on_a_compressed_grid_runs_between_the_fine_start_and_goal() -> None:
     # 32 x 32 cells of 0.05 m: blocked within 0.225 m of the border walls, cells 0 to 4 and 27
     # to 31; by 4, blocks 2 to 5 are free, blocks 1 and 6 hold blocked cells; no weights
     grid = room(32, 32, gain=0.0)
@@ -155,7 +155,7 @@ def test_the_search_on_a_compressed_grid_runs_between_the_fine_start_and_goal():
     assert _search(grid, ENGINES["python"], (10, 10), (10, 20), 4, [None]) is None
 
 
-def test_a_rejection_names_the_first_blocked_cell_or_the_detour():
+def test_a_rejection_names_the_first_blocked_cell_or_the_detour() -> None:
     grid = room(24, 24)
     grid.blocked[10, 8:12] = True
     path = cells((5, 10), (15, 10))
@@ -174,7 +174,7 @@ def test_a_rejection_names_the_first_blocked_cell_or_the_detour():
     assert _rejection(grid, ENGINES["python"], (6, 6), (18, 18), 4, straight, 0.0) is None
 
 
-def test_plan_says_which_end_is_inside_an_obstacles_margin():
+def test_plan_says_which_end_is_inside_an_obstacles_margin() -> None:
     grid = room(40, 40)
     params = PlannerParams(snap_radius=0.05)
     inside, free = (0.06, 1.0), (1.0, 1.0)
@@ -185,7 +185,7 @@ def test_plan_says_which_end_is_inside_an_obstacles_margin():
     assert goal.points.shape == (0, 2) and goal.cells.shape == (0, 2)
 
 
-def test_plan_tries_each_compression_and_says_why_each_failed():
+def test_plan_tries_each_compression_and_says_why_each_failed() -> None:
     grid = room(48, 48)
     grid.blocked[:, 24] = True
     grid.cost[:, 24] = np.inf
@@ -207,7 +207,7 @@ def test_plan_tries_each_compression_and_says_why_each_failed():
     assert plan(grid, (0.6, 1.2), (1.8, 1.2), PlannerParams(fine_near=0.0)).expanded is None
 
 
-def test_plan_returns_the_first_valid_path_with_the_exact_start_and_goal():
+def test_plan_returns_the_first_valid_path_with_the_exact_start_and_goal() -> None:
     grid = room(48, 48)
     params = PlannerParams(engine="python")
     start, goal = (0.61, 0.62), (1.83, 1.79)
@@ -229,7 +229,7 @@ def test_plan_returns_the_first_valid_path_with_the_exact_start_and_goal():
     assert two.compression == 2
 
 
-def test_shortcut_keeps_two_or_fewer_cells_and_cuts_an_open_corner():
+def test_shortcut_keeps_two_or_fewer_cells_and_cuts_an_open_corner() -> None:
     grid = room(30, 30)
     assert shortcut(grid, cells((5, 5), (20, 20)), 0.4).tolist() == [[5, 5], [20, 20]]
     assert shortcut(grid, cells((5, 5)), 0.4).tolist() == [[5, 5]]
@@ -237,7 +237,7 @@ def test_shortcut_keeps_two_or_fewer_cells_and_cuts_an_open_corner():
     assert shortcut(grid, corner, 0.2).tolist() == [[5, 5], [20, 20]]
 
 
-def test_shortcut_goes_round_an_obstacle_it_would_come_closer_to():
+def test_shortcut_goes_round_an_obstacle_it_would_come_closer_to() -> None:
     # a post at (15, 15); the path goes round it via (5, 25): a straight line from (5, 5) to
     # (25, 25) would pass over the post
     occupancy = np.zeros((31, 31), dtype=np.uint8)
@@ -256,7 +256,7 @@ def test_shortcut_goes_round_an_obstacle_it_would_come_closer_to():
         assert np.hypot(p[:, 0] - 15, p[:, 1] - 15).min() * 0.05 >= 0.2 - 0.05
 
 
-def test_the_path_ahead_from_a_cell_on_it():
+def test_the_path_ahead_from_a_cell_on_it() -> None:
     path = cells((0, 0), (0, 3), (3, 3))
     got = path_ahead(path, (0, 3))
     assert got.dtype == np.int64 and got.tolist() == [[0, 3], [0, 3], [3, 3]]
@@ -264,13 +264,13 @@ def test_the_path_ahead_from_a_cell_on_it():
     assert path_ahead(path, (2, 1)).tolist() == [[2, 1], [0, 0], [0, 3], [3, 3]]
 
 
-def test_an_origin_given_in_whole_metres_is_kept_as_floats():
+def test_an_origin_given_in_whole_metres_is_kept_as_floats() -> None:
     grid = CostGrid.from_occupancy(np.zeros((4, 4), dtype=np.uint8), (1, -2), 0.5, CostParams())
     assert grid.origin.dtype == np.float64
     assert grid.centres(cells((0, 0))).tolist() == [[1.25, -1.75]]
 
 
-def test_shortcut_straightens_three_and_four_cells_in_a_row():
+def test_shortcut_straightens_three_and_four_cells_in_a_row() -> None:
     grid = room(30, 30)
     assert shortcut(grid, cells((10, 10), (10, 11), (10, 12)), 0.4).tolist() == [
         [10, 10],
@@ -286,7 +286,7 @@ def test_shortcut_straightens_three_and_four_cells_in_a_row():
         assert shortcut(grid, line, 0.4).tolist() == [[10, 5], [10, 4 + n]]
 
 
-def test_shortcut_samples_the_line_itself_not_a_cell_beside_it():
+def test_shortcut_samples_the_line_itself_not_a_cell_beside_it() -> None:
     # along row 26 of a 32-cell room: 0.25 m from the wall, the path's own clearance, above
     # the 0.225 m of blocking; the row below (27) is blocked. The straight line keeps 0.25 m
     grid = room(32, 32)
@@ -295,7 +295,7 @@ def test_shortcut_samples_the_line_itself_not_a_cell_beside_it():
     assert shortcut(grid, along, 0.4).tolist() == [[26, 6], [26, 25]]
 
 
-def test_shortcut_does_not_cut_closer_to_a_post_than_the_path_went():
+def test_shortcut_does_not_cut_closer_to_a_post_than_the_path_went() -> None:
     # a post at (15, 15) of a 31-cell room; the path runs along row 9 (0.3 m from the post's
     # centre at its nearest) and up column 21 (0.3 m too). The straight line from (9, 9) to
     # (21, 21) passes over the post; a line from (9, 9) to (21, 21) via (9, 21) keeps 0.3 m.
@@ -314,7 +314,7 @@ def test_shortcut_does_not_cut_closer_to_a_post_than_the_path_went():
         assert np.hypot(p[:, 0] - 15, p[:, 1] - 15).min() * 0.05 >= 0.3 - 0.025
 
 
-def test_snapping_near_the_grids_first_row_and_column():
+def test_snapping_near_the_grids_first_row_and_column() -> None:
     # no walls: a post at (3, 5) of a 10 x 10 grid of 0.1 m, blocked within 0.17 + 0.05 m:
     # (1, 5) at 0.2 m is, (1, 4) at sqrt 5 / 10 = 0.224 m and (0, 5) at 0.3 m are not
     occupancy = np.zeros((10, 10), dtype=np.uint8)
@@ -340,7 +340,7 @@ def test_snapping_near_the_grids_first_row_and_column():
     assert _snap(grid2, (6, 1), 0.19) is None
 
 
-def test_a_rejection_names_a_blocked_cell_one_sample_touched():
+def test_a_rejection_names_a_blocked_cell_one_sample_touched() -> None:
     # the step (5, 5) -> (6, 7) passes (5, 6) with a single sample of its 7
     grid = room(24, 24)
     grid.blocked[:] = False
@@ -351,13 +351,13 @@ def test_a_rejection_names_a_blocked_cell_one_sample_touched():
     assert why == "blocked between nodes at cell (5, 6)"
 
 
-def test_a_fine_path_is_never_a_detour():
+def test_a_fine_path_is_never_a_detour() -> None:
     grid = room(24, 24)
     long = cells((6, 6), (6, 17), (17, 17))  # twice as long as the diagonal, on the fine grid
     assert _rejection(grid, ENGINES["python"], (6, 6), (17, 17), 1, long, 0.1) is None
 
 
-def test_plan_times_itself_on_the_clock(monkeypatch):
+def test_plan_times_itself_on_the_clock(monkeypatch: pytest.MonkeyPatch) -> None:
     ticks = iter([100.0, 100.25])
     monkeypatch.setattr(time, "perf_counter", lambda: next(ticks))
     grid = room(48, 48)
@@ -368,3 +368,62 @@ def test_plan_times_itself_on_the_clock(monkeypatch):
     grid.cost[:, 24] = np.inf
     none = plan(grid, (0.6, 1.2), (1.8, 1.2), PlannerParams(engine="python", fine_near=0.0))
     assert none.ms == 500.0 and len(none.points) == 0
+
+
+def clearances(low: dict[tuple[int, int], float], size: int = 24) -> CostGrid:
+    """A grid of ``size`` x ``size`` free cells 1 m from anything but the ``low`` ones (their
+    clearance given), nothing blocked (blocking below 0.05 m)."""
+    distance = np.ones((size, size))
+    for cell, d in low.items():
+        distance[cell] = d
+    return CostGrid(
+        np.zeros(2),
+        0.05,
+        distance,
+        np.zeros((size, size), dtype=bool),
+        np.ones((size, size), dtype=np.float32),
+        0.05,
+    )
+
+
+def test_shortcut_reads_a_cell_the_line_enters_across_a_row_edge() -> None:
+    # the line from the centre of (10, 10) to that of (13, 14), (10.5, 10.5) + s (3, 4), is in
+    # cell (10, 11) for s in (1/8, 1/6) (col 11 at s = 1/8, row 11 at s = 1/6), and in (13, 13)
+    # for s in (5/6, 7/8) (row 13 at s = 5/6, col 14 at s = 7/8); the samples of thirds of a
+    # cell meet each only on its edge (s = 1/6, 5/6). A cell with 0.1 m of clearance there,
+    # under the path's 1 m and the comfort's 0.4, keeps the bend, both ways
+    path = cells((10, 10), (13, 10), (13, 14))
+    assert shortcut(clearances({(10, 11): 0.1}), path, 0.4).tolist() == path.tolist()
+    back = path[::-1]
+    assert shortcut(clearances({(13, 13): 0.1}), back, 0.4).tolist() == back.tolist()
+    # with the cell as clear as the rest the line is taken
+    assert shortcut(clearances({}), path, 0.4).tolist() == [[10, 10], [13, 14]]
+
+
+def test_shortcut_needs_the_clearance_of_the_skipped_stretch_not_of_the_cell_after_it() -> None:
+    # the line (10, 10) -> (12, 11) passes through (11, 11) (col 11 at s = 1/2, row 12 at s = 1)
+    # with 0.2 m of clearance, under the stretch's 1 m: refused, (11, 10) kept. From (11, 10)
+    # the line to (12, 12) passes (11, 11) too, but the stretch to it includes (12, 12) with
+    # its 0.15 m, so 0.2 m is enough
+    path = cells((10, 10), (11, 10), (12, 11), (12, 12))
+    grid = clearances({(11, 11): 0.2, (12, 12): 0.15})
+    assert shortcut(grid, path, 0.4).tolist() == [[10, 10], [11, 10], [12, 12]]
+
+
+def test_shortcut_tries_the_next_but_one_cell_first() -> None:
+    # the line (10, 10) -> (12, 11) enters (11, 11) (0.2 m) and is refused; the line to (13, 11)
+    # crosses column 11 at row 12, (11, 11)'s corner, and never enters it: (11, 10) is kept
+    # (the gallop stops at the first refusal), and from it the line to (13, 11) is taken
+    path = cells((10, 10), (11, 10), (12, 11), (13, 11))
+    grid = clearances({(11, 11): 0.2})
+    assert shortcut(grid, path, 0.4).tolist() == [[10, 10], [11, 10], [13, 11]]
+
+
+def test_shortcut_gallops_by_doubling_steps() -> None:
+    # along row 10 to (10, 14), a step down to row 11 for (11, 15) and (11, 16), and back to
+    # row 10 for (10, 17) and (10, 18). The gallop from (10, 10) tries cells 2, 4 and 8 (the
+    # line along row 10, all clear) and ends on the last; the line to cell 6, (11, 16), enters
+    # (11, 13) (0.2 m), which a gallop by 2 would try and stop at
+    path = cells(*[(10, c) for c in range(10, 15)], (11, 15), (11, 16), (10, 17), (10, 18))
+    grid = clearances({(11, 13): 0.2})
+    assert shortcut(grid, path, 0.4).tolist() == [[10, 10], [10, 18]]
