@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from common.world import world_from_dict
+from common.world import World, world_from_dict
 from services.localizer.landmarks import (
     STRAIGHT_TOLERANCE,
     _directions_at,
@@ -36,7 +36,7 @@ def short_wall_room(a: tuple[float, float], b: tuple[float, float]) -> tuple[Any
     return walled, far
 
 
-def test_each_segments_line_has_its_normal_away_from_the_origin():
+def test_each_segments_line_has_its_normal_away_from_the_origin() -> None:
     segments = np.array(
         [
             [3.0, -1.0, 3.0, 1.0],  # x = 3: phi 0, d 3
@@ -55,7 +55,7 @@ def test_each_segments_line_has_its_normal_away_from_the_origin():
     )  # fmt: skip
 
 
-def test_the_directions_leaving_a_point_sorted_and_each_once():
+def test_the_directions_leaving_a_point_sorted_and_each_once() -> None:
     segments = np.array(
         [
             [0.0, 0.0, 2.0, 0.0],  # leaves (0, 0) at 0
@@ -80,7 +80,7 @@ def test_the_directions_leaving_a_point_sorted_and_each_once():
     assert len(_directions_at(np.array([0.0, 0.0]), wrap)) == 1
 
 
-def test_a_kink_within_the_straight_tolerance_is_no_corner():
+def test_a_kink_within_the_straight_tolerance_is_no_corner() -> None:
     assert pytest.approx(math.radians(5)) == STRAIGHT_TOLERANCE
     for degrees, corners in [(4.0, 0), (6.0, 2)]:
         a = math.radians(180 - degrees)
@@ -100,7 +100,7 @@ def test_a_kink_within_the_straight_tolerance_is_no_corner():
     ]
 
 
-def free_cabinet_room():
+def free_cabinet_room() -> World:
     points = [
         {"x": 0.0, "y": 0.0}, {"x": 4.0, "y": 0.0}, {"x": 4.0, "y": 4.0}, {"x": 0.0, "y": 4.0},
         {"x": 2.0, "y": 2.0}, {"x": 2.5, "y": 2.0}, {"x": 2.5, "y": 2.5}, {"x": 2.0, "y": 2.5},
@@ -115,7 +115,7 @@ def free_cabinet_room():
     )
 
 
-def test_a_free_standing_cabinet_shows_four_convex_corners_and_nothing_inside():
+def test_a_free_standing_cabinet_shows_four_convex_corners_and_nothing_inside() -> None:
     # the room's corners are concave from inside and, the walls having no thickness, convex
     # from outside; the cabinet's only convex, its inside left out
     landmarks = map_landmarks(free_cabinet_room())
@@ -138,7 +138,7 @@ def test_a_free_standing_cabinet_shows_four_convex_corners_and_nothing_inside():
     assert sector == pytest.approx([math.pi / 2, 3 * math.pi / 2])
 
 
-def test_the_edges_of_visibility():
+def test_the_edges_of_visibility() -> None:
     landmarks = map_landmarks(free_cabinet_room())
     index = {
         (float(p[0]), float(p[1]), str(k)): i
@@ -173,7 +173,7 @@ def test_the_edges_of_visibility():
     assert visible_corners(landmarks, np.array([3.0, 1.0, math.pi / 2]), 9.0, 1.0)[far]
 
 
-def test_overlaps_seen_from_either_end_and_partly_off_the_map_segment():
+def test_overlaps_seen_from_either_end_and_partly_off_the_map_segment() -> None:
     landmarks = map_landmarks(free_cabinet_room())
     seen = np.array(
         [
@@ -189,13 +189,13 @@ def test_overlaps_seen_from_either_end_and_partly_off_the_map_segment():
     np.testing.assert_allclose(overlaps[:, bottom[0]], [2.0, 0.5, 0.5, -1.0])
 
 
-def test_a_line_through_the_origin_or_nearer_than_a_metre_keeps_its_normal():
+def test_a_line_through_the_origin_or_nearer_than_a_metre_keeps_its_normal() -> None:
     lines = segment_lines(np.array([[-1.0, -1.0, 1.0, 1.0], [0.0, 0.5, 1.0, 0.5]]))
     # through the origin (d = 0): the normal (-1, 1) / sqrt 2 as it comes
     np.testing.assert_allclose(lines, [[3 * math.pi / 4, 0.0], [math.pi / 2, 0.5]], atol=1e-12)
 
 
-def test_directions_of_a_junction_where_one_wall_passes_through():
+def test_directions_of_a_junction_where_one_wall_passes_through() -> None:
     # (1, 2) is the start of a wall along +x and lies inside a wall from (0, 1) to (2, 3)
     segments = np.array([[1.0, 2.0, 3.0, 2.0], [0.0, 1.0, 2.0, 3.0]])
     assert _directions_at(np.array([1.0, 2.0]), segments) == pytest.approx(
@@ -219,7 +219,7 @@ def test_directions_of_a_junction_where_one_wall_passes_through():
     assert _directions_at(np.array([0.0, 0.0]), wrap) == pytest.approx([0.0, math.pi / 2, math.pi])
 
 
-def test_a_diamond_cabinet_shows_only_its_outside_corners():
+def test_a_diamond_cabinet_shows_only_its_outside_corners() -> None:
     # a cabinet turned 45 degrees: its inside bisectors run along the axes
     points = [
         {"x": 0.0, "y": 0.0}, {"x": 4.0, "y": 0.0}, {"x": 4.0, "y": 4.0}, {"x": 0.0, "y": 4.0},
@@ -245,7 +245,7 @@ def test_a_diamond_cabinet_shows_only_its_outside_corners():
     ]  # fmt: skip
 
 
-def test_visibility_range_and_near_occluders():
+def test_visibility_range_and_near_occluders() -> None:
     landmarks = map_landmarks(free_cabinet_room())
     index = {
         (float(p[0]), float(p[1]), str(k)): i
@@ -267,7 +267,7 @@ def test_visibility_range_and_near_occluders():
     assert visible_corners(walled, np.array([1.0, 2.5, math.atan2(-2.5, 3.0)]), 9.0, 1.0)[far]
 
 
-def test_overlaps_along_a_map_segment_that_does_not_start_at_the_origin():
+def test_overlaps_along_a_map_segment_that_does_not_start_at_the_origin() -> None:
     landmarks = map_landmarks(free_cabinet_room())
     (right,) = [i for i, s in enumerate(landmarks.segments) if tuple(s) == (4.0, 0.0, 4.0, 4.0)]
     seen = np.array([[3.9, 1.0, 3.9, 2.5], [4.1, 3.5, 4.1, 5.0], [3.9, -2.0, 3.9, -1.0]])
@@ -278,9 +278,25 @@ def test_overlaps_along_a_map_segment_that_does_not_start_at_the_origin():
     np.testing.assert_allclose(line_overlaps(landmarks, seen)[:, top], [2.0, 0.5])
 
 
-def test_an_occluder_a_few_centimetres_before_a_far_corner_hides_it():
+def test_an_occluder_a_few_centimetres_before_a_far_corner_hides_it() -> None:
     # a short wall up from (3.9, 0): 0.1 m before the corner (4, 0), 3 m from (1, 0.5); the
     # line of sight stops 0.03 m before the corner, so the wall still cuts it
     walled, far = short_wall_room((3.9, 0.0), (3.9, 0.3))
     pose = np.array([1.0, 0.5, math.atan2(-0.5, 3.0)])
     assert not visible_corners(walled, pose, 9.0, 1.0)[far]
+
+
+@pytest.mark.parametrize(
+    "pose", [(2.001, 1.0, math.pi / 2), (1.0, 2.001, 0.0)], ids=["below", "beside"]
+)
+def test_a_corner_seen_straight_along_an_axis_is_visible(pose: tuple[float, float, float]) -> None:
+    # the free end (2, 2) of a wall down from the top at x = 2, seen from 1 m below it or 1 m
+    # to its left, a millimetre off the axis: nothing lies between (the sight line stops 3 cm
+    # short of the end, on the robot's side), so it is visible
+    walled, _ = short_wall_room((2.0, 4.0), (2.0, 2.0))
+    (end,) = [
+        i
+        for i, (p, k) in enumerate(zip(walled.points, walled.kinds, strict=True))
+        if tuple(p) == (2.0, 2.0) and k == "convex"
+    ]
+    assert visible_corners(walled, np.array(pose), 9.0, 1.0)[end]
