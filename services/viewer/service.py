@@ -47,6 +47,7 @@ from services.viewer.timeline import KINDS, SceneState, Timeline
 from services.viewer.video import VideoFile
 from worlds import DEFAULT_WORLD, load_world
 
+LINK_TIMEOUT_S = 10.0  # the longest the viewer waits for its links to the services (peers)
 VIEW_TOPICS = ("map", "pov")  # <ns>/debug/viewer/<topic>: the live views as JPEG, when wanted
 PAGE = (Path(__file__).with_name("page.html")).read_bytes()  # no external scripts or fonts
 
@@ -329,8 +330,29 @@ class ViewerService(Service[ViewerConfig]):
         that answers has taken the viewer's subscriptions too (they went out before the query,
         on the same link), so whoever waits for the viewer's token (``pico run``) knows that
         the video misses none of their messages from then on."""
+        self._link_to_services()
         self._ask_states()
         super().serve()
+
+    def _link_to_services(self) -> None:
+        """In a stack of peers (``--listen``), wait until the viewer has a direct link to every
+        service that answers a state query, for at most ``LINK_TIMEOUT_S``: a peer hears
+        another's messages only over a direct link, and a service it is not linked to yet
+        (under load that takes a while) would miss the video its first messages, the first
+        goal and path among them. A client hears everything through its router."""
+        if not self.options.listen:
+            return
+        deadline = time.monotonic() + LINK_TIMEOUT_S
+        while time.monotonic() < deadline:
+            repliers = {
+                str(reply.replier_id.zid)
+                for reply in self.session.get(self.keys.all_states, timeout=0.5)
+                if reply.ok is not None and reply.replier_id is not None
+            }
+            linked = {str(zid) for zid in self.session.info.peers_zid()}
+            if repliers - {str(self.session.info.zid())} <= linked:
+                return
+            time.sleep(0.05)
 
     def run(self) -> None:
         period = 1.0 / self.config.fps
