@@ -255,14 +255,21 @@ def scan_from(pose: tuple[float, float, float], segments: np.ndarray) -> LaserSc
     return LaserScan(np.where(np.isfinite(ranges), ranges, 0.0), -2.0, 4.0 / 199, 0.01, 10.0)
 
 
+def room_with_an_inner_wall() -> tuple[
+    np.ndarray, LikelihoodField, tuple[float, float, float], LaserScan
+]:
+    """The 4 x 2 room with a short wall inside it (x = 3, y 1.5 to 2), its likelihood field,
+    and the scan from (1, 0.8) facing +x."""
+    walls = np.vstack([ROOM, np.array([[3.0, 1.5, 3.0, 2.0]])])
+    field = LikelihoodField(walls, resolution=0.05, margin=11.0)
+    truth = (1.0, 0.8, 0.0)
+    return walls, field, truth, scan_from(truth, walls)
+
+
 def test_search_picks_the_pose_the_beams_agree_with_and_names_the_runner_up() -> None:
     # a 4 x 2 room looks the same turned half round: the two poses are told apart only by
     # what lies off-centre, here a short wall inside it
-    inner = np.array([[3.0, 1.5, 3.0, 2.0]])
-    walls = np.vstack([ROOM, inner])
-    field = LikelihoodField(walls, resolution=0.05, margin=11.0)
-    truth = (1.0, 0.8, 0.0)
-    scan = scan_from(truth, walls)
+    walls, field, truth, scan = room_with_an_inner_wall()
     angles = -2.0 + np.arange(200) * (4.0 / 199)
     valid = scan.ranges > 0
     points = np.column_stack(
@@ -392,11 +399,7 @@ def test_the_pose_the_beams_agree_with_wins_over_the_best_coarse_score() -> None
     # (3, 1.2, pi) is on the coarse grid exactly, the truth only 0.11 m off (1.1, 0.85), so the
     # mirror scores first and the truth's seed second; refined, the truth's beams all agree
     # and the mirror's do not (the inner wall), so the truth is the answer
-    inner = np.array([[3.0, 1.5, 3.0, 2.0]])
-    walls = np.vstack([ROOM, inner])
-    field = LikelihoodField(walls, resolution=0.05, margin=11.0)
-    truth = (1.0, 0.8, 0.0)
-    scan = scan_from(truth, walls)
+    walls, field, truth, scan = room_with_an_inner_wall()
     points = points_of(scan)
     positions = np.array([[1.1, 0.85], [3.0, 1.2]])
     yaws = np.array([0.0, math.pi])
