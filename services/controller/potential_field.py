@@ -204,31 +204,34 @@ def combine(
     return np.asarray(v / norm if norm > 1.0 else v)
 
 
-def turn_gain(points: FloatArray, params: FieldParams) -> float:
-    """The heading gain (rad/s per rad) for this scan's ``points`` (robot frame): the brisk
-    ``heading_gain`` in the open, where the heading settles on the diagonal in a sixth of a
-    second instead of 0.4 s (the speed is 18 % lower 15 degrees off it); the gentler
-    ``near_heading_gain`` with a point within ``turn_clearance`` of the footprint."""
-    if params.near_heading_gain is None or len(points) == 0:
+def nearest_to_footprint(points: FloatArray) -> float:
+    """The distance (m) from the footprint to the nearest of ``points`` (robot frame); inf
+    with none."""
+    return float(footprint_offsets(points)[1].min()) if len(points) else math.inf
+
+
+def turn_gain(nearest: float, params: FieldParams) -> float:
+    """The heading gain (rad/s per rad) with the nearest laser point ``nearest`` (m) from the
+    footprint: the brisk ``heading_gain`` in the open, where the heading settles on the
+    diagonal in a sixth of a second instead of 0.4 s (the speed is 18 % lower 15 degrees off
+    it); the gentler ``near_heading_gain`` within ``turn_clearance``."""
+    if params.near_heading_gain is None or nearest >= params.turn_clearance:
         return params.heading_gain
-    near = float(footprint_offsets(points)[1].min()) < params.turn_clearance
-    return params.near_heading_gain if near else params.heading_gain
+    return params.near_heading_gain
 
 
-def turn_guard(points: FloatArray, va: float, params: FieldParams) -> float:
+def turn_guard(points: FloatArray, nearest: float, va: float, params: FieldParams) -> float:
     """``va`` (rad/s), or 0 where turning at it for ``turn_horizon`` (s) would bring the
-    footprint nearer than ``turn_margin`` (m) to a laser point (robot frame) that it is
-    farther from now: a turn swings the corners out by up to 0.22 m per rad, which is how a
+    footprint nearer than ``turn_margin`` (m) to a laser point (robot frame) than it is now
+    (``nearest``, m): a turn swings the corners out by up to 0.22 m per rad, which is how a
     door's jamb beside the robot gets touched as it turns back to the diagonal. Travel goes on,
     and the turn follows once the jamb is behind."""
     if params.turn_margin <= 0 or len(points) == 0 or va == 0.0:
         return va
     angle = -va * params.turn_horizon  # the points as the turned robot would see them
     c, s = math.cos(angle), math.sin(angle)
-    turned = points @ np.array([[c, s], [-s, c]])
-    now = float(footprint_offsets(points)[1].min())
-    then = float(footprint_offsets(turned)[1].min())
-    return 0.0 if then < params.turn_margin and then < now else va
+    then = nearest_to_footprint(points @ np.array([[c, s], [-s, c]]))
+    return 0.0 if then < params.turn_margin and then < nearest else va
 
 
 def envelope_velocity(v: FloatArray, envelope: Literal["box", "disc"]) -> tuple[float, float]:
@@ -350,7 +353,8 @@ class PotentialField:
         alpha = self._alpha(stamp, (goal[0], goal[1]))
         if distance < self.params.goal_tolerance:
             self.filtered = None
-            va = float(np.clip(turn_gain(points, self.params) * ga, -MAX_VA, MAX_VA))
+            gain = turn_gain(nearest_to_footprint(points), self.params)
+            va = float(np.clip(gain * ga, -MAX_VA, MAX_VA))
             return (0.0, 0.0, va), Fields(np.zeros(2), np.zeros(2), np.zeros(2), math.inf)
         attractive = np.array([gx, gy]) / distance
         # filter in the odometry frame, so that turning does not make the filtered vector lag
@@ -372,8 +376,9 @@ class PotentialField:
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(smoothed * scale, repulsive, d_min, self.params)
         error = self._heading_error(smoothed, travel, pose, look, points, distance)
-        va = float(np.clip(turn_gain(points, self.params) * error, -MAX_VA, MAX_VA))
-        va = turn_guard(points, va, self.params)
+        nearest = nearest_to_footprint(points)
+        va = float(np.clip(turn_gain(nearest, self.params) * error, -MAX_VA, MAX_VA))
+        va = turn_guard(points, nearest, va, self.params)
         if abs(math.atan2(v[1], v[0])) > self.params.blind_angle:
             v = v * self.params.blind_scale
         vx, vy = envelope_velocity(v, self.params.envelope)

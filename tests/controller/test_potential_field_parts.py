@@ -19,6 +19,7 @@ from services.controller.potential_field import (
     flank_side,
     flanks,
     look_error,
+    nearest_to_footprint,
     repulsive_field,
     summed_repulsion,
     swept_half_widths,
@@ -250,16 +251,23 @@ def test_a_near_flank_on_the_left_puts_the_travel_to_the_right_of_the_heading():
     assert mirrored.side == 1 and command[2] == pytest.approx(-MAX_VA)
 
 
+def test_the_nearest_point_is_measured_from_the_footprints_edge():
+    assert nearest_to_footprint(NOTHING) == math.inf
+    # beside the footprint's long side 0.14 m away, and off its front corner by (0.06, 0.08)
+    beside = np.array([[0.0, FOOTPRINT_HALF_WIDTH + 0.14], [0.0, FOOTPRINT_HALF_WIDTH + 0.5]])
+    assert nearest_to_footprint(beside) == pytest.approx(0.14)
+    corner = np.array([[FOOTPRINT_HALF_LENGTH + 0.06, -FOOTPRINT_HALF_WIDTH - 0.08]])
+    assert nearest_to_footprint(corner) == pytest.approx(0.10)
+
+
 def test_the_heading_gain_is_brisk_in_the_open_and_gentle_near_something():
     params = FieldParams(heading_gain=6.0, near_heading_gain=2.5, turn_clearance=0.15)
-    assert turn_gain(NOTHING, params) == 6.0
-    # beside the footprint's long side, 0.14 m and 0.16 m away, and off its front corner
-    beside = np.array([[0.0, FOOTPRINT_HALF_WIDTH + 0.14]])
-    assert turn_gain(beside, params) == 2.5
-    assert turn_gain(np.array([[0.0, FOOTPRINT_HALF_WIDTH + 0.16]]), params) == 6.0
-    corner = np.array([[FOOTPRINT_HALF_LENGTH + 0.06, -FOOTPRINT_HALF_WIDTH - 0.08]])  # 0.10 m
-    assert turn_gain(corner, params) == 2.5
-    assert turn_gain(beside, params.model_copy(update={"near_heading_gain": None})) == 6.0
+    assert turn_gain(math.inf, params) == 6.0
+    assert turn_gain(0.14, params) == 2.5
+    assert turn_gain(0.15, params) == 6.0  # exactly the clearance: the open
+    assert turn_gain(0.16, params) == 6.0
+    assert turn_gain(0.0, params) == 2.5
+    assert turn_gain(0.14, params.model_copy(update={"near_heading_gain": None})) == 6.0
 
 
 def test_step_turns_by_the_gain_that_fits_what_is_near():
@@ -278,14 +286,14 @@ def test_no_turn_that_swings_a_corner_into_a_point_it_is_clear_of_now():
     # corner forward to (0.1 cos + 0.2 sin, 0.1 sin - 0.2 cos) = (0.1232, -0.1866): 3.9 cm
     # from the point, under the margin: no turn
     point = np.array([[0.16, -0.2]])
-    assert turn_guard(point, 1.2, params) == 0.0
+    assert turn_guard(point, 0.06, 1.2, params) == 0.0
     # turning right swings it back: the front edge is then 8.3 cm from the point
-    assert turn_guard(point, -1.2, params) == -1.2
+    assert turn_guard(point, 0.06, -1.2, params) == -1.2
     # 20 cm in front: still clear after the turn
-    assert turn_guard(np.array([[0.3, -0.2]]), 1.2, params) == 1.2
+    assert turn_guard(np.array([[0.3, -0.2]]), 0.2, 1.2, params) == 1.2
     # already 3 cm away, and the turn takes the corner off it: allowed
-    assert turn_guard(np.array([[0.13, -0.2]]), -1.2, params) == -1.2
+    assert turn_guard(np.array([[0.13, -0.2]]), 0.03, -1.2, params) == -1.2
     # a margin of 0 turns the guard off
     no_guard = params.model_copy(update={"turn_margin": 0.0})
-    assert turn_guard(point, 1.2, no_guard) == 1.2
-    assert turn_guard(NOTHING, 1.2, params) == 1.2
+    assert turn_guard(point, 0.06, 1.2, no_guard) == 1.2
+    assert turn_guard(NOTHING, math.inf, 1.2, params) == 1.2
