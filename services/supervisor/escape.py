@@ -33,6 +33,7 @@ from common.features import (
 )
 from common.geometry import (
     FOOTPRINT_HALF_DIAGONAL,
+    FOOTPRINT_HALF_LENGTH,
     FOOTPRINT_HALF_WIDTH,
     FloatArray,
     wrap_angle,
@@ -396,6 +397,10 @@ class EscapeParams(StrictModel):
     line_up: float = 0.05  # lateral slack (m) beyond which the robot is not lined up
     turn_room: float = 0.1  # m to spare on each side to turn inside a mouth
     narrow_tilt: float = 0.3  # rad: heading error allowed when entering a narrow mouth
+    # m: a mouth narrower than this is passed sideways, the footprint's short side across (0.2
+    # m of 0.4: 10 cm more room a side), at 0.5 m/s as facing it; a wider one leaves room for
+    # the diagonal's 0.42 m strip (0.71 m/s). 0: every mouth facing it (the way before)
+    sideways_below: float = Field(0.55, ge=0)
     min_gap: float = 0.02  # m left between footprint and jamb when lined up in a narrow mouth
     lookahead: float = 1.0  # the carrot on the centre line, this far ahead of the robot
     blocked_scans: int = 5  # a mouth seen closed in this many scans running was a mistake
@@ -439,6 +444,24 @@ def max_tilt(width: float, params: EscapeParams) -> float:
     )
 
 
+def sideways(mouth: Mouth, params: EscapeParams) -> bool:
+    """Whether ``mouth`` is passed sideways: narrower than ``sideways_below``."""
+    return mouth.width < params.sideways_below
+
+
+def pass_heading(heading: float, mouth: Mouth, params: EscapeParams) -> tuple[float, float]:
+    """The heading (rad) to pass ``mouth`` with, from the robot's ``heading``, and the
+    footprint's half extent (m) across the mouth then: facing the corridor (its half width,
+    0.2 m), or in a mouth passed ``sideways``, a quarter turn off it on the side nearer
+    ``heading`` (its half length, 0.1 m). A holonomic robot moves sideways as fast as ahead
+    (0.5 m/s), and the laser's +-2 rad still see along the corridor both ways."""
+    facing = math.atan2(mouth.normal[1], mouth.normal[0])
+    if not sideways(mouth, params):
+        return facing, FOOTPRINT_HALF_WIDTH
+    sides = (wrap_angle(facing + math.pi / 2), wrap_angle(facing - math.pi / 2))
+    return min(sides, key=lambda h: abs(wrap_angle(heading - h))), FOOTPRINT_HALF_LENGTH
+
+
 def escape_target(
     pose: tuple[float, float, float],
     mouth: Mouth,
@@ -449,7 +472,8 @@ def escape_target(
     """Where to drive now, the heading to hold there, and whether the robot is entering.
 
     Until it is lined up with the mouth (centre and heading such that the footprint clears both
-    jambs) it drives to an entry point in front of it and turns to face the corridor; then it
+    jambs) it drives to an entry point in front of it and turns to the heading it passes with
+    (``pass_heading``: facing the corridor, or sideways in a narrow mouth); then it
     follows a carrot on the corridor's centre line ``lookahead`` ahead of it, which pulls it
     back to the middle, out to ``deep`` metres in. It falls back to the entry point if it has
     drifted well off the line before reaching the mouth. ``approach`` (m) overrides how far in
@@ -460,10 +484,10 @@ def escape_target(
     offset = position - mouth.mid
     lateral = float(offset @ mouth.tangent)
     depth = float(offset @ mouth.normal)
-    facing = math.atan2(mouth.normal[1], mouth.normal[0])
+    facing, across = pass_heading(pose[2], mouth, params)
     allow = max(0.0, mouth.width / 2 - params.side_margin)
     # a mouth barely wider than the robot leaves less slack than line_up, and needs it aligned
-    fit = mouth.width / 2 - FOOTPRINT_HALF_WIDTH - params.min_gap
+    fit = mouth.width / 2 - across - params.min_gap
     slack = max(0.01, min(params.line_up, fit)) * (3.0 if entering else 1.0)
     aligned = abs(wrap_angle(pose[2] - facing)) <= max_tilt(mouth.width, params) or entering
     if depth > params.in_mouth or (abs(lateral) <= allow + slack and aligned):
@@ -744,11 +768,14 @@ class EscapeFSM:
         self, position: FloatArray, mouths: list[Mouth], middle: float | None
     ) -> None:
         """Before ``update_until`` (m into the mouth), take a refined estimate of the chosen
-        mouth seen now (an exit stays one); past ``in_mouth``, re-centre it on the corridor's
+        mouth seen now (an exit stays one), but not once entering it sideways: the laser then
+        sees the wall behind the robot only from 0.54 m along on, and the gap looks like a
+        mouth that moves on with the robot. Past ``in_mouth``, re-centre it on the corridor's
         ``middle``. Both by the depth the robot had before either."""
         assert self.mouth is not None
         depth = float((position - self.mouth.mid) @ self.mouth.normal)
-        if depth < self.params.update_until:
+        side_on = self.entering and sideways(self.mouth, self.params)
+        if depth < self.params.update_until and not side_on:
             near = [m for m in mouths if self._refines(m, self.mouth)]
             if near:  # a refined estimate; once seen to be an exit, it stays one
                 verified = self.mouth.verdict == "exit"
@@ -772,6 +799,8 @@ class EscapeFSM:
         )
         far = float(np.linalg.norm(goal - position)) > self.params.look_until
         look = self._look(position, goal) if unsettled and not self.entering and far else None
+        if (self.entering or not far) and sideways(self.mouth, self.params):
+            look = heading  # turned to on the way in, and held through it
         return Target(float(goal[0]), float(goal[1]), heading, look)
 
     def _not_executing(
