@@ -47,6 +47,9 @@ IMPROVEMENTS = (
     Improvement("reached", ("supervisor.escape.reached",), ("escape",), "by depth"),
     Improvement("look_around", ("supervisor.escape.look_around",), ("escape",), "look around"),
     Improvement(
+        "sideways", ("supervisor.escape.sideways_below",), ("escape",), "narrow mouths sideways"
+    ),
+    Improvement(
         "repulsion", ("controller.field.repulsion",), ("escape", "hospital"), "weighted mean"
     ),
     Improvement(

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from common.features import scan_points, split_and_merge
-from common.geometry import relative
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, relative
 from common.raycast import cast
 from common.world import world_from_dict
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, BEAMS, SimCore
@@ -16,6 +16,8 @@ from services.supervisor.escape import (
     bin_bearings,
     corridor_middle,
     escape_target,
+    pass_heading,
+    sideways,
     find_exits,
     look_heading,
     look_through,
@@ -129,15 +131,73 @@ def test_escape_target_lines_up_in_front_then_follows_the_centre_line():
     np.testing.assert_allclose(goal, [0.0, params.deep])
 
 
-def test_a_narrow_mouth_is_entered_only_facing_it():
+def test_a_narrow_mouth_is_entered_only_facing_it_when_so_configured():
     mouth = straight_mouth(0.5)
-    params = EscapeParams()
+    params = EscapeParams(sideways_below=0.0)
     _, _, entering = escape_target((0.0, -0.5, 0.0), mouth, False, params)  # sideways: wait
     assert not entering
     _, _, entering = escape_target((0.0, -0.5, math.pi / 2 - 0.1), mouth, False, params)
     assert entering
     _, _, entering = escape_target((0.04, -0.5, math.pi / 2), mouth, False, params)
     assert not entering  # 4 cm off the centre line leaves less than 2 cm beside a jamb
+
+
+def test_a_narrow_mouth_is_passed_sideways_on_the_side_nearer_the_heading():
+    mouth = straight_mouth(0.5)  # the corridor along +y: sideways is 0 or pi
+    params = EscapeParams(line_up=0.05, min_gap=0.02, narrow_tilt=0.3, sideways_below=0.55)
+    assert pass_heading(0.4, mouth, params) == (0.0, FOOTPRINT_HALF_LENGTH)
+    heading, across = pass_heading(2.0, mouth, params)
+    assert heading == pytest.approx(math.pi) and across == FOOTPRINT_HALF_LENGTH
+    # a mouth 0.55 m wide or more is passed facing it, the footprint's width across
+    assert pass_heading(0.4, straight_mouth(0.55), params) == (math.pi / 2, FOOTPRINT_HALF_WIDTH)
+    assert sideways(straight_mouth(0.549), params) and not sideways(straight_mouth(0.55), params)
+    # sideways: 0.25 - 0.1 - 0.02 = 0.13 m to spare across, more than line_up (0.05): 4 cm
+    # off the centre line is lined up, 6 cm is not; a tilt of 0.29 rad is, 0.31 not
+    _, heading, entering = escape_target((0.04, -0.5, 0.29), mouth, False, params)
+    assert entering and heading == 0.0
+    _, _, entering = escape_target((0.06, -0.5, 0.0), mouth, False, params)
+    assert not entering
+    goal, heading, entering = escape_target((0.0, -0.5, -0.31), mouth, False, params)
+    assert not entering and heading == 0.0
+    np.testing.assert_allclose(goal, [0.0, -params.approach])  # the entry point first
+
+
+def sideways_fsm(width: float) -> EscapeFSM:
+    """Executing towards a settled ``straight_mouth(width)``, everything around seen."""
+    fsm = EscapeFSM(EscapeParams(sideways_below=0.55, look_until=1.0, approach=0.35))
+    fsm.seen = np.ones(fsm.params.look_bins, dtype=bool)
+    fsm._choose(0.0, replace(straight_mouth(width), verdict="exit"))
+    return fsm
+
+
+def test_a_mouth_passed_sideways_is_turned_to_near_its_entry_and_held_through_it():
+    fsm = sideways_fsm(0.5)
+    # 2.65 m from the entry point (0, -0.35) and turned 1 rad off: neither lined up nor near,
+    # the controller picks the heading on the way
+    target = fsm._through_mouth((0.0, -3.0, 1.0), np.array([0.0, -3.0]))
+    assert not fsm.entering and target.look is None and (target.x, target.y) == (0.0, -0.35)
+    # 0.25 m from it, not lined up yet: turned to the pass heading (0, the nearer of 0, pi)
+    target = fsm._through_mouth((0.0, -0.6, 0.5), np.array([0.0, -0.6]))
+    assert not fsm.entering and target.look == 0.0 and target.a == 0.0
+    # lined up (0.2 rad off): entering, the carrot ahead, the heading held
+    target = fsm._through_mouth((0.0, -0.6, 0.2), np.array([0.0, -0.6]))
+    assert fsm.entering and target.look == 0.0 and target.y == pytest.approx(-0.35 + 1.0)
+    # a mouth 0.6 m wide is passed facing it, the heading on the way left to the controller
+    wide = sideways_fsm(0.6)
+    target = wide._through_mouth((0.0, -0.6, 0.5), np.array([0.0, -0.6]))
+    assert target.look is None and target.a == pytest.approx(math.pi / 2)
+
+
+def test_a_mouth_entered_sideways_is_no_longer_refined():
+    fsm = sideways_fsm(0.5)
+    moved = replace(straight_mouth(0.5), near=np.array([-0.25, 0.3]), far=np.array([0.25, 0.3]))
+    fsm.entering = True  # 1 m before the mouth, before update_until (-0.6 m)
+    fsm._refine_mouth(np.array([0.0, -1.0]), [moved], None)
+    assert fsm.mouth is not None and fsm.mouth.mid[1] == 0.0
+    # not entering yet: a refined estimate is taken
+    fsm.entering = False
+    fsm._refine_mouth(np.array([0.0, -1.0]), [moved], None)
+    assert fsm.mouth is not None and fsm.mouth.mid[1] == pytest.approx(0.3)
 
 
 def test_fsm_turns_to_look_then_explores_then_executes_then_reaches():
