@@ -16,16 +16,16 @@ from services.supervisor.escape import (
     bin_bearings,
     corridor_middle,
     escape_target,
-    pass_heading,
-    sideways,
     find_exits,
     look_heading,
     look_through,
     looked_along,
     mouth_blocked,
+    pass_heading,
     perceive,
     seen_depth,
     sees_through,
+    sideways,
 )
 from worlds import load_world
 from worlds.escape import Pocket, escape_room

@@ -64,7 +64,8 @@ def executing(mouth: Mouth = MOUTH, **params: object) -> EscapeFSM:
 
 
 def test_a_narrow_mouth_leaves_the_slack_its_width_allows() -> None:
-    params = EscapeParams(line_up=0.05, min_gap=0.02, side_margin=0.3)
+    # passed facing it (sideways_below 0)
+    params = EscapeParams(line_up=0.05, min_gap=0.02, side_margin=0.3, sideways_below=0.0)
     # 0.5 m wide: 0.25 - 0.20 (footprint half width) - 0.02 = 0.03 m of slack, less than
     # line_up; no lateral allowance (0.25 - 0.3 < 0)
     _, _, entering = escape_target((1.0, 0.02, 0.0), NARROW, False, params)
@@ -89,7 +90,7 @@ def test_entering_triples_the_lateral_slack() -> None:
 
 
 def test_a_heading_error_exactly_the_narrow_tilt_is_still_aligned() -> None:
-    params = EscapeParams(narrow_tilt=0.3, approach=0.35, lookahead=1.0)
+    params = EscapeParams(narrow_tilt=0.3, approach=0.35, lookahead=1.0, sideways_below=0.0)
     target, facing, entering = escape_target((1.0, 0.0, 0.3), NARROW, False, params)
     assert entering and facing == 0.0
     np.testing.assert_allclose(target, [2.65, 0.0])
