@@ -410,6 +410,9 @@ class EscapeParams(StrictModel):
     pocket_depth: float = 1.0  # m: an unsettled mouth seen deeper than this is likely a corridor
     forget_after: float = 6.0  # s after which a mouth found closed may be tried again
     dead_end_scans: int = 2  # the chosen mouth seen a dead end in this many scans running: dropped
+    # rad: a look this near the mouth's axis sees its back wall itself, and drops it as a dead
+    # end even if seen to run on before (a wide, wrong estimate's band looks past a pocket)
+    head_on: float = Field(0.5, ge=0, le=math.pi)
     stall_s: float = 6.0  # s without getting progress_m nearer the goal in the corridor: dropped
     progress_m: float = 0.1
     field_of_view: float = 2.0  # rad each side of the heading that the laser covers
@@ -612,7 +615,10 @@ class EscapeFSM:
         axis)."""
         assert self.mouth is not None
         self.blocked_scans = self.blocked_scans + 1 if blocked else 0
-        dead = verdict == "dead_end" and self.mouth.verdict != "exit"
+        to_mid = self.mouth.mid - position
+        ahead = float(to_mid @ self.mouth.normal) / max(float(np.linalg.norm(to_mid)), 1e-9)
+        head_on = ahead >= math.cos(self.params.head_on)
+        dead = verdict == "dead_end" and (self.mouth.verdict != "exit" or head_on)
         self.dead_end_scans = self.dead_end_scans + 1 if dead else 0
         if verdict == "exit" and self.mouth.verdict != "exit":
             self.mouth = replace(self.mouth, verdict="exit")
