@@ -609,10 +609,11 @@ class EscapeFSM:
 
     def _check(self, stamp: float, position: FloatArray, verdict: Verdict, blocked: bool) -> None:
         """Keep checking the chosen mouth: closed, a dead end, or no nearer its goal lately.
-        A mouth once seen to run on past the exit depth is no dead end, whatever a later look
-        shows: no pocket is that deep, and from the side a wider estimate's band takes in the
-        corridor's own walls (a 0.52 m exit estimated 0.67 m wide, seen 47 degrees off its
-        axis)."""
+        A mouth once seen to run on past the exit depth is no dead end by a later look from
+        the side: there a wider estimate's band takes in the corridor's own walls (a 0.52 m
+        exit estimated 0.67 m wide, seen 47 degrees off its axis). A look within ``head_on``
+        (rad) of its axis sees the back wall itself and settles it: a wide, wrong estimate's
+        band may have looked past a pocket beside it into the room."""
         assert self.mouth is not None
         self.blocked_scans = self.blocked_scans + 1 if blocked else 0
         to_mid = self.mouth.mid - position

@@ -300,13 +300,31 @@ def test_the_chosen_mouth_is_dropped_as_a_dead_end_after_enough_scans():
     assert fsm.changes == [(1.3, "a dead end: a wall across it within the exit depth")]
 
 
-def test_a_mouth_seen_to_run_on_is_not_dropped_as_a_dead_end_later():
-    fsm = executing_fsm(dead_end_scans=2, stall_s=100.0)
+def test_a_mouth_seen_to_run_on_is_not_dropped_as_a_dead_end_later_from_the_side():
+    fsm = executing_fsm(dead_end_scans=2, stall_s=100.0, head_on=0.5)
     fsm._check(1.0, np.array([0.0, 0.0]), "exit", False)
-    for k in range(5):  # a look from the side that calls its own walls a wall across
-        fsm._check(1.1 + 0.1 * k, np.array([0.0, 0.0]), "dead_end", False)
+    # MOUTH's middle (2, 0) faces +x; from (1, -1.07) it is seen 47 degrees off its axis
+    # (atan(1.07) = 0.819 rad, beyond 0.5): a look from the side that calls its own walls a
+    # wall across
+    side = np.array([1.0, -1.07])
+    for k in range(5):
+        fsm._check(1.1 + 0.1 * k, side, "dead_end", False)
     assert fsm.dead_end_scans == 0 and fsm.mouth is not None and fsm.mouth.verdict == "exit"
     assert fsm.state == "EXECUTING" and fsm.dead_ends == [] and fsm.changes == []
+
+
+def test_a_mouth_seen_to_run_on_is_dropped_as_a_dead_end_seen_head_on():
+    fsm = executing_fsm(dead_end_scans=2, stall_s=100.0, head_on=0.5)
+    fsm._check(1.0, np.array([0.0, 0.0]), "exit", False)
+    # from (1, -0.54) the middle is atan(0.54) = 0.495 rad off the axis, within 0.5: the back
+    # wall seen straight on; 0.55 m (0.503 rad) off is not
+    fsm._check(1.1, np.array([1.0, -0.55]), "dead_end", False)
+    assert fsm.dead_end_scans == 0
+    fsm._check(1.2, np.array([1.0, -0.54]), "dead_end", False)
+    assert fsm.dead_end_scans == 1
+    fsm._check(1.3, np.array([1.5, 0.0]), "dead_end", False)
+    assert fsm.mouth is None and fsm.state == "EXPLORING" and len(fsm.dead_ends) == 1
+    assert fsm.changes == [(1.3, "a dead end: a wall across it within the exit depth")]
 
 
 def test_an_exit_verdict_settles_the_mouth_and_progress_is_timed_towards_its_goal():
