@@ -599,6 +599,7 @@ class EscapeFSM:
         self.changes.append((stamp, reason))
         self.mouth, self.entering, self.blocked_scans, self.dead_end_scans = None, False, 0, 0
         self.seen[:] = False  # look around again from here: what is behind may be the exit
+        self.look = None  # and the sweep under way was for that mouth
         self._go(stamp, "EXPLORING")
 
     def _choose(self, stamp: float, mouth: Mouth) -> None:
