@@ -119,8 +119,10 @@ def test_on_the_way_the_look_is_off_the_travel_to_the_goal_within_its_reach() ->
     assert blind._look(position, goal) is None
 
 
-def test_a_dropped_mouth_clears_what_was_seen() -> None:
+def test_a_dropped_mouth_clears_what_was_seen_and_ends_its_sweep() -> None:
     fsm = standing()
     fsm._choose(2.0, Mouth(np.array([2.0, -0.5]), np.array([2.0, 0.5]), np.array([1.0, 0.0])))
+    fsm.look = 1.0  # a sweep under way on the way to the mouth
     fsm._drop(3.0, "a wall stands in the mouth", dead=False)
     assert not fsm.seen.any() and fsm.state == "EXPLORING" and fsm.mouth is None
+    assert fsm.look is None
