@@ -148,6 +148,11 @@ def test_a_narrow_mouth_is_passed_sideways_on_the_side_nearer_the_heading():
     assert pass_heading(0.4, mouth, params) == (0.0, FOOTPRINT_HALF_LENGTH)
     heading, across = pass_heading(2.0, mouth, params)
     assert heading == pytest.approx(math.pi) and across == FOOTPRINT_HALF_LENGTH
+    # a corridor along +x: sideways is +-pi / 2; from 0.4 rad, pi / 2 is 1.17 rad away and
+    # -pi / 2 1.97 rad
+    along_x = Mouth(np.array([0.0, 0.25]), np.array([0.0, -0.25]), np.array([1.0, 0.0]))
+    assert pass_heading(0.4, along_x, params) == (pytest.approx(math.pi / 2), 0.1)
+    assert pass_heading(-0.4, along_x, params) == (pytest.approx(-math.pi / 2), 0.1)
     # a mouth 0.55 m wide or more is passed facing it, the footprint's width across
     assert pass_heading(0.4, straight_mouth(0.55), params) == (math.pi / 2, FOOTPRINT_HALF_WIDTH)
     assert sideways(straight_mouth(0.549), params) and not sideways(straight_mouth(0.55), params)
