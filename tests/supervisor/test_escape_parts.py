@@ -327,6 +327,14 @@ def test_a_mouth_seen_to_run_on_is_dropped_as_a_dead_end_seen_head_on():
     assert fsm.changes == [(1.3, "a dead end: a wall across it within the exit depth")]
 
 
+def test_a_look_exactly_along_the_axis_is_head_on_with_a_head_on_of_zero():
+    fsm = executing_fsm(dead_end_scans=1, stall_s=100.0, head_on=0.0)
+    fsm._check(1.0, np.array([0.0, 0.0]), "exit", False)
+    # from (1, 0) the middle (2, 0) lies exactly along the normal: cos of 0 rad off, 1.0
+    fsm._check(1.1, np.array([1.0, 0.0]), "dead_end", False)
+    assert fsm.mouth is None and len(fsm.dead_ends) == 1
+
+
 def test_an_exit_verdict_settles_the_mouth_and_progress_is_timed_towards_its_goal():
     fsm = executing_fsm(stall_s=1.0, progress_m=0.125, deep=4.0)
     fsm._check(0.5, np.array([0.0, 0.0]), "exit", False)
