@@ -287,6 +287,8 @@ def test_no_turn_that_swings_a_corner_into_a_point_it_is_clear_of_now():
     # from the point, under the margin: no turn
     point = np.array([[0.16, -0.2]])
     assert turn_guard(point, 0.06, 1.2, params) == 0.0
+    # at 1 rad/s, 0.1 rad: the corner to (0.1195, -0.1890), 4.2 cm from the point: no turn either
+    assert turn_guard(point, 0.06, 1.0, params) == 0.0
     # turning right swings it back: the front edge is then 8.3 cm from the point
     assert turn_guard(point, 0.06, -1.2, params) == -1.2
     # 20 cm in front: still clear after the turn
@@ -297,3 +299,9 @@ def test_no_turn_that_swings_a_corner_into_a_point_it_is_clear_of_now():
     no_guard = params.model_copy(update={"turn_margin": 0.0})
     assert turn_guard(point, 0.06, 1.2, no_guard) == 1.2
     assert turn_guard(NOTHING, math.inf, 1.2, params) == 1.2
+    # in a step: the turn to a look heading 1 rad to the left is held back, the travel goes on
+    guarded = FieldParams(heading="travel", turn_horizon=0.1, turn_margin=0.05)
+    command = PotentialField(guarded).step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), point, 1.0)[0]
+    assert command[2] == 0.0 and command[0] != 0.0
+    free = guarded.model_copy(update={"turn_margin": 0.0})
+    assert PotentialField(free).step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), point, 1.0)[0][2] > 0
