@@ -58,6 +58,9 @@ class ExitParams(StrictModel):
     max_jamb_range: float = 9.5  # an edge this far away is where the laser's range ends
     break_distance: float = 0.12  # segment ends further apart than this are a jump or a gap
     corridor_reach: float = 0.3  # a corridor wall is seen at least this far out of the room
+    # ... or this far, when it runs on from at least ``room_wall`` inside the room
+    corner_reach: float = 0.1
+    room_wall: float = 1.0
     min_overlap: float = 0.3  # two corridor walls side by side along at least this length
     exit_depth: float = 1.5  # a corridor runs on at least this far beyond its mouth; a pocket not
     band_margin: float = 0.12  # m inside each jamb's line: hits nearer to it are a corridor wall
@@ -149,8 +152,14 @@ def _other_jamb(
             seen = (
                 extent.min() - params.meet_tolerance <= at <= extent.max() + params.meet_tolerance
             )
-            # a corridor wall reaches out of the room, beyond the jamb's wall (a side wall does not)
-            beyond = float(np.max((ends - p) @ away)) > params.corridor_reach
+            # a corridor wall reaches out of the room, beyond the jamb's wall (a side wall does
+            # not); a room wall that runs on into the corridor is one however little of it the
+            # laser sees past the mouth (an exit at a room's corner, seen from inside the room)
+            reach = (ends - p) @ away
+            beyond = float(np.max(reach)) > params.corridor_reach or (
+                float(np.max(reach)) > params.corner_reach
+                and float(np.min(reach)) < -params.room_wall
+            )
             if distance > 0.02 and seen and beyond:
                 best = distance if best is None else min(best, distance)
     return best
