@@ -474,3 +474,23 @@ def test_find_exits_hands_its_params_to_the_seeds_detector() -> None:
     pair = [RIGHT, DEEP_LEFT]  # 1 m across
     assert find_exits(pair, ExitParams(detector="slopes", min_width=1.5)) == []
     assert_mouths(find_exits(pair, ExitParams(detector="slopes", min_width=0.5)), [SEED_MOUTH])
+
+
+def test_a_room_wall_running_on_into_the_corridor_is_its_far_wall_however_little_is_seen() -> None:
+    # an exit at the room's corner: the room's side wall x = 3 runs on past the jamb's line
+    # y = 1 into the corridor. Seen from y = -1.0 (2 m inside the room) to y = 1.2, it reaches
+    # only 0.2 m out of the room (less than corridor_reach 0.3), but more than corner_reach
+    # 0.1 from more than room_wall 1.0 inside: the far jamb is where it meets y = 1, 1 m on
+    params = ExitParams(corridor_reach=0.3, corner_reach=0.1, room_wall=1.0)
+    side = wall((3.0, -1.0), (3.0, 1.2))
+    assert _other_jamb([side, ROOM], 1, xy(2.0, 1.0), EAST, 0, params) == pytest.approx(1.0)
+    # seen from y = 0.0 only (1.0 m inside, not more): no room wall, and 0.2 m is too little
+    short = wall((3.0, 0.0), (3.0, 1.2))
+    assert _other_jamb([short, ROOM], 1, xy(2.0, 1.0), EAST, 0, params) is None
+    # reaching exactly corner_reach (0.125 m, exact in binary) out of the room: not enough
+    exact = ExitParams(corridor_reach=0.3, corner_reach=0.125, room_wall=1.0)
+    edge = wall((3.0, -1.0), (3.0, 1.125))
+    assert _other_jamb([edge, ROOM], 1, xy(2.0, 1.0), EAST, 0, exact) is None
+    # without the corner rule (a corner_reach as large as corridor_reach): none either
+    off = ExitParams(corridor_reach=0.3, corner_reach=0.3, room_wall=1.0)
+    assert _other_jamb([side, ROOM], 1, xy(2.0, 1.0), EAST, 0, off) is None
