@@ -241,6 +241,8 @@ def test_a_narrow_passage_turns_the_robot_to_face_its_travel():
     # 0.5 m wide, or a wall 0.25 m to the right: within 0.2121 + 0.05 m, so it faces the travel
     assert offset(corridor(0.25)) == 0.0
     assert offset(wall(-0.25)) == 0.0
+    # 0.256 m: wider than the facing strip plus margin (0.25 m), narrower than the diagonal's
+    assert offset(wall(0.256)) == 0.0
     # the narrow corridor starting 1 m ahead is beyond the 0.8 m reach: still the diagonal
     assert offset(corridor(0.25, start=1.0)) == pytest.approx(math.pi / 4)
     # a wall straight across the way: facing it, both flanks in view

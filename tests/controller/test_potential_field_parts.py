@@ -90,6 +90,10 @@ def test_the_swept_strip_off_an_axis():
 def test_a_point_on_the_line_of_travel_is_a_left_flank_at_zero():
     assert flanks(np.array([[0.5, 0.0]]), AHEAD, 1.0) == (0.0, math.inf)
     assert flanks(np.array([[0.5, -0.3], [0.2, 0.4]]), AHEAD, 1.0) == pytest.approx((0.4, 0.3))
+    # travelling along +y, the left is -x: a point at (-0.3, 0.5) is 0.3 m on the left, one at
+    # (0.4, 0.2) 0.4 m on the right
+    along_y = np.array([0.0, 1.0])
+    assert flanks(np.array([[-0.3, 0.5], [0.4, 0.2]]), along_y, 1.0) == pytest.approx((0.3, 0.4))
 
 
 def test_a_flank_exactly_flank_near_away_counts_and_a_difference_of_the_margin_does_not():
