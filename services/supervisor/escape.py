@@ -625,7 +625,9 @@ class EscapeFSM:
         (rad) of its axis sees the back wall itself and settles it: a wide, wrong estimate's
         band may have looked past a pocket beside it into the room."""
         assert self.mouth is not None
-        self.blocked_scans = self.blocked_scans + 1 if blocked else 0
+        # a look that sees through the mouth now overrules a wall seen in front of its middle
+        # (a jamb's side wall, through the band of an estimate seen too wide from the side)
+        self.blocked_scans = self.blocked_scans + 1 if blocked and verdict != "exit" else 0
         to_mid = self.mouth.mid - position
         ahead = float(to_mid @ self.mouth.normal) / max(float(np.linalg.norm(to_mid)), 1e-9)
         head_on = ahead >= math.cos(self.params.head_on)
