@@ -288,6 +288,18 @@ def test_the_chosen_mouth_is_dropped_after_enough_scans_seeing_it_closed():
     assert fsm.transitions[-1] == (1.3, "EXECUTING", "EXPLORING")
 
 
+def test_a_look_through_the_mouth_overrules_a_wall_seen_in_front_of_its_middle():
+    fsm = executing_fsm(blocked_scans=2, stall_s=100.0)
+    for k in range(4):  # seen running on in each of these scans: never counted as closed
+        fsm._check(1.0 + 0.1 * k, np.array([0.0, 0.0]), "exit", True)
+        assert fsm.blocked_scans == 0 and fsm.mouth is not None
+    # a scan that does not see through it counts again, and two in a row drop it
+    fsm._check(1.4, np.array([0.0, 0.0]), "unknown", True)
+    assert fsm.blocked_scans == 1
+    fsm._check(1.5, np.array([0.0, 0.0]), "unknown", True)
+    assert fsm.mouth is None and fsm.changes == [(1.5, "a wall stands in the mouth")]
+
+
 def test_the_chosen_mouth_is_dropped_as_a_dead_end_after_enough_scans():
     fsm = executing_fsm(dead_end_scans=2, stall_s=100.0)
     fsm._check(1.0, np.array([0.0, 0.0]), "dead_end", False)
