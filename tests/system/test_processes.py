@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -188,10 +189,20 @@ def test_pico_up_starts_every_service_and_ctrl_c_stops_them_all(endpoint, tmp_pa
         session.close()
     finally:
         process.send_signal(signal.SIGINT)
-        process.wait(30)
+        try:
+            process.wait(30)
+        finally:
+            # nothing may outlive the test, whatever failed: a service left running would
+            # connect to a later test's router that happens to get this port
+            process.kill()
+            left = processes_on(endpoint)
+            for pid in left:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
     wait_until(lambda: b"pico up: stopping\n" in lines, timeout=5, what="the last line")
     output = b"".join(lines).decode(errors="replace")
     assert process.returncode == 0 and "Traceback" not in output, output
+    assert left == [], f"still running after ctrl-c: {left}"
     assert not port_open(host, int(port))  # the router is gone with the rest
 
 
