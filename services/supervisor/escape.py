@@ -156,9 +156,9 @@ def _other_jamb(
             # not); a room wall that runs on into the corridor is one however little of it the
             # laser sees past the mouth (an exit at a room's corner, seen from inside the room)
             reach = (ends - p) @ away
-            beyond = float(np.max(reach)) > params.corridor_reach or (
-                float(np.max(reach)) > params.corner_reach
-                and float(np.min(reach)) < -params.room_wall
+            out, inside = float(reach.max()), float(reach.min())
+            beyond = out > params.corridor_reach or (
+                out > params.corner_reach and inside < -params.room_wall
             )
             if distance > 0.02 and seen and beyond:
                 best = distance if best is None else min(best, distance)
@@ -456,6 +456,13 @@ def max_tilt(width: float, params: EscapeParams) -> float:
     )
 
 
+def seen_head_on(position: FloatArray, mouth: Mouth, within: float) -> bool:
+    """Whether ``mouth`` is seen from ``position`` within ``within`` (rad) of its axis."""
+    to_mid = mouth.mid - position
+    ahead = float(to_mid @ mouth.normal) / max(float(np.linalg.norm(to_mid)), 1e-9)
+    return ahead >= math.cos(within)
+
+
 def sideways(mouth: Mouth, params: EscapeParams) -> bool:
     """Whether ``mouth`` is passed sideways: narrower than ``sideways_below``."""
     return mouth.width < params.sideways_below
@@ -628,9 +635,7 @@ class EscapeFSM:
         # a look that sees through the mouth now overrules a wall seen in front of its middle
         # (a jamb's side wall, through the band of an estimate seen too wide from the side)
         self.blocked_scans = self.blocked_scans + 1 if blocked and verdict != "exit" else 0
-        to_mid = self.mouth.mid - position
-        ahead = float(to_mid @ self.mouth.normal) / max(float(np.linalg.norm(to_mid)), 1e-9)
-        head_on = ahead >= math.cos(self.params.head_on)
+        head_on = seen_head_on(position, self.mouth, self.params.head_on)
         dead = verdict == "dead_end" and (self.mouth.verdict != "exit" or head_on)
         self.dead_end_scans = self.dead_end_scans + 1 if dead else 0
         if verdict == "exit" and self.mouth.verdict != "exit":
