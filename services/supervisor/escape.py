@@ -155,7 +155,7 @@ def _other_jamb(
             # a corridor wall reaches out of the room, beyond the jamb's wall (a side wall does
             # not); a room wall that runs on into the corridor is one however little of it the
             # laser sees past the mouth (an exit at a room's corner, seen from inside the room)
-            reach = (ends - p) @ away
+            reach = (_collinear_run(segments, t, params) - p) @ away
             out, inside = float(reach.max()), float(reach.min())
             beyond = out > params.corridor_reach or (
                 out > params.corner_reach and inside < -params.room_wall
@@ -163,6 +163,34 @@ def _other_jamb(
             if distance > 0.02 and seen and beyond:
                 best = distance if best is None else min(best, distance)
     return best
+
+
+def _collinear_run(segments: list[Segment], t: int, params: ExitParams) -> FloatArray:
+    """The ends of segment ``t`` and of its neighbours in scan order that carry on its line
+    across gaps narrower than an exit (``min_width``): one wall with holes in it, which the
+    segmentation breaks at every hole."""
+    line = segments[t].line
+    cos_collinear = math.cos(params.collinear_angle)
+    run = [segments[t]]
+    for step in (-1, 1):
+        last, u = segments[t], t + step
+        while 0 <= u < len(segments):
+            other = segments[u]
+            ends = np.vstack([other.start, other.end])
+            gap = min(
+                float(np.linalg.norm(e - f))
+                for e in (other.start, other.end)
+                for f in (last.start, last.end)
+            )
+            if (
+                abs(float(other.line.direction @ line.direction)) < cos_collinear
+                or float(line.distance(ends).max()) > params.collinear_offset
+                or gap >= params.min_width
+            ):
+                break
+            run.append(other)
+            last, u = other, u + step
+    return np.vstack([np.vstack([r.start, r.end]) for r in run])
 
 
 def _corridors(segments: list[Segment], params: ExitParams) -> list[Mouth]:

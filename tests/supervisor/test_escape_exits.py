@@ -13,6 +13,7 @@ from common.geometry import FloatArray
 from services.supervisor.escape import (
     ExitParams,
     Mouth,
+    _collinear_run,
     _corridors,
     _other_jamb,
     find_exits,
@@ -494,3 +495,29 @@ def test_a_room_wall_running_on_into_the_corridor_is_its_far_wall_however_little
     # without the corner rule (a corner_reach as large as corridor_reach): none either
     off = ExitParams(corridor_reach=0.3, corner_reach=0.3, room_wall=1.0)
     assert _other_jamb([side, ROOM], 1, xy(2.0, 1.0), EAST, 0, off) is None
+
+
+def test_a_room_wall_with_holes_in_it_runs_on_as_one_wall_for_the_corner_rule() -> None:
+    # the corner exit above, but its side wall x = 3 broken by a 0.25 m hole at y -0.25..0:
+    # the part seen past the hole (y 0 to 1.2) reaches only 1.0 m inside, the part before it
+    # (y -1 to -0.25) carries on its line, so the wall runs on from 2 m inside the room
+    params = ExitParams(corridor_reach=0.3, corner_reach=0.1, room_wall=1.0, min_width=0.5)
+    low, high = wall((3.0, -1.0), (3.0, -0.25)), wall((3.0, 0.0), (3.0, 1.2))
+    assert _other_jamb([low, high, ROOM], 2, xy(2.0, 1.0), EAST, 1, params) == pytest.approx(1.0)
+    np.testing.assert_allclose(
+        _collinear_run([low, high, ROOM], 1, params),
+        np.array([[3.0, 0.0], [3.0, 1.2], [3.0, -1.0], [3.0, -0.25]]),
+    )
+    # a hole as wide as an exit can be (min_width, 0.5 m) parts two walls
+    apart = wall((3.0, -1.0), (3.0, -0.5))
+    assert _other_jamb([apart, high, ROOM], 2, xy(2.0, 1.0), EAST, 1, params) is None
+    only = _collinear_run([apart, high, ROOM], 1, params)
+    np.testing.assert_allclose(only, np.array([[3.0, 0.0], [3.0, 1.2]]))
+    # a part off the line (0.1 m aside, beyond collinear_offset 0.08) or turned (10 degrees,
+    # beyond collinear_angle 8) is another wall; so is one beyond another wall in scan order
+    aside = wall((3.1, -1.0), (3.1, -0.25))
+    turned = tilted((3.0, -0.25), math.radians(-80.0), 0.76)
+    for other in (aside, turned):
+        assert _other_jamb([other, high, ROOM], 2, xy(2.0, 1.0), EAST, 1, params) is None
+    beyond = [low, wall((2.5, -0.25), (2.9, -0.25)), high, ROOM]
+    assert _other_jamb(beyond, 3, xy(2.0, 1.0), EAST, 2, params) is None
