@@ -433,7 +433,10 @@ class EscapeParams(StrictModel):
     update_until: float = -0.6  # refine the mouth from new scans until this close to it
     line_up: float = 0.05  # lateral slack (m) beyond which the robot is not lined up
     turn_room: float = 0.1  # m to spare on each side to turn inside a mouth
-    narrow_tilt: float = 0.3  # rad: heading error allowed when entering a narrow mouth
+    narrow_tilt: float = 0.3  # rad: heading error allowed when entering a narrow mouth ...
+    # ... or any, while the footprint turned so clears both jambs by this much (m), and as it
+    # turns to the pass heading (``turning_extent``)
+    tilt_clear: float = Field(0.06, ge=0)
     # m: a mouth narrower than this is passed sideways, the footprint's short side across (0.2
     # m of 0.4: 10 cm more room a side), at 0.5 m/s as facing it; a wider one leaves room for
     # the diagonal's 0.42 m strip (0.71 m/s). 0: every mouth facing it (the way before)
@@ -509,6 +512,22 @@ def pass_heading(heading: float, mouth: Mouth, params: EscapeParams) -> tuple[fl
     return min(sides, key=lambda h: abs(wrap_angle(heading - h))), FOOTPRINT_HALF_LENGTH
 
 
+def tilted(tilt: float, across: float, along: float) -> float:
+    """The footprint's half extent (m) across a mouth, turned ``tilt`` rad off the heading it
+    passes with, where its half extent is ``across`` across the mouth and ``along`` along it
+    (0.2 and 0.1 m facing the corridor; the other way round sideways)."""
+    return across * abs(math.cos(tilt)) + along * abs(math.sin(tilt))
+
+
+def turning_extent(tilt: float, across: float, along: float) -> float:
+    """The most the footprint's half extent across a mouth (m, ``tilted``) reaches while it
+    turns from ``tilt`` rad off its pass heading to that heading: the footprint is the same
+    turned half round, and its extent grows up to the half diagonal, at atan(along / across)."""
+    folded = abs(wrap_angle(tilt)) % math.pi
+    folded = min(folded, math.pi - folded)
+    return tilted(min(folded, math.atan2(along, across)), across, along)
+
+
 def escape_target(
     pose: tuple[float, float, float],
     mouth: Mouth,
@@ -536,7 +555,12 @@ def escape_target(
     # a mouth barely wider than the robot leaves less slack than line_up, and needs it aligned
     fit = mouth.width / 2 - across - params.min_gap
     slack = max(0.01, min(params.line_up, fit)) * (3.0 if entering else 1.0)
-    aligned = abs(wrap_angle(pose[2] - facing)) <= max_tilt(mouth.width, params) or entering
+    # turned as it comes (on its diagonal, say), the footprint may clear the jambs anyway, and
+    # while it turns to the pass heading: the robot then goes in without stopping to turn
+    tilt = abs(wrap_angle(pose[2] - facing))
+    along = FOOTPRINT_HALF_WIDTH + FOOTPRINT_HALF_LENGTH - across
+    clear = mouth.width / 2 - abs(lateral) - turning_extent(tilt, across, along)
+    aligned = entering or tilt <= max_tilt(mouth.width, params) or clear >= params.tilt_clear
     if depth > params.in_mouth or (abs(lateral) <= allow + slack and aligned):
         ahead = min(params.deep, max(depth, -before) + params.lookahead)
         return np.asarray(mouth.mid + mouth.normal * ahead), facing, True

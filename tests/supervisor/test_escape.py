@@ -157,12 +157,16 @@ def test_a_narrow_mouth_is_passed_sideways_on_the_side_nearer_the_heading():
     assert pass_heading(0.4, straight_mouth(0.55), params) == (math.pi / 2, FOOTPRINT_HALF_WIDTH)
     assert sideways(straight_mouth(0.549), params) and not sideways(straight_mouth(0.55), params)
     # sideways: 0.25 - 0.1 - 0.02 = 0.13 m to spare across, more than line_up (0.05): 4 cm
-    # off the centre line is lined up, 6 cm is not; a tilt of 0.29 rad is, 0.31 not
+    # off the centre line is lined up, 6 cm is not; a tilt of 0.29 rad is
     _, heading, entering = escape_target((0.04, -0.5, 0.29), mouth, False, params)
     assert entering and heading == 0.0
     _, _, entering = escape_target((0.06, -0.5, 0.0), mouth, False, params)
     assert not entering
-    goal, heading, entering = escape_target((0.0, -0.5, -0.31), mouth, False, params)
+    # 0.31 rad off, the footprint clears the jambs by 0.25 - (0.1 cos 0.31 + 0.2 sin 0.31) =
+    # 0.094 m anyway (tilt_clear 0.06); 0.7 rad off by 0.045 m only: the entry point first
+    _, _, entering = escape_target((0.0, -0.5, -0.31), mouth, False, params)
+    assert entering
+    goal, heading, entering = escape_target((0.0, -0.5, -0.7), mouth, False, params)
     assert not entering and heading == 0.0
     np.testing.assert_allclose(goal, [0.0, -params.approach])  # the entry point first
 
@@ -181,8 +185,9 @@ def test_a_mouth_passed_sideways_is_turned_to_near_its_entry_and_held_through_it
     # the controller picks the heading on the way
     target = fsm._through_mouth((0.0, -3.0, 1.0), np.array([0.0, -3.0]))
     assert not fsm.entering and target.look is None and (target.x, target.y) == (0.0, -0.35)
-    # 0.25 m from it, not lined up yet: turned to the pass heading (0, the nearer of 0, pi)
-    target = fsm._through_mouth((0.0, -0.6, 0.5), np.array([0.0, -0.6]))
+    # 0.25 m from it, 0.8 rad off: not lined up yet (0.25 - (0.1 cos 0.8 + 0.2 sin 0.8) =
+    # 0.037 m beside the jambs): turned to the pass heading (0, the nearer of 0, pi)
+    target = fsm._through_mouth((0.0, -0.6, 0.8), np.array([0.0, -0.6]))
     assert not fsm.entering and target.look == 0.0 and target.a == 0.0
     # lined up (0.2 rad off): entering, the carrot ahead, the heading held
     target = fsm._through_mouth((0.0, -0.6, 0.2), np.array([0.0, -0.6]))

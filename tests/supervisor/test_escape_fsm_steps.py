@@ -17,6 +17,8 @@ from services.supervisor.escape import (
     Target,
     Verdict,
     escape_target,
+    tilted,
+    turning_extent,
 )
 
 # a mouth 1 m wide, 2 m ahead of the origin, facing away from it (+x): jambs at y = -0.5, 0.5
@@ -102,13 +104,62 @@ def test_a_heading_error_exactly_the_narrow_tilt_is_still_aligned() -> None:
     assert entering
 
 
+def test_the_footprints_extent_across_a_mouth_turned_off_its_pass_heading() -> None:
+    # 0.4 x 0.2 m: 0.2 m across facing the corridor, 0.1 m turned a quarter, the half
+    # diagonal sqrt(0.05) at atan(1/2), 0.3 / sqrt 2 on the diagonal; backwards as forwards
+    assert tilted(0.0, 0.2, 0.1) == pytest.approx(0.2)
+    assert tilted(math.pi / 2, 0.2, 0.1) == pytest.approx(0.1)
+    assert tilted(math.atan2(1.0, 2.0), 0.2, 0.1) == pytest.approx(math.sqrt(0.05))
+    assert tilted(math.pi / 4, 0.2, 0.1) == pytest.approx(0.3 / math.sqrt(2.0))
+    assert tilted(math.pi, 0.2, 0.1) == pytest.approx(0.2)
+    assert tilted(-math.pi / 4, 0.1, 0.2) == pytest.approx(0.3 / math.sqrt(2.0))  # sideways
+
+
+def test_the_most_extent_across_on_the_turn_to_the_pass_heading() -> None:
+    # facing the corridor (0.2 across, 0.1 along): from 0.3 rad the extent only shrinks; from
+    # the diagonal or a quarter turn it passes the half diagonal on the way, at atan(1/2)
+    assert turning_extent(0.3, 0.2, 0.1) == pytest.approx(tilted(0.3, 0.2, 0.1))
+    assert turning_extent(math.pi / 4, 0.2, 0.1) == pytest.approx(math.sqrt(0.05))
+    assert turning_extent(math.pi / 2, 0.2, 0.1) == pytest.approx(math.sqrt(0.05))
+    # half round is the same footprint: from pi - 0.3 as from 0.3, and the same either way
+    assert turning_extent(math.pi - 0.3, 0.2, 0.1) == pytest.approx(tilted(0.3, 0.2, 0.1))
+    assert turning_extent(-0.3, 0.2, 0.1) == pytest.approx(tilted(0.3, 0.2, 0.1))
+    # sideways (0.1 across, 0.2 along): it grows up to atan(2) = 1.107 rad
+    assert turning_extent(1.0, 0.1, 0.2) == pytest.approx(tilted(1.0, 0.1, 0.2))
+    assert turning_extent(1.3, 0.1, 0.2) == pytest.approx(math.sqrt(0.05))
+
+
+def test_a_robot_on_its_diagonal_goes_in_when_the_footprint_clears_the_jambs_so() -> None:
+    # a 0.6 m mouth passed facing it: too narrow to turn in (0.3 < 0.2236 + 0.1), and 45
+    # degrees is beyond narrow_tilt; but on the turn from its diagonal to the corridor the
+    # footprint's half extent across is at most the half diagonal, 0.2236 m, which leaves
+    # 0.0764 m a side when centred
+    params = EscapeParams(narrow_tilt=0.3, sideways_below=0.0, line_up=0.05, min_gap=0.02)
+    wide = mouth_at(2.0, 0.0, (1.0, 0.0), width=0.6)
+    pose = (1.0, 0.0, math.pi / 4)
+    for clear, goes_in in ((0.076, True), (0.077, False)):
+        p = params.model_copy(update={"tilt_clear": clear})
+        assert escape_target(pose, wide, False, p)[2] is goes_in
+    # 0.02 m off the middle (within the slack) leaves 0.0564 m on the nearer side
+    for clear, goes_in in ((0.056, True), (0.057, False)):
+        p = params.model_copy(update={"tilt_clear": clear})
+        assert escape_target((1.0, 0.02, math.pi / 4), wide, False, p)[2] is goes_in
+    # the 0.5 m NARROW mouth leaves 0.0264 m: not at the default 0.06, the robot turns first
+    assert not escape_target(pose, NARROW, False, params)[2]
+    assert escape_target(pose, NARROW, False, params.model_copy(update={"tilt_clear": 0.02}))[2]
+
+
 def test_exactly_in_mouth_deep_is_not_yet_in_the_corridor() -> None:
-    params = EscapeParams(in_mouth=0.125, narrow_tilt=0.3, approach=0.35, lookahead=1.0)
-    # turned 1 rad off a narrow mouth: not aligned, so only the depth can make it enter
-    target, _, entering = escape_target((2.125, 0.0, 1.0), NARROW, False, params)
+    params = EscapeParams(
+        in_mouth=0.125, narrow_tilt=0.3, approach=0.35, lookahead=1.0, sideways_below=0.0
+    )
+    # turned 0.6 rad off a narrow mouth it passes facing: not aligned (its half extent across,
+    # 0.2 cos 0.6 + 0.1 sin 0.6 = 0.2215 m, leaves 0.0285 m a side, less than tilt_clear), so
+    # only the depth can make it enter
+    target, _, entering = escape_target((2.125, 0.0, 0.6), NARROW, False, params)
     assert not entering
     np.testing.assert_allclose(target, [1.65, 0.0])
-    target, _, entering = escape_target((2.135, 0.0, 1.0), NARROW, False, params)
+    target, _, entering = escape_target((2.135, 0.0, 0.6), NARROW, False, params)
     assert entering
     np.testing.assert_allclose(target, [3.135, 0.0])  # 1 m ahead of the robot's depth
 
