@@ -66,6 +66,9 @@ class ExitParams(StrictModel):
     band_margin: float = 0.12  # m inside each jamb's line: hits nearer to it are a corridor wall
     settle_beams: int = 3  # beams it takes to call a mouth an exit or a dead end
     jamb_slack: float = 0.1  # m beyond a jamb's line that a hit still counts as inside its mouth
+    # rad off the mouth's axis beyond which a look cannot settle it a dead end: the band of an
+    # estimate seen too wide from the side takes in the corridor's own side wall
+    dead_end_view: float = Field(1.2, gt=0, le=math.pi)
     # "jambs": the rules above; "slopes": the seed's two cases by the slopes of the fitted lines
     # (``find_exits_by_slopes``)
     detector: Literal["jambs", "slopes"] = "jambs"
@@ -193,6 +196,37 @@ def _collinear_run(segments: list[Segment], t: int, params: ExitParams) -> Float
     return np.vstack([np.vstack([r.start, r.end]) for r in run])
 
 
+def _trimmed(
+    points: FloatArray, line: Line, near: FloatArray, far: FloatArray, params: ExitParams
+) -> tuple[FloatArray, FloatArray]:
+    """The jambs ``near`` and ``far`` of a mouth in the room wall ``line`` (robot frame), each
+    moved in past the scan ``points`` that carry the wall on from it, across holes no wider
+    than ``break_distance``: a piece of wall too short to be a segment (a few points, seen
+    from afar) is wall, not mouth. Without it a 0.55 m exit beside a 0.17 m piece was taken
+    for 0.75 m, and its middle stood behind that piece."""
+    width = float(np.linalg.norm(far - near))
+    if width <= 0:
+        return near, far
+    outward = (far - near) / width
+    on_line = points[line.distance(points) <= params.collinear_offset]
+    along = np.sort((on_line - near) @ outward)
+    inside = along[(along > 0) & (along < width)]
+
+    def carried(values: FloatArray) -> float:  # how far the wall runs on from 0 along values
+        edge = 0.0
+        for value in values:
+            if value - edge > params.break_distance:
+                break
+            edge = float(value)
+        return edge
+
+    start = carried(inside)
+    end = width - carried((width - inside)[::-1])
+    if end <= start:
+        return near, far
+    return near + outward * start, near + outward * end
+
+
 def _corridors(segments: list[Segment], params: ExitParams) -> list[Mouth]:
     """Two parallel walls side by side, as far apart as a corridor is wide: the seed's case 1
     seen from in front of or inside the corridor. The mouth is where the later wall starts."""
@@ -305,7 +339,8 @@ def _verdict(
     One that still runs inside that band ``exit_depth`` beyond the mouth sees a corridor that
     runs on: ``"exit"``. One that hits something inside the band before that depth sees a wall
     across it: ``"dead_end"`` (a corridor's own walls lie on the jambs' lines, outside the band).
-    Too few beams either way (a mouth seen at a grazing angle, or out of view): ``"unknown"``.
+    Too few beams either way (a mouth seen at a grazing angle, or out of view): ``"unknown"``;
+    so is a wall across it seen from more than ``dead_end_view`` off its axis.
     A side wall hit inside the mouth (``walls``: those hits' depths) beyond the exit depth runs
     on too: no pocket is that deep.
     """
@@ -332,7 +367,8 @@ def _verdict(
         or int((walls >= params.exit_depth).sum()) >= params.settle_beams
     ):
         return "exit"
-    if int(across.sum()) >= params.settle_beams:
+    side_on = offset < math.cos(params.dead_end_view) * float(np.linalg.norm(mouth.mid))
+    if int(across.sum()) >= params.settle_beams and not side_on:
         return "dead_end"
     return "unknown"
 
@@ -414,7 +450,12 @@ def find_exits(
             normal = segments[s].line.normal
             if float(normal @ p) < 0:  # point away from the robot, out of the room
                 normal = -normal
-            mouth = Mouth(p.copy(), p + outward * width, normal)
+            near, far = p, p + outward * width
+            if points is not None and len(points):
+                near, far = _trimmed(points, segments[s].line, near, far, params)
+                if float(np.linalg.norm(far - near)) < params.min_width:
+                    continue
+            mouth = Mouth(near.copy(), far, normal)
             if not any(float(np.linalg.norm(m.mid - mouth.mid)) < 0.2 for m in mouths):
                 mouths.append(mouth)
     if points is not None and len(points):
@@ -686,8 +727,11 @@ class EscapeFSM:
         assert self.mouth is not None
         # a look that sees through the mouth now overrules a wall seen in front of its middle
         # (a jamb's side wall, through the band of an estimate seen too wide from the side)
-        self.blocked_scans = self.blocked_scans + 1 if blocked and verdict != "exit" else 0
         head_on = seen_head_on(position, self.mouth, self.params.head_on)
+        # ... and so does a mouth seen to run on before, but from near its axis
+        settled = self.mouth.verdict == "exit" and not head_on
+        counts = blocked and verdict != "exit" and not settled
+        self.blocked_scans = self.blocked_scans + 1 if counts else 0
         dead = verdict == "dead_end" and (self.mouth.verdict != "exit" or head_on)
         self.dead_end_scans = self.dead_end_scans + 1 if dead else 0
         if verdict == "exit" and self.mouth.verdict != "exit":

@@ -16,6 +16,7 @@ from services.supervisor.escape import (
     _collinear_run,
     _corridors,
     _other_jamb,
+    _trimmed,
     find_exits,
     find_exits_by_slopes,
     seed_case,
@@ -521,3 +522,36 @@ def test_a_room_wall_with_holes_in_it_runs_on_as_one_wall_for_the_corner_rule() 
         assert _other_jamb([other, high, ROOM], 2, xy(2.0, 1.0), EAST, 1, params) is None
     beyond = [low, wall((2.5, -0.25), (2.9, -0.25)), high, ROOM]
     assert _other_jamb(beyond, 3, xy(2.0, 1.0), EAST, 2, params) is None
+
+
+def test_the_jambs_move_in_past_points_that_carry_the_wall_on() -> None:
+    # the room wall y = 1, a mouth estimated from x = 2 to x = 3 (1 m): the scan's points at
+    # x = 2.05, 2.1, 2.15 on the line carry the wall on from the near jamb (holes of 0.05 m,
+    # under break_distance 0.12), and x = 2.9, 2.95 from the far one: the mouth is 2.15 to 2.9
+    line = Line(xy(0.0, 1.0), xy(1.0, 0.0))
+    near, far = xy(2.0, 1.0), xy(3.0, 1.0)
+    on_wall = np.array([[2.05, 1.0], [2.1, 1.0], [2.15, 1.0], [2.9, 1.0], [2.95, 1.0]])
+    got = _trimmed(on_wall, line, near, far, DEFAULT)
+    np.testing.assert_allclose(got, [[2.15, 1.0], [2.9, 1.0]])
+    # a hole wider than break_distance (0.125 m from the jamb; 0.12 exact enough here) parts
+    # wall from mouth: a point beyond it stays in the mouth; so do points off the line by more
+    # than collinear_offset (0.08: inside the corridor, say) and points outside the mouth
+    params = ExitParams(break_distance=0.125, collinear_offset=0.08)
+    beyond = np.array([[2.25, 1.0], [2.5, 1.09], [1.5, 1.0], [3.5, 1.0]])
+    np.testing.assert_allclose(_trimmed(beyond, line, near, far, params), [near, far])
+    exactly = np.array([[2.125, 1.0], [2.25, 1.0]])  # each hole exactly break_distance
+    np.testing.assert_allclose(_trimmed(exactly, line, near, far, params), [[2.25, 1.0], far])
+
+
+def test_find_exits_takes_a_mouth_only_as_wide_as_its_points_leave_it() -> None:
+    # the wall y = 1 to x = 2 and from x = 3 on, segments; the points of a 0.2 m piece of wall
+    # from x = 2.05 to 2.25 (too short to be a segment) leave a mouth 0.75 m wide; with a piece
+    # 0.6 m long, 0.35 m: narrower than min_width (0.42), no mouth
+    left, right = wall((2.0, 1.0), (-1.0, 1.0)), wall((3.0, 1.0), (5.0, 1.0))
+    piece = np.column_stack([np.linspace(2.05, 2.25, 5), np.full(5, 1.0)])
+    (found,) = find_exits([left, right], DEFAULT, piece)
+    ends = sorted([found.near.tolist(), found.far.tolist()])  # (found from the jamb at x = 3)
+    np.testing.assert_allclose(ends, [[2.25, 1.0], [3.0, 1.0]])
+    assert find_exits([left, right], DEFAULT)[0].width == pytest.approx(1.0)  # without points
+    longer = np.column_stack([np.linspace(2.05, 2.65, 13), np.full(13, 1.0)])
+    assert find_exits([left, right], DEFAULT, longer) == []

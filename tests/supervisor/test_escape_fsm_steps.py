@@ -540,3 +540,22 @@ def test_the_seeds_targeting_with_no_mouth_in_sight_turns_then_explores() -> Non
     # exploring (the farthest part of the points): heads for the centroid given
     target = fsm.update(3.0, (0.0, 0.0, 0.0), [], np.array([3.0, 4.0]))
     assert (target.x, target.y) == (3.0, 4.0)
+
+
+def test_a_mouth_seen_to_run_on_is_dropped_as_closed_only_by_a_look_near_its_axis() -> None:
+    # MOUTH (x = 2, facing +x) seen to run on. From (1, 1.5) its middle is 56 degrees off its
+    # axis, beyond head_on (0.5 rad): a wall seen in front of it from there is the band of a
+    # wrong estimate taking in a jamb's side wall, and never drops it; from (0, 0.5), 14
+    # degrees off, blocked_scans (5) such scans do
+    fsm = executing(replace(MOUTH, verdict="exit"), blocked_scans=5, head_on=0.5)
+    for k in range(8):
+        fsm.update(0.1 * (k + 1), (1.0, 1.5, 0.0), [], None, blocked=True)
+    assert fsm.state == "EXECUTING" and fsm.blocked_scans == 0 and fsm.changes == []
+    for k in range(5):
+        fsm.update(1.0 + 0.1 * k, (0.0, 0.5, 0.0), [], None, blocked=True)
+    assert fsm.state == "EXPLORING" and fsm.changes == [(1.4, "a wall stands in the mouth")]
+    # not seen to run on, it is dropped from the side too
+    unsettled = executing(MOUTH, blocked_scans=5, head_on=0.5)
+    for k in range(5):
+        unsettled.update(0.1 * (k + 1), (1.0, 1.5, 0.0), [], None, blocked=True)
+    assert unsettled.state == "EXPLORING"

@@ -364,3 +364,15 @@ def test_a_mouth_seen_obliquely_is_blocked_only_between_its_jambs_lines() -> Non
     assert not mouth_blocked(np.array([[1.0, 0.25]]), oblique, params=wide_margin)
     # a fifth of the way, 0.4 across: beyond the band (0.1 m from the jamb's line y = 0)
     assert not mouth_blocked(np.array([[0.4, 0.1]]), oblique, params=band)
+
+
+def test_a_wall_across_a_mouth_seen_far_off_its_axis_does_not_settle_it() -> None:
+    # a mouth 1 m wide at x = 0.5 facing +x, its middle at (0.5, 2): from the robot, 76 degrees
+    # off its axis (cos = 0.5 / sqrt(4.25) = 0.243). One beam crosses the mouth line at its
+    # middle and hits (0.55, 2.2), 0.05 m past the line, 0.2 m across (within the band of
+    # 0.38): a wall across it, but seen beyond dead_end_view (1.2 rad, cos 0.362) of its axis
+    side = mouth((0.5, 2.5), (0.5, 1.5), (1.0, 0.0))
+    hit = fan([math.hypot(0.55, 2.2)], [math.atan2(2.2, 0.55)])
+    assert _verdict(*hit, side, ONE, NO_WALLS) == "unknown"
+    wider = ONE.model_copy(update={"dead_end_view": 1.4})  # 80 degrees: within it
+    assert _verdict(*hit, side, wider, NO_WALLS) == "dead_end"
