@@ -30,11 +30,21 @@ MAX_RESTARTS = 3  # per service
 PEER_LISTEN = "tcp/127.0.0.1:0"  # a free loopback port, chosen by Zenoh
 
 
+_HANDED_OUT: set[int] = set()  # the ports free_port has given in this process
+
+
 def free_port() -> int:
-    """A TCP port on loopback that nothing listens on right now."""
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
+    """A TCP port on loopback that nothing listens on right now, and that this process has not
+    been given before: a Zenoh session whose router has gone keeps trying its endpoint, and
+    joins whatever router listens there next, with its messages (a run's or a test's left-over
+    service would join the next one's)."""
+    while True:
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            port = int(sock.getsockname()[1])
+        if port not in _HANDED_OUT:
+            _HANDED_OUT.add(port)
+            return port
 
 
 def port_open(host: str, port: int) -> bool:
