@@ -25,6 +25,16 @@ FOOTPRINT_HALF_DIAGONAL = math.hypot(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
 MAX_VX, MAX_VY, MAX_VA = 0.5, 0.5, 1.2  # the contract's speed caps, m/s and rad/s
 
 
+def footprint_extent(
+    tilt: float, across: float = FOOTPRINT_HALF_WIDTH, along: float = FOOTPRINT_HALF_LENGTH
+) -> float:
+    """The footprint's half extent (m) across a line it travels along (the half width of the
+    strip it sweeps; across a mouth it passes), turned ``tilt`` rad off that line, where its
+    half extent is ``across`` across it and ``along`` along it at tilt 0: 0.2 and 0.1 m facing
+    the travel (0.21 m on the diagonal), the other way round sideways."""
+    return across * abs(math.cos(tilt)) + along * abs(math.sin(tilt))
+
+
 def wrap_angle(angle: float) -> float:
     """Wrap an angle to (-pi, pi]."""
     wrapped = math.remainder(angle, 2.0 * math.pi)

@@ -36,6 +36,7 @@ from common.geometry import (
     MAX_VX,
     MAX_VY,
     FloatArray,
+    footprint_extent,
     relative,
     wrap_angle,
 )
@@ -261,7 +262,7 @@ def swept_half_widths(direction: FloatArray) -> tuple[float, float]:
 def strip_half_width(offset: float) -> float:
     """Half the width (m) of the strip the footprint sweeps when it travels ``offset`` (rad)
     off its heading: 0.2 m straight ahead, 0.21 m on the diagonal, 0.1 m sideways."""
-    return swept_half_widths(np.array([math.cos(offset), math.sin(offset)]))[0]
+    return footprint_extent(offset)
 
 
 def flanks(points: FloatArray, travel: FloatArray, reach: float) -> tuple[float, float]:

@@ -36,6 +36,7 @@ from common.geometry import (
     FOOTPRINT_HALF_LENGTH,
     FOOTPRINT_HALF_WIDTH,
     FloatArray,
+    footprint_extent,
     wrap_angle,
     wrap_angles,
 )
@@ -131,16 +132,12 @@ def _other_jamb(
     wall = segments[s]
     away = wall.line.normal if float(wall.line.normal @ p) > 0 else -wall.line.normal
     best: float | None = None
-    cos_collinear = math.cos(params.collinear_angle)
     for t, other in enumerate(segments):
         if t == s:
             continue
         ends = np.vstack([other.start, other.end])
         along = (ends - p) @ outward
-        if (
-            abs(float(other.line.direction @ wall.line.direction)) >= cos_collinear
-            and float(wall.line.distance(ends).max()) <= params.collinear_offset
-        ):
+        if _carries_on(wall.line, other, params):
             if along.min() > 0.02:
                 best = float(along.min()) if best is None else min(best, float(along.min()))
         elif t == across and abs(float(other.line.direction @ wall.line.direction)) <= math.cos(
@@ -168,28 +165,32 @@ def _other_jamb(
     return best
 
 
+def _carries_on(line: Line, other: Segment, params: ExitParams) -> bool:
+    """Whether segment ``other`` lies on ``line``: as turned as ``collinear_angle`` at most,
+    both ends within ``collinear_offset`` of it (a piece of the same wall)."""
+    ends = np.vstack([other.start, other.end])
+    return (
+        abs(float(other.line.direction @ line.direction)) >= math.cos(params.collinear_angle)
+        and float(line.distance(ends).max()) <= params.collinear_offset
+    )
+
+
 def _collinear_run(segments: list[Segment], t: int, params: ExitParams) -> FloatArray:
     """The ends of segment ``t`` and of its neighbours in scan order that carry on its line
     across gaps narrower than an exit (``min_width``): one wall with holes in it, which the
     segmentation breaks at every hole."""
     line = segments[t].line
-    cos_collinear = math.cos(params.collinear_angle)
     run = [segments[t]]
     for step in (-1, 1):
         last, u = segments[t], t + step
         while 0 <= u < len(segments):
             other = segments[u]
-            ends = np.vstack([other.start, other.end])
             gap = min(
                 float(np.linalg.norm(e - f))
                 for e in (other.start, other.end)
                 for f in (last.start, last.end)
             )
-            if (
-                abs(float(other.line.direction @ line.direction)) < cos_collinear
-                or float(line.distance(ends).max()) > params.collinear_offset
-                or gap >= params.min_width
-            ):
+            if not _carries_on(line, other, params) or gap >= params.min_width:
                 break
             run.append(other)
             last, u = other, u + step
@@ -553,20 +554,14 @@ def pass_heading(heading: float, mouth: Mouth, params: EscapeParams) -> tuple[fl
     return min(sides, key=lambda h: abs(wrap_angle(heading - h))), FOOTPRINT_HALF_LENGTH
 
 
-def tilted(tilt: float, across: float, along: float) -> float:
-    """The footprint's half extent (m) across a mouth, turned ``tilt`` rad off the heading it
-    passes with, where its half extent is ``across`` across the mouth and ``along`` along it
-    (0.2 and 0.1 m facing the corridor; the other way round sideways)."""
-    return across * abs(math.cos(tilt)) + along * abs(math.sin(tilt))
-
-
 def turning_extent(tilt: float, across: float, along: float) -> float:
-    """The most the footprint's half extent across a mouth (m, ``tilted``) reaches while it
-    turns from ``tilt`` rad off its pass heading to that heading: the footprint is the same
-    turned half round, and its extent grows up to the half diagonal, at atan(along / across)."""
+    """The most the footprint's half extent across a mouth (m, ``footprint_extent``) reaches
+    while it turns from ``tilt`` rad off its pass heading to that heading: the footprint is the
+    same turned half round, and its extent grows up to the half diagonal, at atan(along /
+    across)."""
     folded = abs(wrap_angle(tilt)) % math.pi
     folded = min(folded, math.pi - folded)
-    return tilted(min(folded, math.atan2(along, across)), across, along)
+    return footprint_extent(min(folded, math.atan2(along, across)), across, along)
 
 
 def escape_target(

@@ -13,6 +13,7 @@ from common.geometry import (
     box_polygon,
     compose,
     footprint_clearance,
+    footprint_extent,
     point_in_polygon,
     point_segment_distance,
     polygon_segments,
@@ -456,3 +457,17 @@ def test_segment_distances_match_dense_sampling(first, second):
         for j, g in enumerate(second):
             ref = float(np.min(_dist_points_to_segment(xs, ys, *g)))
             assert ref - step / 2 - 1e-9 <= got[i, j] <= ref + 1e-9
+
+
+def test_the_footprints_extent_across_a_line_turned_off_it() -> None:
+    # 0.4 x 0.2 m: 0.2 m across facing the corridor, 0.1 m turned a quarter, the half
+    # diagonal sqrt(0.05) at atan(1/2), 0.3 / sqrt 2 on the diagonal; backwards as forwards
+    assert footprint_extent(0.0, 0.2, 0.1) == pytest.approx(0.2)
+    assert footprint_extent(math.pi / 2, 0.2, 0.1) == pytest.approx(0.1)
+    assert footprint_extent(math.atan2(1.0, 2.0), 0.2, 0.1) == pytest.approx(math.sqrt(0.05))
+    assert footprint_extent(math.pi / 4, 0.2, 0.1) == pytest.approx(0.3 / math.sqrt(2.0))
+    assert footprint_extent(math.pi, 0.2, 0.1) == pytest.approx(0.2)
+    # sideways
+    assert footprint_extent(-math.pi / 4, 0.1, 0.2) == pytest.approx(0.3 / math.sqrt(2.0))
+    # the defaults are facing the travel
+    assert footprint_extent(0.3) == footprint_extent(0.3, 0.2, 0.1)

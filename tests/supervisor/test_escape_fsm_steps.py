@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from common.geometry import footprint_extent
 from services.supervisor.escape import (
     EscapeFSM,
     EscapeParams,
@@ -17,7 +18,6 @@ from services.supervisor.escape import (
     Target,
     Verdict,
     escape_target,
-    tilted,
     turning_extent,
 )
 
@@ -104,28 +104,17 @@ def test_a_heading_error_exactly_the_narrow_tilt_is_still_aligned() -> None:
     assert entering
 
 
-def test_the_footprints_extent_across_a_mouth_turned_off_its_pass_heading() -> None:
-    # 0.4 x 0.2 m: 0.2 m across facing the corridor, 0.1 m turned a quarter, the half
-    # diagonal sqrt(0.05) at atan(1/2), 0.3 / sqrt 2 on the diagonal; backwards as forwards
-    assert tilted(0.0, 0.2, 0.1) == pytest.approx(0.2)
-    assert tilted(math.pi / 2, 0.2, 0.1) == pytest.approx(0.1)
-    assert tilted(math.atan2(1.0, 2.0), 0.2, 0.1) == pytest.approx(math.sqrt(0.05))
-    assert tilted(math.pi / 4, 0.2, 0.1) == pytest.approx(0.3 / math.sqrt(2.0))
-    assert tilted(math.pi, 0.2, 0.1) == pytest.approx(0.2)
-    assert tilted(-math.pi / 4, 0.1, 0.2) == pytest.approx(0.3 / math.sqrt(2.0))  # sideways
-
-
 def test_the_most_extent_across_on_the_turn_to_the_pass_heading() -> None:
     # facing the corridor (0.2 across, 0.1 along): from 0.3 rad the extent only shrinks; from
     # the diagonal or a quarter turn it passes the half diagonal on the way, at atan(1/2)
-    assert turning_extent(0.3, 0.2, 0.1) == pytest.approx(tilted(0.3, 0.2, 0.1))
+    assert turning_extent(0.3, 0.2, 0.1) == pytest.approx(footprint_extent(0.3, 0.2, 0.1))
     assert turning_extent(math.pi / 4, 0.2, 0.1) == pytest.approx(math.sqrt(0.05))
     assert turning_extent(math.pi / 2, 0.2, 0.1) == pytest.approx(math.sqrt(0.05))
     # half round is the same footprint: from pi - 0.3 as from 0.3, and the same either way
-    assert turning_extent(math.pi - 0.3, 0.2, 0.1) == pytest.approx(tilted(0.3, 0.2, 0.1))
-    assert turning_extent(-0.3, 0.2, 0.1) == pytest.approx(tilted(0.3, 0.2, 0.1))
+    assert turning_extent(math.pi - 0.3, 0.2, 0.1) == pytest.approx(footprint_extent(0.3, 0.2, 0.1))
+    assert turning_extent(-0.3, 0.2, 0.1) == pytest.approx(footprint_extent(0.3, 0.2, 0.1))
     # sideways (0.1 across, 0.2 along): it grows up to atan(2) = 1.107 rad
-    assert turning_extent(1.0, 0.1, 0.2) == pytest.approx(tilted(1.0, 0.1, 0.2))
+    assert turning_extent(1.0, 0.1, 0.2) == pytest.approx(footprint_extent(1.0, 0.1, 0.2))
     assert turning_extent(1.3, 0.1, 0.2) == pytest.approx(math.sqrt(0.05))
 
 
