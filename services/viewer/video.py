@@ -2,8 +2,9 @@
 ``mp4v`` writer gives MPEG-4 Part 2, which they do not).
 
 Frames are BGR images of one size; an odd width or height is padded by one white column or row,
-because H.264's 4:2:0 colour needs even sides. One encoder thread, so that the same frames give
-the same file (a replay's video can be compared with the live one, frame for frame).
+because H.264's 4:2:0 colour needs even sides. One encoder thread and no macroblock tree, so that
+the same frames give the same file (a replay's video can be compared with the live one, frame
+for frame).
 """
 
 from __future__ import annotations
@@ -35,7 +36,14 @@ class VideoFile:
         stream = self._container.add_stream("libx264", rate=rate)
         stream.width, stream.height = self.padded
         stream.pix_fmt = "yuv420p"
-        stream.codec_context.options = {"crf": "23", "preset": "fast", "threads": "1"}
+        # no macroblock tree: its lookahead gave one of a few files for the same frames,
+        # depending on what the process's heap held before
+        stream.codec_context.options = {
+            "crf": "23",
+            "preset": "fast",
+            "threads": "1",
+            "x264-params": "mbtree=0",
+        }
         stream.codec_context.thread_count = 1
         self._stream = stream
 

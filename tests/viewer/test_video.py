@@ -9,7 +9,9 @@ import av
 import numpy as np
 import pytest
 
+from common.render import MapFrame, Scene, render_map
 from services.viewer.video import VideoFile
+from worlds import load_world
 
 RED = (0, 0, 255)  # BGR
 
@@ -63,9 +65,10 @@ def test_the_index_comes_first_and_the_encoder_runs_as_set(tmp_path):
     write(path, (32, 32), 2)
     data = path.read_bytes()
     assert 0 <= data.find(b"moov") < data.find(b"mdat")  # +faststart: playable while loading
-    # x264 writes its settings into the stream: crf 23, one thread, and the "fast" preset's
-    # ref=2, subme=6, me=hex
-    for setting in (b"crf=23.0", b"threads=1", b"ref=2", b"subme=6", b"me=hex", b"rc=crf"):
+    # x264 writes its settings into the stream: crf 23, one thread, no macroblock tree, and
+    # the "fast" preset's ref=2, subme=6, me=hex
+    settings = (b"crf=23.0", b"threads=1", b"mbtree=0", b"ref=2", b"subme=6", b"me=hex", b"rc=crf")
+    for setting in settings:
         assert setting in data, setting
 
 
@@ -80,3 +83,35 @@ def test_a_path_that_cannot_be_written_is_refused_at_once(tmp_path, where):
     path = tmp_path / where  # a folder that is not there, and a folder itself
     with pytest.raises(ValueError, match=f"cannot write {path}"):
         VideoFile(path, 10.0, (64, 48))
+
+
+def stir(rng, sizes):
+    # arrays of these sizes filled with noise, all held, then freed: the heap left otherwise
+    held = [rng.integers(0, 255, size=int(size), dtype=np.uint8) for size in sizes]
+    return len(held)
+
+
+def test_the_same_map_frames_give_the_same_file_whatever_the_heap_held(tmp_path):
+    # the viewer's own frames (the hospital's map, 720 px wide, the robot moving), encoded
+    # again and again with the heap stirred in between: with its macroblock-tree rate control
+    # on, x264 gave one of a few files for the same frames
+    world = load_world("hospital")
+    frame = MapFrame.around(world, 720)
+    assert world.sim.start is not None
+    x, y = world.sim.start.x, world.sim.start.y
+    images = [
+        render_map(Scene(world=world, truth=(x + 0.3 * k, y, 0.1 * k)), frame) for k in range(40)
+    ]
+    rng = np.random.default_rng(0)
+    for image in images:  # grain, as a camera's: the encoder has more to weigh
+        image[:] = np.clip(image + rng.integers(-8, 9, image.shape), 0, 255)
+    files = set()
+    for run in range(8):
+        stir(rng, rng.integers(1e3, 3e6, 30))
+        video = VideoFile(tmp_path / f"{run}.mp4", 10.0, frame.size)
+        for image in images:
+            video.write(image)
+            stir(rng, [200_000] * (run % 3))
+        video.close()
+        files.add((tmp_path / f"{run}.mp4").read_bytes())
+    assert len(files) == 1
