@@ -427,6 +427,31 @@ def find_exits_by_slopes(segments: list[Segment], params: ExitParams = ExitParam
     return sorted(mouths, key=lambda m: float(np.linalg.norm(m.mid)))
 
 
+def _jambs(
+    segments: list[Segment], j: int, params: ExitParams
+) -> list[tuple[int, FloatArray, FloatArray, int]]:
+    """The jambs that may bound the break between segments ``j`` and ``j + 1``, each as (its
+    wall, the jamb, the wall's other end, the segment across the break): the end of either
+    segment; and the end of the wall before a piece shorter than an exit that a hole parts
+    from it (a gap wider than ``break_distance``, narrower than ``min_width``). Such a piece is
+    a corridor's side wall seen through a hole near the room's corner, not the jamb's wall."""
+    a, b = segments[j], segments[j + 1]
+    found = [(j, a.end, a.start, j + 1), (j + 1, b.start, b.end, j)]
+    if j >= 1 and _past_hole(segments[j - 1].end, a.start, a, params):
+        found.append((j - 1, segments[j - 1].end, segments[j - 1].start, j + 1))
+    if j + 2 < len(segments) and _past_hole(segments[j + 2].start, b.end, b, params):
+        found.append((j + 2, segments[j + 2].start, segments[j + 2].end, j))
+    return found
+
+
+def _past_hole(end: FloatArray, next_to: FloatArray, piece: Segment, params: ExitParams) -> bool:
+    """Whether ``piece`` is shorter than an exit, and a hole narrower than one lies between a
+    wall's ``end`` and the piece's end ``next_to`` (the next point in scan order)."""
+    length = float(np.linalg.norm(piece.end - piece.start))
+    gap = float(np.linalg.norm(end - next_to))
+    return length < params.min_width and params.break_distance < gap < params.min_width
+
+
 def find_exits(
     segments: list[Segment], params: ExitParams = ExitParams(), points: FloatArray | None = None
 ) -> list[Mouth]:
@@ -441,7 +466,7 @@ def find_exits(
         a, b = segments[j], segments[j + 1]
         if float(np.linalg.norm(b.start - a.end)) <= params.break_distance:
             continue
-        for s, p, other_end, across in ((j, a.end, a.start, j + 1), (j + 1, b.start, b.end, j)):
+        for s, p, other_end, across in _jambs(segments, j, params):
             if float(np.linalg.norm(p)) > params.max_jamb_range:
                 continue
             outward = (p - other_end) / max(float(np.linalg.norm(p - other_end)), 1e-9)

@@ -555,3 +555,25 @@ def test_find_exits_takes_a_mouth_only_as_wide_as_its_points_leave_it() -> None:
     assert find_exits([left, right], DEFAULT)[0].width == pytest.approx(1.0)  # without points
     longer = np.column_stack([np.linspace(2.05, 2.65, 13), np.full(13, 1.0)])
     assert find_exits([left, right], DEFAULT, longer) == []
+
+
+def test_a_piece_seen_through_a_hole_beside_the_jamb_leaves_the_jamb_on_the_room_wall() -> None:
+    # the room wall x = 2 up to (2, 0.7), a 0.28 m hole (break_distance 0.12 < 0.28 < min_width
+    # 0.42), through it 0.2 m of the corridor's side wall y = 0.9, then the break to the room's
+    # wall y = 2.2 running on into the corridor: the mouth is the room wall's, from its end
+    # (2, 0.7) to where y = 2.2 meets x = 2, 1.5 m on
+    room, piece = wall((2.0, -3.0), (2.0, 0.7)), wall((2.2, 0.9), (2.0, 0.9))
+    across = wall((5.0, 2.2), (1.0, 2.2))
+    assert_mouths(find_exits([room, piece, across], DEFAULT), [((2.0, 0.7), (2.0, 2.2), EAST)])
+    # mirrored in y (the piece after the break in scan order): the same mouth from below
+    mirrored = [wall((1.0, -2.2), (5.0, -2.2)), wall((2.0, -0.9), (2.2, -0.9))]
+    mirrored.append(wall((2.0, -0.7), (2.0, 3.0)))
+    assert_mouths(find_exits(mirrored, DEFAULT), [((2.0, -0.7), (2.0, -2.2), EAST)])
+    # a piece as long as an exit is wide is a wall of its own: no mouth from the room wall's
+    # end (the piece and y = 2.2 side by side would be a corridor: not with min_overlap 1 m)
+    longer = wall((2.42, 0.9), (2.0, 0.9))
+    assert find_exits([room, longer, across], ExitParams(min_overlap=1.0)) == []
+    # the hole is sqrt(0.08) = 0.283 m: with break_distance 0.29 it is no hole, and with
+    # min_width 0.28 it may be an exit itself; either way the piece's end is no jamb
+    for params in (ExitParams(break_distance=0.29), ExitParams(min_width=0.28)):
+        assert find_exits([room, piece, across], params) == []
