@@ -497,6 +497,11 @@ class EscapeParams(StrictModel):
     # rad turned on the spot to see behind at the start (the laser covers 4 of 2 pi; the seed
     # turned 2 pi)
     scan_turn: float = Field(2.4, gt=0, le=2 * math.pi)
+    # m: ... towards the field of view's edge whose last ``edge_window`` rad of beams reach this
+    # much further (median) than the other's: the room goes on past it, and an exit seen there
+    # edge-on comes into view with the first radians; else to the left. 0: always to the left
+    open_edge: float = Field(1.0, ge=0)
+    edge_window: float = Field(0.3, gt=0)
     update_until: float = -0.6  # refine the mouth from new scans until this close to it
     line_up: float = 0.05  # lateral slack (m) beyond which the robot is not lined up
     turn_room: float = 0.1  # m to spare on each side to turn inside a mouth
@@ -706,6 +711,7 @@ class EscapeFSM:
     look: float | None = None  # the heading of the sweep under way (``look_heading``)
     explore: tuple[float, FloatArray] | None = None  # since when, and where, exploring heads
     turned: float = 0.0  # rad turned so far in INITIALIZING
+    turn_side: int = 1  # which way INITIALIZING turns: +1 to the left, -1 to the right
     heading: float | None = None  # the heading of the last scan
     trail: list[FloatArray] = field(default_factory=list)  # the last positions, oldest first
     _progress: tuple[float, float] = (0.0, math.inf)  # (when, how far from the goal) last gained
@@ -829,6 +835,7 @@ class EscapeFSM:
         verdict: Verdict = "unknown",
         middle: float | None = None,
         walls: bool = True,
+        open_side: int = 0,
     ) -> Target:
         """One scan: ``mouths`` (odometry frame) seen now, ``centroid`` of the scan points,
         whether the scan shows a wall before the mouth the robot is heading for, and what a look
@@ -838,8 +845,11 @@ class EscapeFSM:
         to a mouth not yet seen to be an exit, and while exploring, the robot looks where the
         laser has not looked yet (``look_heading``). Inside the corridor, ``middle`` (where the
         laser sees its middle, ``corridor_middle``) re-centres the chosen mouth. ``walls``:
-        whether the scan shows a wall ahead (``reached = "no_walls"``)."""
+        whether the scan shows a wall ahead (``reached = "no_walls"``). ``open_side``: the edge
+        of the view the room goes on past (``open_edge_side``), which the first turn takes."""
         position = np.array(pose[:2])
+        if self.state == "INITIALIZING" and self.heading is None and open_side:
+            self.turn_side = open_side
         self._observe(pose, position)
         if self.params.targeting == "detected":
             chosen = self._detected(stamp, pose, mouths, walls)
@@ -955,10 +965,11 @@ class EscapeFSM:
                 self._go(stamp, "EXPLORING")
             else:
                 # aim at the turn's end once it is less than half a turn away
+                side = self.turn_side
                 if left > MAX_TURN_AHEAD:
-                    return Target(pose[0], pose[1], wrap_angle(pose[2] + 1.5))
+                    return Target(pose[0], pose[1], wrap_angle(pose[2] + side * 1.5))
                 if self.turn_goal is None:
-                    self.turn_goal = wrap_angle(pose[2] - self.turned + self.params.scan_turn)
+                    self.turn_goal = wrap_angle(pose[2] + side * left)
                 return Target(pose[0], pose[1], self.turn_goal)
         if self.params.explore == "straight":
             return self._explore_straight(pose)
@@ -1128,7 +1139,22 @@ def decide(
     inside = chosen is not None and float(-chosen.mid @ chosen.normal) > fsm.params.in_mouth
     middle = corridor_middle(points, chosen) if chosen is not None and inside else None
     walls = fsm.params.reached != "no_walls" or walls_ahead(segments)
-    return fsm.update(stamp, pose, mouths, centroid, blocked, verdict, middle, walls)
+    side = open_edge_side(scan, fsm.params.edge_window, fsm.params.open_edge)
+    return fsm.update(stamp, pose, mouths, centroid, blocked, verdict, middle, walls, side)
+
+
+def open_edge_side(scan: Beams, window: float, margin: float) -> int:
+    """The edge of the laser's view the room goes on past: +1 the left (the last ``window``
+    rad of beams), -1 the right, when the median reach there is ``margin`` m longer than at the
+    other edge; 0 when neither is (or ``margin`` is 0)."""
+    if margin <= 0:
+        return 0
+    lo, hi = float(scan.angles.min()), float(scan.angles.max())
+    right = float(np.median(scan.reach[scan.angles <= lo + window]))
+    left = float(np.median(scan.reach[scan.angles >= hi - window]))
+    if left >= right + margin:
+        return 1
+    return -1 if right >= left + margin else 0
 
 
 def walls_ahead(segments: list[Segment]) -> bool:

@@ -28,6 +28,7 @@ from services.supervisor.escape import (
     looked_along,
     max_tilt,
     mouth_blocked,
+    open_edge_side,
     perceive,
     seed_case,
     sees_through,
@@ -463,6 +464,35 @@ def test_initializing_turns_its_scan_turn_in_all_then_explores():
     assert fsm._not_executing(0.3, (1.0, 2.0, 2.8), np.array([5.0, 5.0])) == Target(1.0, 2.0, 2.8)
 
 
+def test_the_first_turn_takes_the_edge_of_the_view_the_room_goes_on_past():
+    # 1001 beams from -2 to +2 rad, 0.004 rad apart: 76 within 0.3 rad of either edge
+    angles = np.linspace(-2.0, 2.0, 1001)
+
+    def beams(left: float, right: float) -> Beams:
+        reach = np.full(len(angles), 2.0)
+        reach[angles >= 1.7] = left
+        reach[angles <= -1.7] = right
+        return Beams(reach, angles, np.ones(len(angles), dtype=bool), np.zeros((0, 2)), None)
+
+    assert open_edge_side(beams(2.0, 5.0), 0.3, 1.0) == -1  # the right edge reaches 3 m further
+    assert open_edge_side(beams(5.0, 2.0), 0.3, 1.0) == 1
+    assert open_edge_side(beams(3.0, 2.0), 0.3, 1.0) == 1  # exactly the margin further
+    assert open_edge_side(beams(2.99, 2.0), 0.3, 1.0) == 0  # less: neither
+    assert open_edge_side(beams(2.0, 5.0), 0.3, 0.0) == 0  # margin 0: no choice
+    # a window of 0.2 rad sees only the far beams on the right; one of 1 rad takes in 0.7 rad
+    # of 2 m beams more on either side (medians 2 m): neither edge
+    assert open_edge_side(beams(2.0, 5.0), 0.2, 1.0) == -1
+    assert open_edge_side(beams(2.0, 5.0), 1.0, 1.0) == 0
+    # the state machine turns the way the first scan says, all its scan_turn, then explores
+    fsm = EscapeFSM(EscapeParams(scan_turn=2.4))
+    target = fsm.update(0.0, (1.0, 2.0, 0.5), [], None, open_side=-1)
+    assert fsm.turn_side == -1 and target == Target(1.0, 2.0, pytest.approx(0.5 - 2.4))
+    fsm.update(0.1, (1.0, 2.0, -0.5), [], None, open_side=1)  # later scans do not change it
+    assert fsm.turn_side == -1 and fsm.turned == pytest.approx(1.0)
+    # a scan with no open edge leaves the left
+    assert EscapeFSM().update(0.0, (0.0, 0.0, 0.0), [], None).a == pytest.approx(2.4)
+
+
 def small_exit_scan() -> Beams:
     core = SimCore(load_world("escape_small_exit"), seed=0)
     tick = core.observe()
@@ -681,7 +711,7 @@ def test_decide_hands_the_state_machine_what_it_perceives():
     mouths, centroid = perceive(scan.points, scan.indices, pose, scan=scan, segments=segments)
     spy = Spy()
     decide(spy, 2.0, pose, scan)
-    stamp, got_pose, got_mouths, got_centroid, blocked, verdict, middle, walls = spy.args
+    stamp, got_pose, got_mouths, got_centroid, blocked, verdict, middle, walls, side = spy.args
     assert (stamp, got_pose, blocked, verdict, middle, walls) == (
         2.0,
         pose,
@@ -690,6 +720,11 @@ def test_decide_hands_the_state_machine_what_it_perceives():
         None,
         True,
     )
+    # the open edge: the medians of the beams within 0.3 rad of either edge (+-2 rad), worked
+    # out here beam by beam from the ranges
+    left = np.median([r for r, a in zip(scan.reach, scan.angles, strict=True) if a >= 2.0 - 0.3])
+    right = np.median([r for r, a in zip(scan.reach, scan.angles, strict=True) if a <= -1.7])
+    assert side == (1 if left >= right + 1.0 else -1 if right >= left + 1.0 else 0)
     assert [m.verdict for m in got_mouths] == [m.verdict for m in mouths]
     np.testing.assert_allclose(got_centroid, centroid)
     # a mouth chosen ahead: whether it is blocked and what a look through it shows, in the
