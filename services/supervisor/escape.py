@@ -716,6 +716,11 @@ class EscapeFSM:
     trail: list[FloatArray] = field(default_factory=list)  # the last positions, oldest first
     _progress: tuple[float, float] = (0.0, math.inf)  # (when, how far from the goal) last gained
 
+    @property
+    def choosing_turn(self) -> bool:
+        """Whether the next scan is the first, which picks the first turn's side."""
+        return self.state == "INITIALIZING" and self.heading is None
+
     def _dead(self, mouth: Mouth) -> bool:
         """Whether ``mouth`` is one seen to be a dead end: near it and as wide (a wrong, wider
         estimate that overlaps a real exit must not rule that exit out)."""
@@ -848,7 +853,7 @@ class EscapeFSM:
         whether the scan shows a wall ahead (``reached = "no_walls"``). ``open_side``: the edge
         of the view the room goes on past (``open_edge_side``), which the first turn takes."""
         position = np.array(pose[:2])
-        if self.state == "INITIALIZING" and self.heading is None and open_side:
+        if self.choosing_turn and open_side:
             self.turn_side = open_side
         self._observe(pose, position)
         if self.params.targeting == "detected":
@@ -1139,7 +1144,9 @@ def decide(
     inside = chosen is not None and float(-chosen.mid @ chosen.normal) > fsm.params.in_mouth
     middle = corridor_middle(points, chosen) if chosen is not None and inside else None
     walls = fsm.params.reached != "no_walls" or walls_ahead(segments)
-    side = open_edge_side(scan, fsm.params.edge_window, fsm.params.open_edge)
+    # only the first scan picks the turn's side: no medians on every scan after it
+    params = fsm.params
+    side = open_edge_side(scan, params.edge_window, params.open_edge) if fsm.choosing_turn else 0
     return fsm.update(stamp, pose, mouths, centroid, blocked, verdict, middle, walls, side)
 
 

@@ -724,7 +724,11 @@ def test_decide_hands_the_state_machine_what_it_perceives():
     # out here beam by beam from the ranges
     left = np.median([r for r, a in zip(scan.reach, scan.angles, strict=True) if a >= 2.0 - 0.3])
     right = np.median([r for r, a in zip(scan.reach, scan.angles, strict=True) if a <= -1.7])
-    assert side == (1 if left >= right + 1.0 else -1 if right >= left + 1.0 else 0)
+    assert side == (1 if left >= right + 1.0 else -1 if right >= left + 1.0 else 0) != 0
+    # after the first scan the side is picked: none handed on
+    spy.heading = 0.1
+    decide(spy, 2.1, pose, scan)
+    assert spy.args[8] == 0
     assert [m.verdict for m in got_mouths] == [m.verdict for m in mouths]
     np.testing.assert_allclose(got_centroid, centroid)
     # a mouth chosen ahead: whether it is blocked and what a look through it shows, in the
