@@ -101,6 +101,11 @@ class FieldParams(StrictModel):
     # the laser's view (a turn to face a travel behind takes 1 s or more); 1: none (the seed's)
     blind_scale: float = Field(0.6, gt=0, le=1)
     blind_angle: float = Field(2.0, gt=0)  # rad: the laser's edge
+    # s: laser points this recent, within ``memory_reach`` (m) of the robot, stay in the field
+    # once they lie behind the laser's view (``recall``): the wall beside and behind the robot
+    # that a turn or the diagonal puts in the blind sector; 0: the current scan alone (the seed's)
+    memory_s: float = Field(0.0, ge=0)
+    memory_reach: float = Field(1.0, gt=0)
 
     @model_validator(mode="after")
     def _influence_beyond_d_min_t(self) -> FieldParams:
@@ -315,6 +320,61 @@ def diagonal_error(
     return errors[side], side
 
 
+@dataclass(frozen=True)
+class Memory:
+    """Laser points of earlier scans (``points``, the frame of the poses given to ``step``,
+    m) and the stamps (s) of the scans they came from."""
+
+    points: FloatArray
+    stamps: FloatArray
+
+    @classmethod
+    def empty(cls) -> Memory:
+        return cls(np.zeros((0, 2)), np.zeros(0))
+
+
+def to_robot(points: FloatArray, pose: tuple[float, float, float]) -> FloatArray:
+    """``points`` (N, 2) of ``pose``'s frame in the robot frame at ``pose``."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.asarray((points - np.array(pose[:2])) @ np.array([[c, -s], [s, c]]))
+
+
+def to_frame(points: FloatArray, pose: tuple[float, float, float]) -> FloatArray:
+    """Robot-frame ``points`` (N, 2) at ``pose`` in ``pose``'s frame."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.asarray(points @ np.array([[c, s], [-s, c]]) + np.array(pose[:2]))
+
+
+def recall(
+    memory: Memory,
+    stamp: float,
+    pose: tuple[float, float, float],
+    points: FloatArray,
+    params: FieldParams,
+) -> tuple[FloatArray, Memory]:
+    """The remembered points (robot frame at ``pose``) that the scan of ``stamp`` (s) cannot
+    see: behind ``blind_angle``, within ``memory_reach`` and ``memory_s``; and the memory to
+    keep: those, and this scan's ``points`` (robot frame) within reach.
+
+    The laser sees +-2 rad, so on the diagonal the flank on the travel's side lies in the
+    blind sector from about 70 degrees off the travel back; a remembered wall there still
+    pushes, and a turn still sees the jamb its rear corner would swing into."""
+    if params.memory_s <= 0:
+        return np.zeros((0, 2)), memory
+    local = to_robot(memory.points, pose)
+    keep = (
+        (stamp - memory.stamps <= params.memory_s)
+        & (np.hypot(local[:, 0], local[:, 1]) <= params.memory_reach)
+        & (np.abs(np.arctan2(local[:, 1], local[:, 0])) > params.blind_angle)
+    )
+    near = np.hypot(points[:, 0], points[:, 1]) <= params.memory_reach
+    kept = Memory(
+        np.vstack([memory.points[keep], to_frame(points[near], pose)]),
+        np.concatenate([memory.stamps[keep], np.full(int(near.sum()), stamp)]),
+    )
+    return local[keep], kept
+
+
 @dataclass
 class PotentialField:
     """Potential-field controller with its filter state; ``step`` runs once per scan."""
@@ -324,6 +384,7 @@ class PotentialField:
     last_goal: tuple[float, float] | None = None
     switches: list[float] = field(default_factory=list)
     side: int = 0  # the diagonal's side of the last step (``diagonal_error``), 0 before any
+    memory: Memory = field(default_factory=Memory.empty)  # earlier scans' points (``recall``)
 
     def _alpha(self, stamp: float, goal: tuple[float, float]) -> float:
         if self.last_goal is not None and math.dist(goal, self.last_goal) > self.params.switch_jump:
@@ -347,6 +408,9 @@ class PotentialField:
         """Command ``(vx, vy, va)`` from the odometry ``pose``, an odometry-frame ``goal`` and the
         scan ``points`` (robot frame); ``look`` is the heading (odometry frame) to hold on the
         way, None to face the travel. No goal: stand still."""
+        behind, self.memory = recall(self.memory, stamp, pose, points, self.params)
+        if len(behind):
+            points = np.vstack([points, behind])
         if goal is None:
             return (0.0, 0.0, 0.0), Fields(np.zeros(2), np.zeros(2), np.zeros(2), math.inf)
         gx, gy, ga = relative(pose, goal)
