@@ -101,6 +101,10 @@ class FieldParams(StrictModel):
     # the laser's view (a turn to face a travel behind takes 1 s or more); 1: none (the seed's)
     blind_scale: float = Field(0.6, gt=0, le=1)
     blind_angle: float = Field(2.0, gt=0)  # rad: the laser's edge
+    # what the diagonal is set against, given the path's direction ahead (``step``'s ``way``):
+    # "path", that direction, so that a corner is turned by swapping the diagonal's side with
+    # the heading held; "travel", the filtered travel, which the heading follows round a corner
+    diagonal_to: Literal["path", "travel"] = "travel"
     # s: laser points this recent, within ``memory_reach`` (m) of the robot, stay in the field
     # once they lie behind the laser's view (``recall``): the wall beside and behind the robot
     # that a turn or the diagonal puts in the blind sector; 0: the current scan alone (the seed's)
@@ -404,10 +408,12 @@ class PotentialField:
         goal: tuple[float, float, float] | None,
         points: FloatArray,
         look: float | None = None,
+        way: float | None = None,
     ) -> tuple[tuple[float, float, float], Fields]:
         """Command ``(vx, vy, va)`` from the odometry ``pose``, an odometry-frame ``goal`` and the
         scan ``points`` (robot frame); ``look`` is the heading (odometry frame) to hold on the
-        way, None to face the travel. No goal: stand still."""
+        way, None to face the travel; ``way``, the path's direction (rad, the pose's frame) at
+        the goal, if it is a point on a path (``diagonal_to``). No goal: stand still."""
         behind, self.memory = recall(self.memory, stamp, pose, points, self.params)
         if len(behind):
             points = np.vstack([points, behind])
@@ -440,7 +446,7 @@ class PotentialField:
             repulsive, d_min = repulsive_field(points, travel, self.params, horizon)
         scale = min(1.0, distance / self.params.slow_down)
         v = combine(smoothed * scale, repulsive, d_min, self.params)
-        error = self._heading_error(smoothed, travel, pose, look, points, distance)
+        error = self._heading_error(smoothed, travel, pose, look, points, distance, way)
         nearest = nearest_to_footprint(points)
         va = float(np.clip(turn_gain(nearest, self.params) * error, -MAX_VA, MAX_VA))
         va = turn_guard(points, nearest, va, self.params)
@@ -457,12 +463,14 @@ class PotentialField:
         look: float | None,
         points: FloatArray,
         distance: float,
+        way: float | None,
     ) -> float:
         """The heading error (rad) to turn by: to the look heading (``look_error``), else to
         the travel (``smoothed``, or its unit vector ``travel_unit``) or off it
         (``travel_offset``, ``diagonal_error``); off it, none within
         ``slow_down`` of the goal (``distance``, m), where the travel's direction is noise and
-        a turn would only swing the footprint's corners out."""
+        a turn would only swing the footprint's corners out. The diagonal is set against the
+        path's direction ``way`` (pose frame) where given and ``diagonal_to`` says so."""
         travel = math.atan2(smoothed[1], smoothed[0])
         if look is not None or self.params.heading == "travel":
             return wrap_angle(
@@ -475,8 +483,9 @@ class PotentialField:
         if distance < self.params.slow_down:
             return 0.0
         left, right = flanks(points, travel_unit, self.params.narrow_reach)
+        along = way is not None and self.params.diagonal_to == "path"
         error, self.side = diagonal_error(
-            travel,
+            wrap_angle(way - pose[2]) if along and way is not None else travel,
             self.side,
             self.params.side_switch,
             travel_offset(left, right, self.params),

@@ -146,11 +146,17 @@ def follow_target(
     """Where the field pulls (world frame): the goal and its heading within ``direct_radius``
     of it, else the rope's target on ``path`` (the planner's path for this goal, the fine or the
     coarse rope); None, to stand, when there is no such path of two points or more."""
-    if math.hypot(goal[0] - position[0], goal[1] - position[1]) <= params.direct_radius:
+    if not on_rope(position, goal, params):
         return goal
     if path is None or len(path) < 2:
         return None
     return rope_target(path, position, params.fine_length if fine else params.coarse_length)
+
+
+def on_rope(position: FloatArray, goal: tuple[float, float, float], params: RopeParams) -> bool:
+    """Whether the robot at ``position`` follows the rope (farther than ``direct_radius``, m,
+    from the goal), not the goal itself: a rope target's heading is the path's direction."""
+    return math.hypot(goal[0] - position[0], goal[1] - position[1]) > params.direct_radius
 
 
 def face_goal(

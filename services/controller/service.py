@@ -30,6 +30,7 @@ from services.controller.rope import (
     face_goal,
     follow_target,
     hospital_mode,
+    on_rope,
     repel_command,
     stop_distance,
     turn_on_spot,
@@ -147,8 +148,9 @@ class ControllerService(ScanService[ControllerConfig]):
         target: tuple[float, float, float] | None,
         points: Any,
         look: float | None = None,
+        way: float | None = None,
     ) -> tuple[float, float, float]:
-        command, fields = self.algorithm.step(scan.stamp, pose, target, points, look)
+        command, fields = self.algorithm.step(scan.stamp, pose, target, points, look, way)
         if not self.debug_wanted("fields"):
             return command
         self.fields = {
@@ -189,17 +191,19 @@ class ControllerService(ScanService[ControllerConfig]):
             return (0.0, 0.0, 0.0)
         path = self.paths.get()
         ours = path is not None and path.goal_id == goal.id
+        position, end = np.array(pose[:2]), (goal.x, goal.y, goal.a)
         target = follow_target(
-            np.array(pose[:2]),
-            (goal.x, goal.y, goal.a),
+            position,
+            end,
             path.points if ours and path is not None else None,
             ours and path is not None and path.fine,
             rope,
         )
         if target is None:
             return (0.0, 0.0, 0.0)
-        look = face_goal(np.array(pose[:2]), (goal.x, goal.y, goal.a), rope)
-        command = self._field(scan, pose, target, points, look)
+        look = face_goal(position, end, rope)
+        way = target[2] if on_rope(position, end, rope) else None
+        command = self._field(scan, pose, target, points, look, way)
         if blocked_ahead(points, command[:2], stop_distance(command[:2], rope)):
             self.emergency_stops += 1
             if scan.stamp - self.last_stop_event >= STOP_EVENT_EVERY_S:

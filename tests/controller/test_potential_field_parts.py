@@ -309,3 +309,25 @@ def test_no_turn_that_swings_a_corner_into_a_point_it_is_clear_of_now():
     assert command[2] == 0.0 and command[0] != 0.0
     free = guarded.model_copy(update={"turn_margin": 0.0})
     assert PotentialField(free).step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), point, 1.0)[0][2] > 0
+
+
+def test_midway_round_a_corner_the_paths_direction_holds_the_heading_the_travel_turns():
+    # the travel straight ahead (goal along +x), the diagonal on side -1 (the travel to the
+    # robot's right): against the travel, side -1 wants a 45 degree turn left and side +1 as
+    # much to the right, so the side stays and the robot turns left at MAX_VA (6 rad/s per rad
+    # * pi / 4, clipped); against the path's next leg, 45 degrees left (``way``), side +1 puts
+    # it on the diagonal as the robot stands: no turn
+    travel = PotentialField(FieldParams(diagonal_to="travel"), side=-1)
+    va = travel.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), NOTHING, way=math.pi / 4)[0][2]
+    assert travel.side == -1 and va == pytest.approx(MAX_VA)
+    path = PotentialField(FieldParams(diagonal_to="path"), side=-1)
+    va = path.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), NOTHING, way=math.pi / 4)[0][2]
+    assert path.side == 1 and va == pytest.approx(0.0, abs=1e-9)
+    # the way is in the pose's frame: the same corner seen from a robot turned by 1 rad
+    turned = PotentialField(FieldParams(diagonal_to="path"), side=-1)
+    pose, goal = (0.0, 0.0, 1.0), (5 * math.cos(1.0), 5 * math.sin(1.0), 0.0)
+    va = turned.step(0.0, pose, goal, NOTHING, way=1.0 + math.pi / 4)[0][2]
+    assert turned.side == 1 and va == pytest.approx(0.0, abs=1e-9)
+    # no way given (the escape mission, or straight to the goal): the travel decides
+    free = PotentialField(FieldParams(diagonal_to="path"), side=-1)
+    assert free.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), NOTHING)[0][2] == pytest.approx(MAX_VA)
