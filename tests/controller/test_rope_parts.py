@@ -16,6 +16,7 @@ from services.controller.rope import (
     follow_target,
     footprint_distance,
     hospital_mode,
+    on_rope,
     repel_command,
     rope_target,
     turn_on_spot,
@@ -139,6 +140,10 @@ def test_the_goal_itself_within_the_direct_radius_including_its_edge():
     # measured in both axes: (3, 0.5) is 0.5 m from the goal, (2.7, 0.41) more
     assert follow_target(np.array([3.0, 0.5]), goal, None, True, params) == goal
     assert follow_target(np.array([2.7, 0.41]), goal, None, True, params) is None
+    # on the rope exactly where the goal is not the target: its heading is the path's
+    assert not on_rope(np.array([2.5, 0.0]), goal, params)
+    assert not on_rope(np.array([3.0, 0.5]), goal, params)
+    assert on_rope(np.array([2.7, 0.41]), goal, params)
 
 
 def test_the_goals_heading_is_held_on_the_face_radius_too():
