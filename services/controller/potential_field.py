@@ -110,6 +110,9 @@ class FieldParams(StrictModel):
     # that a turn or the diagonal puts in the blind sector; 0: the current scan alone (the seed's)
     memory_s: float = Field(0.0, ge=0)
     memory_reach: float = Field(1.0, gt=0)
+    # s: the escape mission's memory_s, if not ``memory_s``: in a corridor barely wider than
+    # the diagonal's strip the remembered walls behind prolong the side pushes' zigzag
+    escape_memory_s: float | None = Field(None, ge=0)
 
     @model_validator(mode="after")
     def _influence_beyond_d_min_t(self) -> FieldParams:
@@ -118,6 +121,19 @@ class FieldParams(StrictModel):
                 f"influence ({self.influence}) must be larger than d_min_t ({self.d_min_t})"
             )
         return self
+
+
+def for_mission(params: FieldParams, mission: Literal["escape", "hospital"]) -> FieldParams:
+    """The field's parameters in ``mission``: the escape room's own ``escape_influence`` and
+    ``escape_memory_s`` where they are set."""
+    if mission != "escape":
+        return params
+    update: dict[str, float] = {}
+    if params.escape_influence is not None:
+        update["influence"] = params.escape_influence
+    if params.escape_memory_s is not None:
+        update["memory_s"] = params.escape_memory_s
+    return params.model_copy(update=update)
 
 
 @dataclass(frozen=True)

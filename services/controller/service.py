@@ -23,7 +23,7 @@ from common.geometry import compose, relative
 from common.messages import Goal, Odometry, Path, PoseEstimate, Scan, Twist
 from common.service import ScanService, Service
 from common.session import SessionOptions
-from services.controller.potential_field import CONTROLLERS, FieldParams
+from services.controller.potential_field import CONTROLLERS, FieldParams, for_mission
 from services.controller.rope import (
     RopeParams,
     blocked_ahead,
@@ -67,9 +67,7 @@ class ControllerService(ScanService[ControllerConfig]):
     ) -> None:
         super().__init__(options, config)
         self.mission = mission
-        field = self.config.field
-        if mission == "escape" and field.escape_influence is not None:
-            field = field.model_copy(update={"influence": field.escape_influence})
+        field = for_mission(self.config.field, mission)
         self.algorithm = CONTROLLERS[self.config.algorithm](params=field)
         self.goals = self.reader(self.keys.goal, Goal)
         self.poses = self.reader(self.keys.pose, PoseEstimate)

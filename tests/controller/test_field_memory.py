@@ -12,6 +12,7 @@ from services.controller.potential_field import (
     FieldParams,
     Memory,
     PotentialField,
+    for_mission,
     recall,
     to_frame,
     to_robot,
@@ -84,9 +85,7 @@ def test_no_memory_recalls_nothing_and_keeps_nothing() -> None:
     assert len(behind) == 0
 
 
-def test_a_remembered_point_by_the_rear_corner_pushes_where_the_scan_alone_does_not() -> (
-    None
-):
+def test_a_remembered_point_by_the_rear_corner_pushes_where_the_scan_alone_does_not() -> None:
     # seen ahead-left at (0.2, 0.23); 0.35 m on along +x it lies at (-0.15, 0.23): 2.15 rad,
     # behind the laser's edge, and 0.058 m from the footprint's rear-left corner (-0.1, 0.2),
     # within side_influence (0.07 m) beside the swept strip: it pushes to the right
@@ -99,3 +98,12 @@ def test_a_remembered_point_by_the_rear_corner_pushes_where_the_scan_alone_does_
     assert pushes[0.0] == pytest.approx([0.0, 0.0])
     assert pushes[0.6][0] == pytest.approx(0.0, abs=1e-12)  # beside the strip: sideways only
     assert pushes[0.6][1] < 0
+
+
+def test_the_escape_room_has_its_own_influence_and_memory_where_set():
+    params = FieldParams(memory_s=0.6, escape_memory_s=0.0, influence=0.5, escape_influence=2.0)
+    escape = for_mission(params, "escape")
+    assert (escape.memory_s, escape.influence) == (0.0, 2.0)
+    assert for_mission(params, "hospital") == params
+    unset = FieldParams(memory_s=0.6)  # None: the hospital's values
+    assert for_mission(unset, "escape") == unset

@@ -7,7 +7,7 @@ from common.features import FeatureParams
 from common.world import world_from_dict
 from pico.evaluation import ONE_AXIS_SPEED, escape_lower_bound, past_finish
 from pico.profiles import read_profile
-from services.controller.potential_field import FieldParams, PotentialField
+from services.controller.potential_field import FieldParams, PotentialField, for_mission
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
 from services.supervisor.escape import Beams, EscapeFSM, EscapeParams, ExitParams, decide
 from worlds import load_world
@@ -62,13 +62,13 @@ def seed_loop(world, repulsion, timeout):
     """The seed profile's escape (``deploy/profiles/seed.json``) in the closed loop, with the
     field's repulsion ``repulsion``."""
     seed = read_profile("seed")
-    sup, field = seed["supervisor"], dict(seed["controller"]["field"])
-    field["influence"] = field.pop("escape_influence")  # as the controller does in the escape
+    sup, field = seed["supervisor"], seed["controller"]["field"]
+    params = for_mission(FieldParams(**{**field, "repulsion": repulsion}), "escape")
     return escape(
         world,
         timeout,
         EscapeFSM(params=EscapeParams(**sup["escape"])),
-        PotentialField(params=FieldParams(**{**field, "repulsion": repulsion})),
+        PotentialField(params=params),
         FeatureParams(**sup["features"]),
         ExitParams(**sup["exits"]),
     )
