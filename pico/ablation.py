@@ -67,6 +67,7 @@ IMPROVEMENTS = (
             "controller.field.heading_gain",
             "controller.field.near_heading_gain",
             "controller.field.turn_margin",
+            "controller.field.memory_s",
         ),
         ("escape", "hospital"),
         "the caps' box, diagonal",

@@ -64,7 +64,7 @@ class FieldParams(StrictModel):
     switch_jump: float = Field(0.3, gt=0)  # m: a new goal this far from the last one is a switch
     goal_tolerance: float = Field(0.02, gt=0)  # m: closer than this the goal counts as reached
     slow_down: float = Field(
-        0.15, gt=0
+        0.06, gt=0
     )  # m: the attractive vector shrinks linearly within this of the goal
     horizon: float = Field(0.4, gt=0)  # m: only what is this close ahead is in the way
     strip_margin: float = (
@@ -94,8 +94,9 @@ class FieldParams(StrictModel):
     narrow_reach: float = Field(0.8, ge=0)
     narrow_margin: float = Field(0.05, ge=0)  # m kept free beside the swept strip
     # m: a flank this near, nearer than the other by ``flank_margin``, is kept in the laser's
-    # view (``flank_side``)
-    flank_near: float = Field(0.6, ge=0)
+    # view (``flank_side``, a swap of the diagonal's side); 0: none, as ``memory_s`` keeps a
+    # flank behind the laser's view in the field without the swaps
+    flank_near: float = Field(0.0, ge=0)
     flank_margin: float = Field(0.1, ge=0)
     # the speed's factor while the travel is more than ``blind_angle`` off the heading, behind
     # the laser's view (a turn to face a travel behind takes 1 s or more); 1: none (the seed's)
@@ -108,11 +109,11 @@ class FieldParams(StrictModel):
     # s: laser points this recent, within ``memory_reach`` (m) of the robot, stay in the field
     # once they lie behind the laser's view (``recall``): the wall beside and behind the robot
     # that a turn or the diagonal puts in the blind sector; 0: the current scan alone (the seed's)
-    memory_s: float = Field(0.0, ge=0)
+    memory_s: float = Field(0.6, ge=0)
     memory_reach: float = Field(1.0, gt=0)
     # s: the escape mission's memory_s, if not ``memory_s``: in a corridor barely wider than
     # the diagonal's strip the remembered walls behind prolong the side pushes' zigzag
-    escape_memory_s: float | None = Field(None, ge=0)
+    escape_memory_s: float | None = Field(0.0, ge=0)
 
     @model_validator(mode="after")
     def _influence_beyond_d_min_t(self) -> FieldParams:

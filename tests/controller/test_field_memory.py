@@ -105,5 +105,8 @@ def test_the_escape_room_has_its_own_influence_and_memory_where_set():
     escape = for_mission(params, "escape")
     assert (escape.memory_s, escape.influence) == (0.0, 2.0)
     assert for_mission(params, "hospital") == params
-    unset = FieldParams(memory_s=0.6)  # None: the hospital's values
+    unset = FieldParams(memory_s=0.6, escape_memory_s=None)  # None: the hospital's values
     assert for_mission(unset, "escape") == unset
+    # by default the escape room remembers nothing
+    assert for_mission(FieldParams(), "escape").memory_s == 0.0
+    assert FieldParams().memory_s > 0

@@ -275,7 +275,9 @@ def test_travel_behind_the_lasers_view_is_slowed_down():
     ],
 )
 def test_the_side_keeps_the_nearer_flank_in_the_lasers_view(left, right, side):
-    assert flank_side(left, right, FieldParams()) == side
+    # the flank rule with its reach at 0.6 m (the default, 0, leaves it to the memory)
+    assert flank_side(left, right, FieldParams(flank_near=0.6)) == side
+    assert flank_side(left, right, FieldParams()) == 0
     if side:  # the heading that side gives leaves the near flank within the laser's +-2 rad
         error, _ = diagonal_error(0.0, -side, 0.35, prefer=side)
         near_flank = math.pi / 2 if side == -1 else -math.pi / 2  # abeam, robot frame now

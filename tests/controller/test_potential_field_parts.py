@@ -159,9 +159,9 @@ def test_exactly_the_goal_tolerance_away_is_not_there_yet_and_the_filter_starts_
 
 
 def test_near_the_goal_the_speed_shrinks_with_the_distance():
-    # 0.075 m ahead, half of slow_down (0.15 m): half the speed along x, 0.25 m/s
+    # 0.03 m ahead, half of slow_down (0.06 m): half the speed along x, 0.25 m/s
     pf = PotentialField(FieldParams(heading="travel"))
-    (vx, vy, _), fields = pf.step(0.0, (0.0, 0.0, 0.0), (0.075, 0.0, 0.0), NOTHING)
+    (vx, vy, _), fields = pf.step(0.0, (0.0, 0.0, 0.0), (0.03, 0.0, 0.0), NOTHING)
     assert (vx, vy) == pytest.approx((0.5 * MAX_VX, 0.0))
     assert isinstance(fields, Fields)
     np.testing.assert_allclose(fields.velocity, [vx, vy])
@@ -247,10 +247,11 @@ def test_a_near_flank_on_the_left_puts_the_travel_to_the_right_of_the_heading():
     # a wall 0.4 m to the left along the way (within flank_near 0.6, none on the right): the
     # side is -1, the heading turned left of the travel by pi / 4 (clipped to MAX_VA)
     wall = np.column_stack([np.linspace(-0.3, 1.0, 60), np.full(60, 0.4)])
-    pf = PotentialField()
+    params = FieldParams(flank_near=0.6)
+    pf = PotentialField(params)
     command, _ = pf.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), wall)
     assert pf.side == -1 and command[2] == pytest.approx(MAX_VA)
-    mirrored = PotentialField()
+    mirrored = PotentialField(params)
     command, _ = mirrored.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), wall * [1, -1])
     assert mirrored.side == 1 and command[2] == pytest.approx(-MAX_VA)
 
