@@ -84,7 +84,7 @@ def box_polygon(x: float, y: float, a: float, length: float, width: float) -> Fl
 
 
 def to_frame(segments: FloatArray, pose: tuple[float, float, float]) -> FloatArray:
-    """Segments expressed in the frame of ``pose``."""
+    """Segments (or points) expressed in the frame of ``pose``."""
     x, y, a = pose
     c, s = math.cos(a), math.sin(a)
     px = segments[:, 0::2] - x
@@ -92,6 +92,17 @@ def to_frame(segments: FloatArray, pose: tuple[float, float, float]) -> FloatArr
     out = np.empty_like(segments)
     out[:, 0::2] = c * px + s * py
     out[:, 1::2] = -s * px + c * py
+    return out
+
+
+def from_frame(segments: FloatArray, pose: tuple[float, float, float]) -> FloatArray:
+    """Segments (or points) of the frame of ``pose`` in the frame ``pose`` is given in: the
+    inverse of ``to_frame``."""
+    x, y, a = pose
+    c, s = math.cos(a), math.sin(a)
+    out = np.empty_like(segments)
+    out[:, 0::2] = c * segments[:, 0::2] - s * segments[:, 1::2] + x
+    out[:, 1::2] = s * segments[:, 0::2] + c * segments[:, 1::2] + y
     return out
 
 

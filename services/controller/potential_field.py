@@ -37,7 +37,9 @@ from common.geometry import (
     MAX_VY,
     FloatArray,
     footprint_extent,
+    from_frame,
     relative,
+    to_frame,
     wrap_angle,
 )
 
@@ -354,18 +356,6 @@ class Memory:
         return cls(np.zeros((0, 2)), np.zeros(0))
 
 
-def to_robot(points: FloatArray, pose: tuple[float, float, float]) -> FloatArray:
-    """``points`` (N, 2) of ``pose``'s frame in the robot frame at ``pose``."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.asarray((points - np.array(pose[:2])) @ np.array([[c, -s], [s, c]]))
-
-
-def to_frame(points: FloatArray, pose: tuple[float, float, float]) -> FloatArray:
-    """Robot-frame ``points`` (N, 2) at ``pose`` in ``pose``'s frame."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.asarray(points @ np.array([[c, s], [-s, c]]) + np.array(pose[:2]))
-
-
 def recall(
     memory: Memory,
     stamp: float,
@@ -382,7 +372,7 @@ def recall(
     pushes, and a turn still sees the jamb its rear corner would swing into."""
     if params.memory_s <= 0:
         return np.zeros((0, 2)), memory
-    local = to_robot(memory.points, pose)
+    local = to_frame(memory.points, pose)
     keep = (
         (stamp - memory.stamps <= params.memory_s)
         & (np.hypot(local[:, 0], local[:, 1]) <= params.memory_reach)
@@ -390,7 +380,7 @@ def recall(
     )
     near = np.hypot(points[:, 0], points[:, 1]) <= params.memory_reach
     kept = Memory(
-        np.vstack([memory.points[keep], to_frame(points[near], pose)]),
+        np.vstack([memory.points[keep], from_frame(points[near], pose)]),
         np.concatenate([memory.stamps[keep], np.full(int(near.sum()), stamp)]),
     )
     return local[keep], kept
@@ -500,9 +490,10 @@ class PotentialField:
         if distance < self.params.slow_down:
             return 0.0
         left, right = flanks(points, travel_unit, self.params.narrow_reach)
-        along = way is not None and self.params.diagonal_to == "path"
+        if way is not None and self.params.diagonal_to == "path":
+            travel = wrap_angle(way - pose[2])
         error, self.side = diagonal_error(
-            wrap_angle(way - pose[2]) if along and way is not None else travel,
+            travel,
             self.side,
             self.params.side_switch,
             travel_offset(left, right, self.params),

@@ -7,15 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from common.geometry import FloatArray
+from common.geometry import FloatArray, from_frame, to_frame
 from services.controller.potential_field import (
     FieldParams,
     Memory,
     PotentialField,
     for_mission,
     recall,
-    to_frame,
-    to_robot,
 )
 
 PARAMS = FieldParams(memory_s=0.6, memory_reach=1.0, blind_angle=2.0)
@@ -36,9 +34,12 @@ def seen(
 def test_the_frames_are_each_others_inverse_and_a_quarter_turn_is_hand_worked() -> None:
     pose = (1.0, 2.0, math.pi / 2)
     # facing +y from (1, 2): a point 1 m ahead is (1, 3), one 1 m to the left is (0, 2)
-    world = to_frame(np.array([[1.0, 0.0], [0.0, 1.0]]), pose)
+    world = from_frame(np.array([[1.0, 0.0], [0.0, 1.0]]), pose)
     assert world == pytest.approx(np.array([[1.0, 3.0], [0.0, 2.0]]))
-    assert to_robot(world, pose) == pytest.approx(np.array([[1.0, 0.0], [0.0, 1.0]]))
+    assert to_frame(world, pose) == pytest.approx(np.array([[1.0, 0.0], [0.0, 1.0]]))
+    # a segment (x0, y0, x1, y1) goes the same way
+    segment = from_frame(np.array([[1.0, 0.0, 0.0, 1.0]]), pose)
+    assert segment == pytest.approx(np.array([[1.0, 3.0, 0.0, 2.0]]))
 
 
 def test_a_point_beside_the_robot_comes_back_behind_it_after_it_drove_on() -> None:
