@@ -49,6 +49,11 @@ class FieldParams(StrictModel):
         0.5, gt=0
     )  # m from the footprint within which points in the way repel ...
     side_influence: float = Field(0.07, gt=0)  # ... and points beside the swept strip
+    # m: a point beside the strip pushes at full strength within this of the footprint, less
+    # in proportion out to ``side_influence`` (``side_strength``), so that a robot a little off
+    # a narrow door's middle is pushed back a little; None: full strength within all of
+    # ``side_influence``
+    side_full: float | None = Field(None, ge=0)
     d_min_t: float = Field(0.25, gt=0)  # the seed's Dmint
     heading_gain: float = 6.0  # rad/s per rad of heading error, with nothing near (``turn_gain``)
     # ... with something within ``turn_clearance`` (m) of the footprint, whose corners a turn
@@ -176,7 +181,8 @@ def repulsive_field(
     weight = 1.0 / d - 1.0 / radius[near]
     push = -offset[near] / d[:, None]
     beside = ~in_way[near]
-    push[beside] = (push[beside] @ side)[:, None] * side
+    strength = side_strength(distance[near][beside], params)
+    push[beside] = (strength * (push[beside] @ side))[:, None] * side
     # what is in the way also pushes towards the side it is not on, so the robot slides round it
     # instead of stopping where attraction and repulsion cancel
     dodge = push[~beside] - np.sign(lateral[near][~beside])[:, None] * side
@@ -187,6 +193,15 @@ def repulsive_field(
         np.clip((params.influence - closest) / (params.influence - params.d_min_t), 0.0, 1.0)
     )
     return np.asarray(mean * fade), d_min
+
+
+def side_strength(distance: FloatArray, params: FieldParams) -> FloatArray:
+    """The factor (0 to 1) of the push of points beside the swept strip, ``distance`` (m)
+    from the footprint: 1 within ``side_full``, falling linearly to 0 at ``side_influence``."""
+    if params.side_full is None or params.side_full >= params.side_influence:
+        return np.ones(len(distance))
+    span = params.side_influence - params.side_full
+    return np.asarray(np.clip((params.side_influence - distance) / span, 0.0, 1.0))
 
 
 def footprint_offsets(points: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -21,6 +21,7 @@ from services.controller.potential_field import (
     look_error,
     nearest_to_footprint,
     repulsive_field,
+    side_strength,
     summed_repulsion,
     swept_half_widths,
     turn_gain,
@@ -332,3 +333,33 @@ def test_midway_round_a_corner_the_paths_direction_holds_the_heading_the_travel_
     # no way given (the escape mission, or straight to the goal): the travel decides
     free = PotentialField(FieldParams(diagonal_to="path"), side=-1)
     assert free.step(0.0, (0.0, 0.0, 0.0), (5.0, 0.0, 0.0), NOTHING)[0][2] == pytest.approx(MAX_VA)
+
+
+def test_with_side_full_a_point_beside_the_strip_pushes_in_proportion():
+    # side_full 0.04, side_influence 0.12: a point beside the strip 0.08 m off the left side
+    # pushes (0.12 - 0.08) / (0.12 - 0.04) = 0.5 of the way to the right; one 0.03 m off, fully
+    params = FieldParams(side_influence=0.12, side_full=0.04)
+    half = FOOTPRINT_HALF_WIDTH
+    field, _ = repulsive_field(np.array([[0.0, half + 0.08]]), AHEAD, params)
+    np.testing.assert_allclose(field, [0.0, -0.5], atol=1e-12)
+    field, _ = repulsive_field(np.array([[0.0, half + 0.03]]), AHEAD, params)
+    np.testing.assert_allclose(field, [0.0, -1.0], atol=1e-12)
+
+
+def test_with_side_full_two_flanks_push_by_their_weights_and_strengths():
+    # 0.05 m off the left side (weight 1/0.05 - 1/0.12, strength 0.875) and 0.1 m off the
+    # right (weight 1/0.1 - 1/0.12, strength 0.25): the weighted mean of +-(0, strength)
+    params = FieldParams(side_influence=0.12, side_full=0.04)
+    half = FOOTPRINT_HALF_WIDTH
+    points = np.array([[0.0, half + 0.05], [0.0, -half - 0.1]])
+    field, _ = repulsive_field(points, AHEAD, params)
+    wl, wr = 1 / 0.05 - 1 / 0.12, 1 / 0.1 - 1 / 0.12
+    expected = (-wl * 0.875 + wr * 0.25) / (wl + wr)
+    np.testing.assert_allclose(field, [0.0, expected], atol=1e-12)
+
+
+def test_side_strength_is_one_without_side_full():
+    distance = np.array([0.0, 0.03, 0.069])
+    assert side_strength(distance, FieldParams()).tolist() == [1.0, 1.0, 1.0]
+    ramp = side_strength(distance, FieldParams(side_influence=0.07, side_full=0.03))
+    np.testing.assert_allclose(ramp, [1.0, 1.0, 0.025], atol=1e-12)
