@@ -7,6 +7,7 @@ cut, the repulsive field keeps the robot off walls), a short one a fine path.
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Literal
 
@@ -15,7 +16,7 @@ from pydantic import Field
 
 from common.config import StrictModel
 from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, MAX_VX, FloatArray
-from services.controller.potential_field import summed_repulsion
+from services.controller.potential_field import strip_half_width, summed_repulsion
 
 
 class RopeParams(StrictModel):
@@ -35,6 +36,12 @@ class RopeParams(StrictModel):
     # how a recovery's repel moves (``repel_command``): "nearest_point", straight away from the
     # nearest laser point; "field_gradient", the seed's: along its repulsive field gradient
     recovery: Literal["nearest_point", "field_gradient"] = "nearest_point"
+    # m: a rope target whose straight line from the robot passes a laser point with less than
+    # this to spare beside the diagonal's swept strip is pulled in along the path (halved up to
+    # ``rope_halvings`` times, ``clear_rope``), so that the robot does not cut the corner into
+    # a narrow door; 0: the rope's length always (the seed's)
+    rope_clearance: float = Field(0.0, ge=0)
+    rope_halvings: int = Field(2, ge=0)
 
 
 def rope_target(
@@ -57,6 +64,58 @@ def rope_target(
             return float(point[0]), float(point[1]), math.atan2(d[j, 1], d[j, 0])
         remaining -= lengths[j]
     raise AssertionError("unreachable")
+
+
+def line_gap(points: FloatArray, line: FloatArray) -> float:
+    """How far (m) beyond the diagonal's swept strip (0.21 m a side) the nearest of ``points``
+    lies from the polyline ``line`` ``(N >= 2, 2)``, of the points not behind its start nor
+    past its end; inf with none."""
+    if len(points) == 0:
+        return math.inf
+    nearest = math.inf
+    last = len(line) - 2
+    for i, (start, end) in enumerate(itertools.pairwise(line)):
+        d = end - start
+        length_sq = float(d @ d)
+        if length_sq <= 0.0:
+            continue
+        t = (points - start) @ d / length_sq
+        keep = np.ones(len(points), dtype=bool)
+        if i == 0:
+            keep &= t > 0.0
+        if i == last:
+            keep &= t <= 1.0
+        if not keep.any():
+            continue
+        off = points[keep] - start - np.clip(t[keep], 0.0, 1.0)[:, None] * d
+        nearest = min(nearest, float(np.hypot(off[:, 0], off[:, 1]).min()))
+    return nearest - strip_half_width(math.pi / 4)
+
+
+def clear_rope(
+    path: FloatArray, position: FloatArray, length: float, points: FloatArray, params: RopeParams
+) -> tuple[float, float, float]:
+    """``rope_target`` at ``length``, or, where the straight line to it from ``position``
+    leaves less than ``rope_clearance`` (m) free beside the strip (``line_gap`` to ``points``,
+    world frame), the target of the rope halved up to ``rope_halvings`` times whose way there
+    and on to the full rope's target leaves the most: the first with enough, else the widest
+    gap (the longer rope on a tie). Something on the path itself is no reason: every way to
+    the full target passes it, and the field dodges it."""
+    target = rope_target(path, position, length)
+    if params.rope_clearance <= 0.0:
+        return target
+    far = np.array(target[:2])
+    best, gap = target, line_gap(points, np.array([position, far]))
+    for _ in range(params.rope_halvings):
+        if gap >= params.rope_clearance:
+            break
+        length /= 2.0
+        shorter = rope_target(path, position, length)
+        way = np.array([position, shorter[:2], far])
+        shorter_gap = line_gap(points, way)
+        if shorter_gap > gap:
+            best, gap = shorter, shorter_gap
+    return best
 
 
 def footprint_distance(points: FloatArray) -> FloatArray:
@@ -142,15 +201,20 @@ def follow_target(
     path: FloatArray | None,
     fine: bool,
     params: RopeParams,
+    points: FloatArray | None = None,
 ) -> tuple[float, float, float] | None:
     """Where the field pulls (world frame): the goal and its heading within ``direct_radius``
     of it, else the rope's target on ``path`` (the planner's path for this goal, the fine or the
-    coarse rope); None, to stand, when there is no such path of two points or more."""
+    coarse rope; pulled in where its line passes near one of the laser ``points``, world frame,
+    ``clear_rope``); None, to stand, when there is no such path of two points or more."""
     if not on_rope(position, goal, params):
         return goal
     if path is None or len(path) < 2:
         return None
-    return rope_target(path, position, params.fine_length if fine else params.coarse_length)
+    length = params.fine_length if fine else params.coarse_length
+    if points is None:
+        return rope_target(path, position, length)
+    return clear_rope(path, position, length, points, params)
 
 
 def on_rope(position: FloatArray, goal: tuple[float, float, float], params: RopeParams) -> bool:

@@ -19,7 +19,7 @@ from pydantic import Field
 
 from common.config import StrictModel
 from common.features import scan_points
-from common.geometry import compose, relative
+from common.geometry import compose, from_frame, relative
 from common.messages import Goal, Odometry, Path, PoseEstimate, Scan, Twist
 from common.service import ScanService, Service
 from common.session import SessionOptions
@@ -196,6 +196,7 @@ class ControllerService(ScanService[ControllerConfig]):
             path.points if ours and path is not None else None,
             ours and path is not None and path.fine,
             rope,
+            from_frame(points, pose),
         )
         if target is None:
             return (0.0, 0.0, 0.0)

@@ -12,10 +12,12 @@ from services.controller.rope import (
     RopeParams,
     away_from_nearest,
     blocked_ahead,
+    clear_rope,
     face_goal,
     follow_target,
     footprint_distance,
     hospital_mode,
+    line_gap,
     on_rope,
     repel_command,
     rope_target,
@@ -181,3 +183,57 @@ def test_the_goals_distance_counts_both_axes():
     assert face_goal(np.array([2.5, 1.0]), goal, params) == 1.5
     assert follow_target(np.array([3.0, 0.5]), goal, None, True, params) == goal
     assert follow_target(np.array([3.0, 0.4]), goal, None, True, params) is None
+
+
+# south 1 m to the corner (0, 0), then east: a door's jamb at (0.3, 0.3) inside the bend
+BEND = np.array([[0.0, 1.0], [0.0, 0.0], [2.0, 0.0]])
+JAMB = np.array([[0.3, 0.3]])
+DIAGONAL_STRIP = 0.1 * math.sqrt(0.5) + 0.2 * math.sqrt(0.5)  # half width at 45 degrees
+
+
+def test_the_line_gap_counts_points_beside_the_line_beyond_the_diagonal_strip():
+    line = np.array([[0.0, 0.0], [1.0, 0.0]])
+    assert line_gap(np.array([[0.5, 0.3]]), line) == pytest.approx(0.3 - DIAGONAL_STRIP)
+    # behind the start and past the end: not beside it
+    assert line_gap(np.array([[0.0, -1.0], [2.0, 0.1]]), line) == math.inf
+    assert line_gap(np.zeros((0, 2)), line) == math.inf
+    # the bend's outer corner (1, 0) -> (1, 1) counts from the corner point
+    bent = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    assert line_gap(np.array([[1.3, -0.4]]), bent) == pytest.approx(0.5 - DIAGONAL_STRIP)
+
+
+def test_a_rope_whose_line_cuts_the_bend_by_a_jamb_is_halved():
+    # from (0, 0.5) the 0.7 m rope ends at (0.2, 0): the jamb is |(0.2, -0.5) x (0.3, -0.2)|
+    # / |(0.2, -0.5)| = 0.11 / sqrt(0.29) = 0.204 m off that line, 8 mm inside the strip. At
+    # 0.35 m the target is (0, 0.15), on the path: the jamb is 0.3 m off both the way there
+    # and the way on to (0.2, 0), 0.088 m beyond the strip
+    params = RopeParams(rope_clearance=0.06)
+    position = np.array([0.0, 0.5])
+    assert rope_target(BEND, position, 0.7) == pytest.approx((0.2, 0.0, 0.0))
+    cut = line_gap(JAMB, np.array([position, [0.2, 0.0]]))
+    assert cut == pytest.approx(0.11 / math.sqrt(0.29) - DIAGONAL_STRIP)
+    assert clear_rope(BEND, position, 0.7, JAMB, params) == pytest.approx((0.0, 0.15, -math.pi / 2))
+    # no clearance asked for: the rope's length, jamb or not
+    assert clear_rope(BEND, position, 0.7, JAMB, RopeParams()) == pytest.approx((0.2, 0.0, 0.0))
+
+
+def test_something_on_the_path_itself_keeps_the_full_rope():
+    # a person at (0, 0.3) on the path: every way on to (0.2, 0) passes them nearer than the
+    # straight line does (0.074 m off it), so the rope keeps its length and the field dodges
+    params = RopeParams(rope_clearance=0.06)
+    person = np.array([[0.0, 0.3]])
+    position = np.array([0.0, 0.5])
+    assert line_gap(person, np.array([position, [0.2, 0.0]])) == pytest.approx(
+        0.04 / math.sqrt(0.29) - DIAGONAL_STRIP
+    )
+    assert clear_rope(BEND, position, 0.7, person, params) == pytest.approx((0.2, 0.0, 0.0))
+
+
+def test_follow_target_pulls_the_rope_in_only_when_given_the_points():
+    params = RopeParams(rope_clearance=0.06, direct_radius=0.4)
+    goal = (2.0, 0.0, 0.0)
+    position = np.array([0.0, 0.5])
+    full = follow_target(position, goal, BEND, False, params)
+    assert full == pytest.approx((0.2, 0.0, 0.0))
+    pulled = follow_target(position, goal, BEND, False, params, JAMB)
+    assert pulled == pytest.approx((0.0, 0.15, -math.pi / 2))
