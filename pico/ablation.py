@@ -68,6 +68,8 @@ IMPROVEMENTS = (
             "controller.field.near_heading_gain",
             "controller.field.turn_margin",
             "controller.field.memory_s",
+            "controller.field.diagonal_to",
+            "controller.rope.rope_clearance",
         ),
         ("escape", "hospital"),
         "the caps' box, diagonal",

@@ -112,7 +112,8 @@ class FieldParams(StrictModel):
     # what the diagonal is set against, given the path's direction ahead (``step``'s ``way``):
     # "path", that direction, so that a corner is turned by swapping the diagonal's side with
     # the heading held; "travel", the filtered travel, which the heading follows round a corner
-    diagonal_to: Literal["path", "travel"] = "travel"
+    # (the seed's: it faces the travel)
+    diagonal_to: Literal["path", "travel"] = "path"
     # s: laser points this recent, within ``memory_reach`` (m) of the robot, stay in the field
     # once they lie behind the laser's view (``recall``): the wall beside and behind the robot
     # that a turn or the diagonal puts in the blind sector; 0: the current scan alone (the seed's)

@@ -40,7 +40,7 @@ class RopeParams(StrictModel):
     # this to spare beside the diagonal's swept strip is pulled in along the path (halved up to
     # ``rope_halvings`` times, ``clear_rope``), so that the robot does not cut the corner into
     # a narrow door; 0: the rope's length always (the seed's)
-    rope_clearance: float = Field(0.0, ge=0)
+    rope_clearance: float = Field(0.06, ge=0)
     rope_halvings: int = Field(2, ge=0)
 
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from common.features import scan_points
-from common.geometry import relative
+from common.geometry import from_frame, relative
 from common.world import world_from_dict
 from services.controller.potential_field import FieldParams, PotentialField
-from services.controller.rope import RopeParams, follow_target
+from services.controller.rope import RopeParams, follow_target, on_rope
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, RANGE_MAX, RANGE_MIN, SimCore
 
 
@@ -70,3 +70,50 @@ def test_a_narrow_corridor_is_driven_facing_the_travel_with_the_clearance_kept()
     assert core.collisions == 0 and core.min_clearance >= 0.04
     assert mean_speed(track, 2.0, 6.0) == pytest.approx(0.5, abs=0.02)
     assert abs(math.sin(core.truth[2])) < math.sin(math.radians(5))  # facing east
+
+
+def hallway_and_door(door_width, start):
+    """A hallway north of y = 0 (to y = 1.6) and a room south of it (to y = -2), joined by a
+    door ``door_width`` wide from x = 0; the robot starts at ``start`` (x, y, heading)."""
+    corners = [(-2, 0), (0, 0), (door_width, 0), (4, 0), (4, 1.6), (-2, 1.6), (-2, -2), (4, -2)]
+    return world_from_dict(
+        {
+            "points": [{"x": x, "y": y} for x, y in corners],
+            "walls": [[0, 1], [2, 3], [3, 4], [4, 5], [5, 0], [0, 6], [6, 7], [7, 3]],
+            "sim": {"start": {"x": start[0], "y": start[1], "a": start[2]}},
+        }
+    )
+
+
+def follow(world, rope, waypoints, timeout=20.0):
+    """Follow the path ``waypoints`` (world metres) on the coarse rope as the service does: the
+    laser points handed to the rope in the odometry frame, the path's direction at the rope's
+    target to the field; the core at the end."""
+    core, controller = SimCore(world), PotentialField(params=FieldParams())
+    start = (world.sim.start.x, world.sim.start.y, world.sim.start.a)
+    path = np.array([relative(start, (x, y, 0.0))[:2] for x, y in waypoints])
+    goal = (float(path[-1, 0]), float(path[-1, 1]), 0.0)
+    tick = core.observe()
+    while tick.stamp < timeout and math.dist(tick.odom[:2], goal[:2]) > 0.03:
+        points, _ = scan_points(tick.ranges, ANGLE_MIN, ANGLE_INCREMENT, RANGE_MIN, RANGE_MAX)
+        seen = from_frame(points, tick.odom)
+        position = np.array(tick.odom[:2])
+        target = follow_target(position, goal, path, False, rope, seen)
+        way = target[2] if target is not None and on_rope(position, goal, rope) else None
+        command, _ = controller.step(tick.stamp, tick.odom, target, points, way=way)
+        core.set_command(*command)
+        tick = core.step()
+    return core
+
+
+@pytest.mark.parametrize("start", [(2.5, 0.8), (3.0, 0.5), (1.5, 0.5)])
+def test_a_rope_pulled_in_by_the_jamb_turns_into_a_narrow_door_with_more_room(start):
+    # west along the hallway, then south through a 0.65 m door's middle: the 0.7 m rope's line
+    # cuts the bend by the east jamb (0.65, 0); pulled in, it keeps the robot nearer the path
+    world = hallway_and_door(0.65, (*start, math.pi))
+    waypoints = [start, (0.325, start[1]), (0.325, -1.5)]
+    cut = follow(world, RopeParams(rope_clearance=0.0), waypoints)
+    pulled = follow(world, RopeParams(), waypoints)  # rope_clearance 0.06 m
+    assert cut.collisions == pulled.collisions == 0
+    assert math.dist(pulled.truth[:2], (0.325, -1.5)) < 0.05  # it got there
+    assert pulled.min_clearance >= cut.min_clearance + 0.01

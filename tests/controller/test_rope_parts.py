@@ -214,7 +214,8 @@ def test_a_rope_whose_line_cuts_the_bend_by_a_jamb_is_halved():
     assert cut == pytest.approx(0.11 / math.sqrt(0.29) - DIAGONAL_STRIP)
     assert clear_rope(BEND, position, 0.7, JAMB, params) == pytest.approx((0.0, 0.15, -math.pi / 2))
     # no clearance asked for: the rope's length, jamb or not
-    assert clear_rope(BEND, position, 0.7, JAMB, RopeParams()) == pytest.approx((0.2, 0.0, 0.0))
+    off = RopeParams(rope_clearance=0.0)
+    assert clear_rope(BEND, position, 0.7, JAMB, off) == pytest.approx((0.2, 0.0, 0.0))
 
 
 def test_something_on_the_path_itself_keeps_the_full_rope():
