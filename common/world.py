@@ -26,6 +26,8 @@ from pydantic import (
 
 from common.config import StrictModel, first_error, parse_json_object, read_text
 from common.geometry import (
+    FOOTPRINT_HALF_LENGTH,
+    FOOTPRINT_HALF_WIDTH,
     FloatArray,
     box_polygon,
     footprint_clearance,
@@ -93,8 +95,31 @@ class Teleport(StrictModel):
     a: StrictFloat = 0.0
 
 
+ROBOT_NAME = r"^[a-z][a-z0-9_]{0,31}$"  # a robot's name is a key segment: <ns>/<robot>/scan
+SINGLE_ROBOT = "pico"  # the name of the one robot of a world without ``sim.robots``
+
+
+class RobotSpec(StrictModel):
+    """Extension (a fleet): one robot of the world, its name and where it starts: at
+    ``start``, or in the middle of its own ``start_area`` (facing +x) when no start is given.
+    Its stack is given ``start_area`` as the map's start area, if set."""
+
+    name: str = Field(pattern=ROBOT_NAME)
+    start: Pose2 | None = None
+    start_area: list[XY] | None = Field(None, min_length=3)
+
+
+@dataclass(frozen=True)
+class RobotStart:
+    """Where one robot of the world starts (m, rad, world frame)."""
+
+    name: str
+    pose: tuple[float, float, float]
+
+
 class SimBlock(StrictModel):
     start: Pose2 | None = None
+    robots: list[RobotSpec] = []
     doors_closed: list[Index] = []
     objects: list[SimObject] = []
     movers: list[Mover] = []
@@ -186,6 +211,20 @@ class World:
         """What the robot stack may know: the course-format map without the ``sim`` block."""
         return {k: v for k, v in self.raw.items() if k != "sim"}
 
+    def robot_starts(self) -> list[RobotStart]:
+        """Every robot of the world and where it starts: the ``sim.robots`` in their order, or
+        the one robot (``SINGLE_ROBOT``) at ``sim.start``, else in the middle of the start
+        area facing +x, else at the origin."""
+        if self.sim.robots:
+            return [RobotStart(r.name, _spec_start(r)) for r in self.sim.robots]
+        start = self.sim.start
+        if start is not None:
+            return [RobotStart(SINGLE_ROBOT, (start.x, start.y, wrap_angle(start.a)))]
+        if self.start_area is not None:
+            centre = self.start_area.mean(axis=0)
+            return [RobotStart(SINGLE_ROBOT, (float(centre[0]), float(centre[1]), 0.0))]
+        return [RobotStart(SINGLE_ROBOT, (0.0, 0.0, 0.0))]
+
     def object_segments(self) -> FloatArray:
         """Outlines of the static objects that are not on the map."""
         parts = [polygon_segments(o.polygon) for o in self.sim.objects]
@@ -195,6 +234,13 @@ class World:
         """Everything solid that never moves: walls, cabinets, static objects."""
         parts = [self.walls, *(polygon_segments(c.polygon) for c in self.cabinets)]
         return np.vstack([*parts, self.object_segments()])
+
+
+def _spec_start(spec: RobotSpec) -> tuple[float, float, float]:
+    if spec.start is not None:
+        return (spec.start.x, spec.start.y, wrap_angle(spec.start.a))
+    centre = np.asarray(spec.start_area, dtype=float).mean(axis=0)
+    return (float(centre[0]), float(centre[1]), 0.0)
 
 
 def _fail(source: str, where: str, problem: str) -> WorldError:
@@ -294,6 +340,7 @@ def _check_sim(
     solids = _solids(sim, walls, cabinets, doors)
     if sim.start is not None:
         _check_free((sim.start.x, sim.start.y, sim.start.a), solids, source, "sim.start")
+    _check_robots(sim, solids, source)
     for i, jump in enumerate(sim.teleports):
         _check_free((jump.x, jump.y, jump.a), solids, source, f"sim.teleports[{i}]")
 
@@ -327,6 +374,31 @@ def _check_free(
             raise _fail(
                 source, where, f"the robot's footprint at ({pose[0]}, {pose[1]}) overlaps {name}"
             )
+
+
+def _check_robots(sim: SimBlock, solids: list[Solid], source: str) -> None:
+    """Each robot of ``sim.robots`` has a name of its own and a start clear of every solid
+    and of the robots before it (inside its start area, if it has one and a start)."""
+    if sim.robots and sim.start is not None:
+        raise _fail(source, "sim.start", "with sim.robots, each robot's start is given there")
+    placed: list[Solid] = []
+    for i, robot in enumerate(sim.robots):
+        where = f"sim.robots[{i}]"
+        if robot.start is None and robot.start_area is None:
+            raise _fail(source, where, "a robot needs a start or a start_area")
+        if any(r.name == robot.name for r in sim.robots[:i]):
+            raise _fail(source, f"{where}.name", f"'{robot.name}' names two robots")
+        if robot.start_area is not None:
+            area = np.asarray(robot.start_area, dtype=float)
+            _check_simple(polygon_segments(area), source, f"{where}.start_area")
+            if robot.start is not None and not point_in_polygon(
+                (robot.start.x, robot.start.y), area
+            ):
+                raise _fail(source, f"{where}.start", "the start is outside its start_area")
+        pose = _spec_start(robot)
+        _check_free(pose, solids + placed, source, where)
+        box = box_polygon(*pose, 2 * FOOTPRINT_HALF_LENGTH, 2 * FOOTPRINT_HALF_WIDTH)
+        placed.append((f"sim.robots[{i}] ('{robot.name}')", polygon_segments(box), box))
 
 
 def read_world(path: str | Path) -> World:

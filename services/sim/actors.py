@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,8 +80,15 @@ class MoverState:
     def pause_distance(self) -> float:
         return math.hypot(self.spec.length, self.spec.width) / 2 + MOVER_PAUSE_MARGIN
 
-    def step(self, dt: float, robot_xy: tuple[float, float]) -> None:
-        distance = math.hypot(robot_xy[0] - self.x, robot_xy[1] - self.y)
+    def step(
+        self,
+        dt: float,
+        robot_xy: tuple[float, float],
+        others: Sequence[tuple[float, float]] = (),
+    ) -> None:
+        """Walk for ``dt`` s; the robot at ``robot_xy``, or the nearest of it and ``others``
+        (a fleet), is the one that triggers the walk and makes it pause."""
+        distance = min(math.hypot(x - self.x, y - self.y) for x, y in (robot_xy, *others))
         if not self.triggered:
             self.triggered = distance <= self.spec.trigger_radius
         if not self.triggered or self.done or distance <= self.pause_distance:

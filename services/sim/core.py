@@ -20,22 +20,21 @@ from common.geometry import (
     MAX_VX,
     MAX_VY,
     FloatArray,
-    compose,
     footprint_clearance,
     point_in_polygon,
     wrap_angle,
 )
 from common.raycast import cast
 from common.tick import DT
-from common.world import World
+from common.world import RobotStart, World
 from services.sim.actors import Door, MoverState
+from services.sim.body import Body, Pose3, move_until_contact, outlines
 from services.sim.odometry import DriftingOdometry
 
 BEAMS = 1000
 ANGLE_MIN, ANGLE_MAX = -2.0, 2.0
 ANGLE_INCREMENT = (ANGLE_MAX - ANGLE_MIN) / (BEAMS - 1)
 RANGE_MIN, RANGE_MAX = 0.01, 10.0
-CONTACT_SEARCH_STEPS = 10
 
 
 class BaseParams(StrictModel):
@@ -100,7 +99,14 @@ def body_motion(vx: float, vy: float, va: float, dt: float) -> tuple[float, floa
 
 
 class SimCore:
-    """The simulated world and robot; deterministic for a given world and seed."""
+    """The simulated world and its robots; deterministic for a given world and seed.
+
+    A world has one robot unless its ``sim.robots`` lists several (a fleet). The first robot's
+    noise comes from the seed itself, robot i's from ``(seed, i)``, so that the first robot's
+    run does not depend on how many others share the world. ``step`` and the attributes
+    ``truth``, ``odometry``, ``command``, ``collisions``, ... are the first robot's; a fleet's
+    shell uses ``step_all`` and ``bodies``.
+    """
 
     def __init__(
         self, world: World, seed: int | None = None, base: BaseParams | None = None
@@ -114,74 +120,108 @@ class SimCore:
     def reset(self) -> None:
         """Back to the world's initial state, tick 0."""
         sim = self.world.sim
-        self.rng = np.random.default_rng(self.seed)
         self.seq = 0
-        start = sim.start
-        if start is not None:
-            self.truth = (start.x, start.y, wrap_angle(start.a))
-        elif self.world.start_area is not None:
-            centre = self.world.start_area.mean(axis=0)
-            self.truth = (float(centre[0]), float(centre[1]), 0.0)
-        else:
-            self.truth = (0.0, 0.0, 0.0)
+        self.bodies = [self._body(i, start) for i, start in enumerate(self.world.robot_starts())]
+        self.rng = self.bodies[0].rng
         closed = set(sim.doors_closed)
         self.doors = [Door(segs, closed=i in closed) for i, segs in enumerate(self.world.doors)]
         self.movers = [MoverState.start(m) for m in sim.movers]
-        self.odometry = DriftingOdometry(sim.noise, self.rng)
-        self.command = (0.0, 0.0, 0.0)
-        self.command_stamp = -math.inf
-        self.braking = False  # the watchdog is bringing the base to a stop
-        self.collisions = 0
-        self.in_contact = False
         self._obstacles_of: tuple[Any, ...] | None = None
         self.obstacles = self._obstacles()
-        self.min_clearance = footprint_clearance(self.truth, self.obstacles)
-        self.distance = 0.0
-        self.teleports = 0
+        for i, body in enumerate(self.bodies):
+            body.min_clearance = footprint_clearance(body.truth, self.obstacles)
+            body.min_robot_clearance = footprint_clearance(body.truth, outlines(self.bodies, i))
         self._scheduled = sorted(sim.teleports, key=lambda t: t.at_s)  # the world's kidnappings
+
+    def _body(self, index: int, start: RobotStart) -> Body:
+        rng = np.random.default_rng(self.seed if index == 0 else (self.seed, index))
+        odometry = DriftingOdometry(self.world.sim.noise, rng)
+        return Body(start.name, start.pose, rng, odometry)
+
+    # --- the first robot, for a world of one ---------------------------------------------
+    @property
+    def truth(self) -> Pose3:
+        return self.bodies[0].truth
+
+    @truth.setter
+    def truth(self, pose: Pose3) -> None:
+        self.bodies[0].truth = pose
+
+    @property
+    def odometry(self) -> DriftingOdometry:
+        return self.bodies[0].odometry
+
+    @property
+    def command(self) -> Pose3:
+        return self.bodies[0].command
+
+    @property
+    def collisions(self) -> int:
+        return self.bodies[0].collisions
+
+    @property
+    def in_contact(self) -> bool:
+        return self.bodies[0].in_contact
+
+    @property
+    def min_clearance(self) -> float:
+        return self.bodies[0].min_clearance
+
+    @property
+    def distance(self) -> float:
+        return self.bodies[0].distance
+
+    @property
+    def teleports(self) -> int:
+        return self.bodies[0].teleports
 
     @property
     def stamp(self) -> float:
         return self.seq * DT
 
-    def set_command(self, vx: float, vy: float, va: float) -> None:
-        """A new velocity command (robot frame), clipped to the caps; it holds until the next,
-        or until the watchdog's ``cmd_timeout_s`` has passed."""
-        self.command = clip_command(vx, vy, va)
-        self.command_stamp = self.stamp
-        self.braking = False
+    # --- commands and requests -----------------------------------------------------------
+    def set_command(self, vx: float, vy: float, va: float, robot: int = 0) -> None:
+        """A new velocity command (robot frame) for robot ``robot``, clipped to the caps; it
+        holds until the next, or until the watchdog's ``cmd_timeout_s`` has passed."""
+        body = self.bodies[robot]
+        body.command = clip_command(vx, vy, va)
+        body.command_stamp = self.stamp
+        body.braking = False
 
-    def _watchdog(self, events: list[SimEvent]) -> None:
+    def _watchdog(self, body: Body, events: list[SimEvent]) -> None:
         """No command for ``cmd_timeout_s``: brake the base one tick's worth towards zero."""
-        if self.stamp - self.command_stamp <= self.base.cmd_timeout_s + 1e-9:
+        if self.stamp - body.command_stamp <= self.base.cmd_timeout_s + 1e-9:
             return
-        if not self.braking and any(self.command):
-            self.braking = True
+        if not body.braking and any(body.command):
+            body.braking = True
             text = f"no command for {self.base.cmd_timeout_s} s: braking"
-            events.append(SimEvent("watchdog", text, {"command": list(self.command)}))
-        self.command = brake(self.command, self.base, DT)
+            events.append(SimEvent("watchdog", text, {"command": list(body.command)}))
+        body.command = brake(body.command, self.base, DT)
 
-    def teleport(self, pose: tuple[float, float, float]) -> None:
-        """Move the robot to ``pose`` at once, telling no sensor (a kidnapping: odometry goes
-        on from where it was). ``ValueError`` if the footprint would touch anything there."""
+    def teleport(self, pose: Pose3, robot: int = 0) -> None:
+        """Move robot ``robot`` to ``pose`` at once, telling no sensor (a kidnapping: odometry
+        goes on from where it was). ``ValueError`` if the footprint would touch anything there."""
         if not all(math.isfinite(v) for v in pose):
             raise ValueError(f"teleport pose must be finite, got {pose}")
-        clearance = footprint_clearance(pose, self._obstacles())
-        if clearance <= 0.0:
+        self._obstacles()
+        if footprint_clearance(pose, self._solids_for(robot)) <= 0.0:
             raise ValueError(f"teleport to ({pose[0]:.2f}, {pose[1]:.2f}) would touch an obstacle")
-        self.truth = (pose[0], pose[1], wrap_angle(pose[2]))
-        self.in_contact = False
-        self.teleports += 1
+        body = self.bodies[robot]
+        body.truth = (pose[0], pose[1], wrap_angle(pose[2]))
+        body.in_contact = body.in_robot_contact = False
+        body.teleports += 1
 
-    def open_doors_near_robot(self) -> list[int]:
-        """Start opening every closed door whose line is within 1 m; their indices."""
+    def open_doors_near_robot(self, robot: int = 0) -> list[int]:
+        """Start opening every closed door whose line is within 1 m of robot ``robot``; their
+        indices."""
         opened = []
         for i, door in enumerate(self.doors):
-            if door.within_reach(self.truth[:2]) and not door.opening:
+            if door.within_reach(self.bodies[robot].truth[:2]) and not door.opening:
                 door.opening = True
                 opened.append(i)
         return opened
 
+    # --- the world -----------------------------------------------------------------------
     def _obstacles(self) -> FloatArray:
         """Walls, objects, doors and movers as segments, built again only when a door or a
         mover has moved since the last tick."""
@@ -194,92 +234,135 @@ class SimCore:
             self._obstacles_of = now
         return self.obstacles
 
-    def _move_robot(self, motion: tuple[float, float, float]) -> tuple[bool, float]:
-        """Move by ``motion``, or as far as possible without touching: (contact, clearance)."""
-        target = compose(self.truth, motion)
-        clearance = footprint_clearance(target, self.obstacles)
-        if clearance > 0.0:
-            self.truth = target
-            return False, clearance
-        free, blocked = 0.0, 1.0
-        for _ in range(CONTACT_SEARCH_STEPS):
-            mid = (free + blocked) / 2
-            trial = compose(self.truth, tuple(m * mid for m in motion))  # type: ignore[arg-type]
-            if footprint_clearance(trial, self.obstacles) > 0.0:
-                free = mid
-            else:
-                blocked = mid
-        self.truth = compose(self.truth, tuple(m * free for m in motion))  # type: ignore[arg-type]
-        return True, footprint_clearance(self.truth, self.obstacles)
+    def _solids_for(self, robot: int) -> FloatArray:
+        """What robot ``robot`` can touch or see: the obstacles (as of the last tick or
+        ``_obstacles``) and the other robots where they are."""
+        others = outlines(self.bodies, robot)
+        return np.vstack([self.obstacles, others]) if len(others) else self.obstacles
 
-    def scan(self) -> np.ndarray:
-        """The laser from the current pose: float32[1000], uniform noise, 0.0 for no return."""
-        ranges = cast(self.truth, self.obstacles, ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
+    def _move(self, robot: int, events: list[SimEvent]) -> None:
+        """Move robot ``robot`` by its command for one tick, stopping at contact; count and
+        tell a new contact, with a wall or the like or with another robot."""
+        body = self.bodies[robot]
+        others = outlines(self.bodies, robot)
+        solids = np.vstack([self.obstacles, others]) if len(others) else self.obstacles
+        before = body.truth
+        motion = move_until_contact(before, body_motion(*body.command, DT), solids)
+        body.truth = motion.pose
+        hit_robot = motion.blocked is not None and len(others) > 0
+        if hit_robot and motion.blocked is not None:
+            hit_robot = footprint_clearance(motion.blocked, self.obstacles) > 0.0
+        if motion.contact and not hit_robot and not body.in_contact:
+            body.collisions += 1
+            events.append(_contact_event("collision", body, body.collisions))
+        if hit_robot and not body.in_robot_contact:
+            body.robot_contacts += 1
+            events.append(_contact_event("robot_contact", body, body.robot_contacts))
+        body.in_contact, body.in_robot_contact = motion.contact and not hit_robot, hit_robot
+        if len(others):
+            body.min_clearance = min(
+                body.min_clearance, footprint_clearance(body.truth, self.obstacles)
+            )
+            body.min_robot_clearance = min(
+                body.min_robot_clearance, footprint_clearance(body.truth, others)
+            )
+        else:
+            body.min_clearance = min(body.min_clearance, motion.clearance)
+        dx, dy, da = _relative_motion(before, body.truth)
+        body.distance += math.hypot(dx, dy)
+        body.odometry.update(dx, dy, da)
+
+    def scan(self, robot: int = 0) -> np.ndarray:
+        """Robot ``robot``'s laser from its pose: float32[1000], uniform noise, 0.0 for no
+        return."""
+        body = self.bodies[robot]
+        ranges = cast(body.truth, self._solids_for(robot), ANGLE_MIN, ANGLE_INCREMENT, BEAMS)
         noise = self.world.sim.noise.laser
-        noisy = ranges + self.rng.uniform(-noise, noise, size=BEAMS)
+        noisy = ranges + body.rng.uniform(-noise, noise, size=BEAMS)
         return np.where(ranges <= RANGE_MAX, noisy, 0.0).astype(np.float32)
 
+    def _tick(self, robot: int, events: list[SimEvent]) -> Tick:
+        body = self.bodies[robot]
+        return Tick(self.seq, self.stamp, self.scan(robot), body.odometry.pose, body.truth, events)
+
     def observe(self) -> Tick:
-        """The current state as a tick, without advancing (tick 0 after a reset)."""
-        return Tick(self.seq, self.stamp, self.scan(), self.odometry.pose, self.truth, [])
+        """The first robot's tick as things are now, without advancing (tick 0 after a reset)."""
+        return self.observe_all()[0]
+
+    def observe_all(self) -> list[Tick]:
+        """Every robot's tick as things are now, without advancing."""
+        return [self._tick(i, []) for i in range(len(self.bodies))]
 
     def step(self) -> Tick:
-        """Advance one tick of 1/30 s and return what the sensors see afterwards."""
-        events: list[SimEvent] = []
+        """Advance one tick of 1/30 s; what the first robot's sensors see afterwards."""
+        return self.step_all()[0]
+
+    def step_all(self) -> list[Tick]:
+        """Advance one tick of 1/30 s: movers walk (they see the nearest robot), doors slide,
+        the robots move in their order (each against the others where they are by then), and
+        each robot's sensors see the world afterwards. Every robot's tick, in order."""
+        events: list[list[SimEvent]] = [[] for _ in self.bodies]
         while self._scheduled and self._scheduled[0].at_s <= self.stamp + 1e-9:
             jump = self._scheduled.pop(0)
             try:
                 self.teleport((jump.x, jump.y, jump.a))
             except ValueError as exc:  # a mover or a door stands there now: the robot stays
-                events.append(SimEvent("teleport", f"teleport refused: {exc}", {"at_s": jump.at_s}))
-        self._watchdog(events)
+                text = f"teleport refused: {exc}"
+                events[0].append(SimEvent("teleport", text, {"at_s": jump.at_s}))
+        for body, said in zip(self.bodies, events, strict=True):
+            self._watchdog(body, said)
+        robots = [body.truth[:2] for body in self.bodies]
         for mover in self.movers:
-            mover.step(DT, self.truth[:2])
+            mover.step(DT, robots[0], robots[1:])
         for door in self.doors:
             door.step(DT)
         self.obstacles = self._obstacles()
-        before = self.truth
-        contact, clearance = self._move_robot(body_motion(*self.command, DT))
-        if contact and not self.in_contact:
-            self.collisions += 1
-            events.append(
-                SimEvent(
-                    "collision",
-                    f"contact at ({self.truth[0]:.2f}, {self.truth[1]:.2f})",
-                    {
-                        "x": self.truth[0],
-                        "y": self.truth[1],
-                        "a": self.truth[2],
-                        "count": self.collisions,
-                    },
-                )
-            )
-        self.in_contact = contact
-        self.min_clearance = min(self.min_clearance, clearance)
-        dx, dy, da = _relative_motion(before, self.truth)
-        self.distance += math.hypot(dx, dy)
-        self.odometry.update(dx, dy, da)
+        for i, said in enumerate(events):
+            self._move(i, said)
         self.seq += 1
-        return Tick(self.seq, self.stamp, self.scan(), self.odometry.pose, self.truth, events)
+        return [self._tick(i, said) for i, said in enumerate(events)]
 
     def state(self) -> dict[str, Any]:
-        """A msgpack-ready summary for ``pico/sim/state``."""
-        return {
+        """A msgpack-ready summary for ``pico/sim/state`` (the first robot's; every robot's
+        under ``robots`` when there are several)."""
+        out = {
             "world": self.world.name,
             "seq": self.seq,
             "stamp": self.stamp,
-            "truth": list(self.truth),
-            "odom": list(self.odometry.pose),
-            "command": list(self.command),
-            "collisions": self.collisions,
-            "min_clearance_m": self.min_clearance,
-            "distance_m": self.distance,
-            "teleports": self.teleports,
+            **_body_state(self.bodies[0]),
             "doors": [d.state for d in self.doors],
             "movers": [[m.x, m.y, m.a] for m in self.movers],
             "in_start_area": self.world.start_area is not None
             and point_in_polygon(self.truth[:2], self.world.start_area),
         }
+        if len(self.bodies) > 1:
+            out["robots"] = [_body_state(body) for body in self.bodies]
+        return out
+
+
+def _body_state(body: Body) -> dict[str, Any]:
+    state: dict[str, Any] = {
+        "truth": list(body.truth),
+        "odom": list(body.odometry.pose),
+        "command": list(body.command),
+        "collisions": body.collisions,
+        "min_clearance_m": body.min_clearance,
+        "distance_m": body.distance,
+        "teleports": body.teleports,
+    }
+    if math.isfinite(body.min_robot_clearance):
+        state |= {
+            "name": body.name,
+            "robot_contacts": body.robot_contacts,
+            "min_robot_clearance_m": body.min_robot_clearance,
+        }
+    return state
+
+
+def _contact_event(kind: str, body: Body, count: int) -> SimEvent:
+    x, y, a = body.truth
+    what = "contact with another robot" if kind == "robot_contact" else "contact"
+    return SimEvent(kind, f"{what} at ({x:.2f}, {y:.2f})", {"x": x, "y": y, "a": a, "count": count})
 
 
 def _relative_motion(
