@@ -429,11 +429,14 @@ class Service(Generic[C]):
         """One more message out on ``relative`` (a key without the namespace), for the tocks."""
         self.sent[relative] = self.sent.get(relative, 0) + 1
 
-    def publish_event(self, kind: str, text: str, stamp: float, data: dict[str, Any]) -> None:
-        """An ``Event`` on ``<ns>/event/<kind>``, tagged with the tick being handled."""
+    def publish_event(
+        self, kind: str, text: str, stamp: float, data: dict[str, Any], keys: Keys | None = None
+    ) -> None:
+        """An ``Event`` on ``<ns>/event/<kind>`` (under ``keys``: a fleet's robot's, say),
+        tagged with the tick being handled."""
         event = Event(stamp=stamp, kind=kind, text=text, data=data, seq=self.tick)
         self.session.put(
-            self.keys.event(kind),
+            (keys or self.keys).event(kind),
             encode(event),
             congestion_control=zenoh.CongestionControl.BLOCK,
             encoding=encoding_for("Event"),

@@ -5,47 +5,24 @@ from __future__ import annotations
 import argparse
 import threading
 import time
-from collections import deque
 from typing import Any, Literal
 
 import numpy as np
-import zenoh
 from pydantic import Field
 
-from common.config import StrictModel
-from common.lockstep import LOCKSTEP_SERVICES, LockstepConfig, TickGate, tock_info
-from common.messages import (
-    Clock,
-    MessageError,
-    Odometry,
-    OpenDoor,
-    Pose,
-    Scan,
-    Tock,
-    Twist,
-    decode,
-)
+from common.config import StrictModel, did_you_mean
+from common.keys import Keys
+from common.lockstep import LockstepConfig
 from common.service import Service
 from common.session import SessionOptions
 from common.tick import DT
 from common.world import World, WorldError
-from services.sim.core import (
-    ANGLE_INCREMENT,
-    ANGLE_MAX,
-    ANGLE_MIN,
-    RANGE_MAX,
-    RANGE_MIN,
-    BaseParams,
-    SimCore,
-    SimEvent,
-    Tick,
-)
+from services.sim.core import BaseParams, SimCore, SimEvent, Tick
+from services.sim.ports import RobotPort
 from worlds import DEFAULT_WORLD, load_world
 
 WAIT_SLICE_S = 0.02
-MAX_LATENCY_SAMPLES = 1_000_000
 MAX_LAG_S = 0.25
-METRICS_KEPT = 1800  # ticks of collisions, clearance and distance kept for ``metrics``
 
 
 def pace(
@@ -85,6 +62,7 @@ class ControlRequest(StrictModel):
     world: str | None = None
     seed: int | None = None
     at: int | None = None
+    robot: str | None = None  # teleport, metrics (extension): a fleet's robot by name
 
 
 class SimService(Service[SimConfig]):
@@ -111,84 +89,56 @@ class SimService(Service[SimConfig]):
         self.speed = speed
         self.paused = paused
         self.lockstep_timeouts = 0
-        self.commands_applied = 0
         self._core_lock = threading.Lock()
-        self._scan_sent: dict[int, float] = {}
-        self._latency_lock = threading.Lock()
-        self.latencies_ms: list[float] = []
-        self.commands = self.subscribe(self.keys.cmd_vel, Twist, on_message=self._measure_latency)
-        self.door_requests = self.reader(self.keys.open_door, OpenDoor)
-        self.put_scan = self.publisher(self.keys.scan)
-        self.put_odom = self.publisher(self.keys.odom)
-        self.put_truth = self.publisher(self.keys.truth)
-        self.control = self.requests(self.keys.sim_control)
-        self._seen_command = 0
-        self._seen_door = 0
-        self._link = np.random.default_rng(self.config.link_seed)
-        self._late_odometry: deque[Odometry] = deque()
-        self.dropped_scans = 0
-        self.dropped_seq = -1  # the last scan that did not go out: nothing answers it
-        self.odom_out = -1  # the newest odometry reading out
-        self.metrics: dict[int, dict[str, Any]] = {}
-        # lockstep: the services of the run (seen alive once) and those up now; while one is
-        # gone the simulator waits for it
-        self.seen_alive: set[str] = set()
-        self.alive: set[str] = set()
-        self.fresh: set[str] = set()  # back after a loss, no tock of the new life yet
-        self.gate = TickGate(LockstepConfig())  # the tocks of the lockstep services
         self._gate_cond = threading.Condition()
+        self.ports = [
+            RobotPort(self, i, keys, self._gate_cond) for i, keys in enumerate(self._robot_keys())
+        ]
+        self.commands = self.ports[0].commands  # the one robot's (a fleet's first robot's)
+        self.control = self.requests(self.keys.sim_control)
+        self._link = np.random.default_rng(self.config.link_seed)
         self._tocks_awaited: list[str] = []
         if clock == "lockstep":
-            self._declared.append(
-                self.session.liveliness().declare_subscriber(
-                    self.keys.all_alive, self._on_token, history=True
-                )
-            )
-            self._declared.append(
-                self.session.declare_subscriber(self.keys.all_lockstep, self._on_tock)
-            )
+            for port in self.ports:
+                self._declared += port.listen_lockstep(self.session)
+
+    def _robot_keys(self) -> list[Keys]:
+        """Each robot's keys: the namespace's own for a world of one robot, ``<ns>/<robot>``
+        for each robot of a fleet's ``sim.robots``."""
+        if not self.core.world.sim.robots:
+            return [self.keys]
+        return [Keys(f"{self.keys.namespace}/{r.name}") for r in self.core.world.sim.robots]
 
     def enable_lockstep(self, config: LockstepConfig, run: frozenset[str] = frozenset()) -> None:
-        """The latency model and the run's lockstep services, whose tocks each tick waits for
-        from the first on (other services' once they have sent one)."""
+        """The latency model and the run's lockstep services (each robot's), whose tocks each
+        tick waits for from the first on (other services' once they have sent one)."""
         if self.clock != "lockstep":
             raise ValueError("--lockstep needs --clock lockstep")
         self.lockstep = config
-        with self._gate_cond:
-            self.gate = TickGate(config, run)
-
-    def _on_token(self, sample: zenoh.Sample) -> None:
-        name = str(sample.key_expr).rsplit("/", 1)[-1]
-        if name not in LOCKSTEP_SERVICES:
-            return
-        with self._gate_cond:
-            if sample.kind == zenoh.SampleKind.PUT:
-                if name in self.seen_alive and name not in self.alive:
-                    self.fresh.add(name)
-                self.alive.add(name)
-                self.seen_alive.add(name)
-            else:
-                self.alive.discard(name)
-            self._gate_cond.notify_all()
-
-    def _on_tock(self, sample: zenoh.Sample) -> None:
-        try:
-            tock = decode(sample.payload.to_bytes(), Tock)
-        except MessageError as exc:
-            self.reject(self.keys.all_lockstep, str(exc))
-            return
-        if str(sample.key_expr) != self.keys.lockstep(tock.service):  # whoever may put the key
-            self.reject(self.keys.all_lockstep, f"a tock of {tock.service} on {sample.key_expr}")
-            return
-        with self._gate_cond:
-            self.gate.put(tock.service, tock_info(tock))
-            if tock.seq >= 0:  # (a tock of -1 says "ready", not that a tick was handled)
-                self.fresh.discard(tock.service)
-            self._gate_cond.notify_all()
+        for port in self.ports:
+            port.enable_lockstep(config, run)
 
     def waiting_for(self) -> list[str]:
-        """Lockstep: the services of the run that are gone (the next tick waits for them)."""
-        return sorted(self.seen_alive - self.alive) if self.clock == "lockstep" else []
+        """Lockstep: the services of the run that are gone (the next tick waits for them);
+        a fleet's as ``<robot>/<service>``."""
+        if self.clock != "lockstep":
+            return []
+        return [name for port in self.ports for name in self._named(port, port.gone())]
+
+    def _named(self, port: RobotPort, services: list[str]) -> list[str]:
+        if port.keys == self.keys:
+            return services
+        robot = self.keys.relative(port.keys.namespace)
+        return [f"{robot}/{name}" for name in services]
+
+    def serve(self) -> None:
+        """As every service; a fleet's simulator also says it is alive in each robot's
+        namespace, where each robot's stack looks for it."""
+        for port in self.ports:
+            if port.keys != self.keys:
+                token = self.session.liveliness().declare_token(port.keys.alive(self.name))
+                self._declared.append(token)
+        super().serve()
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
@@ -221,107 +171,47 @@ class SimService(Service[SimConfig]):
             paused=args.paused,
         )
 
-    def _measure_latency(self, twist: Twist) -> None:
-        """Wall time from publishing scan k to receiving the Twist that answers it."""
-        with self._latency_lock:
-            sent = self._scan_sent.pop(twist.seq, None)
-        if sent is not None and len(self.latencies_ms) < MAX_LATENCY_SAMPLES:
-            self.latencies_ms.append((time.perf_counter() - sent) * 1e3)
-
     # --- publishing ---------------------------------------------------------------------
-    def _publish(self, tick: Tick) -> None:
-        """Odometry, then the scan (services pair a scan with the odometry of its tick), then
-        what no service waits on: the truth and the events. A lossy link (``drop_scans``,
-        ``odom_delay_s``) holds odometry back and leaves scans out."""
-        self._late_odometry.append(
-            Odometry(seq=tick.seq, stamp=tick.stamp, x=tick.odom[0], y=tick.odom[1], a=tick.odom[2])
-        )
-        while self._late_odometry[0].stamp <= tick.stamp - self.config.odom_delay_s + 1e-9:
-            odom = self._late_odometry.popleft()
-            self.put_odom(odom)
-            self.odom_out = odom.seq
-            if not self._late_odometry:
-                break
-        self._keep_metrics(tick.seq)
-        if self._link.random() < self.config.drop_scans:
-            self.dropped_scans += 1
-            self.dropped_seq = tick.seq
-        else:
-            self._put_scan(tick)
-        self.put_truth(Pose(stamp=tick.stamp, x=tick.truth[0], y=tick.truth[1], a=tick.truth[2]))
-        for event in tick.events:
-            self.publish_event(event.kind, event.text, tick.stamp, event.data)
+    def _publish(self, ticks: list[Tick]) -> None:
+        """Every robot's tick on its port, in the robots' order."""
+        for port, tick in zip(self.ports, ticks, strict=True):
+            body = self.core.bodies[port.index]
+            metrics = {
+                "collisions": body.collisions,
+                "min_clearance_m": body.min_clearance,
+                "distance_m": body.distance,
+            }
+            port.publish(tick, metrics, self._link)
 
-    def _keep_metrics(self, seq: int) -> None:
-        if seq == 0:
-            self.metrics.clear()
-        self.metrics[seq] = {
-            "collisions": self.core.collisions,
-            "min_clearance_m": self.core.min_clearance,
-            "distance_m": self.core.distance,
-        }
-        if len(self.metrics) > METRICS_KEPT:
-            del self.metrics[min(self.metrics)]
-
-    def _put_scan(self, tick: Tick) -> None:
-        with self._latency_lock:
-            self._scan_sent[tick.seq] = time.perf_counter()
-            if len(self._scan_sent) > 64:
-                del self._scan_sent[min(self._scan_sent)]
-        self.put_scan(
-            Scan(
-                seq=tick.seq,
-                stamp=tick.stamp,
-                angle_min=ANGLE_MIN,
-                angle_max=ANGLE_MAX,
-                angle_increment=ANGLE_INCREMENT,
-                range_min=RANGE_MIN,
-                range_max=RANGE_MAX,
-                ranges=tick.ranges,
-                odom_seq=None if self.odom_out == tick.seq else self.odom_out,
-                clock=self._clock(tick.seq),
-            )
-        )
-
-    def _clock(self, seq: int) -> Clock | None:
-        """Lockstep: what the scan of ``seq`` lets its tick see (the gate's tocks and the
-        requests that became due), and note that it went out."""
-        if self.clock != "lockstep":
-            return None
-        with self._gate_cond:
-            self.gate.sent(seq)
-            return Clock.model_validate(self.gate.clock(seq))
-
-    def _advance(self) -> Tick:
+    def _advance(self) -> list[Tick]:
         """Apply what arrived since the last tick, step once, publish."""
-        tick = self._step()
-        self._publish(tick)
-        return tick
+        ticks = self._step()
+        self._publish(ticks)
+        return ticks
 
-    def _step(self) -> Tick:
+    def _step(self) -> list[Tick]:
         """Apply what arrived since the last tick and step once (not published yet)."""
         self.tick = self.core.seq + 1
+        opened: list[list[int]] = []
         with self._core_lock:
-            self._seen_command, twist = self.commands.take(self._seen_command)
-            if twist is not None:
-                self.core.set_command(twist.vx, twist.vy, twist.va)
-                self.commands_applied += 1
-            self._seen_door, door_request = self.door_requests.take(self._seen_door)
-            opened = self.core.open_doors_near_robot() if door_request is not None else []
-            tick = self.core.step()
-        for index in opened:
-            tick.events.append(SimEvent("door", f"door {index} is opening", {"door": index}))
-        return tick
+            for port in self.ports:
+                twist, door = port.take_inputs()
+                if twist is not None:
+                    self.core.set_command(twist.vx, twist.vy, twist.va, robot=port.index)
+                opened.append(self.core.open_doors_near_robot(port.index) if door else [])
+            ticks = self.core.step_all()
+        for tick, doors in zip(ticks, opened, strict=True):
+            for index in doors:
+                tick.events.append(SimEvent("door", f"door {index} is opening", {"door": index}))
+        return ticks
 
-    def _restart(self) -> Tick:
-        self._late_odometry.clear()
-        with self._gate_cond:
-            self.gate.reset()
-        self.odom_out = -1
+    def _restart(self) -> list[Tick]:
+        for port in self.ports:
+            port.restart()
         with self._core_lock:
-            tick = self.core.observe()
-        self._publish(tick)
-        return tick
+            ticks = self.core.observe_all()
+        self._publish(ticks)
+        return ticks
 
     # --- control ------------------------------------------------------------------------
     def _serve_control(self) -> bool:
@@ -363,23 +253,43 @@ class SimService(Service[SimConfig]):
             "world": self.core.world.name,
         }, restart
 
+    def _robot(self, name: str | None) -> int | str:
+        """The index of robot ``name`` (None: the first robot), or what is wrong."""
+        if name is None:
+            return 0
+        names = [body.name for body in self.core.bodies]
+        if name not in names:
+            return (
+                f"no robot '{name}' (the world has {', '.join(names)}){did_you_mean(name, names)}"
+            )
+        return names.index(name)
+
     def _teleport(self, request: ControlRequest) -> str | None:
-        """Carry the robot to ``x, y, a`` (m, rad), telling no one; what is wrong, or None."""
+        """Carry the robot (``robot``, a fleet's) to ``x, y, a`` (m, rad), telling no one;
+        what is wrong, or None."""
         if request.x is None or request.y is None:
             return "teleport needs 'x' and 'y'"
+        robot = self._robot(request.robot)
+        if isinstance(robot, str):
+            return robot
         try:
             with self._core_lock:
-                self.core.teleport((request.x, request.y, request.a))
+                self.core.teleport((request.x, request.y, request.a), robot)
         except ValueError as exc:
             return str(exc)
         return None
 
     def _metrics_reply(self, request: ControlRequest) -> dict[str, Any]:
-        """The metrics kept for tick ``at`` (the current tick by default)."""
+        """The metrics kept for tick ``at`` (the current tick by default), of the robot
+        ``robot`` (a fleet's; the first robot by default)."""
+        robot = self._robot(request.robot)
+        if isinstance(robot, str):
+            return {"ok": False, "error": robot}
         at = self.core.seq if request.at is None else request.at
-        if at not in self.metrics:
+        kept = self.ports[robot].metrics
+        if at not in kept:
             return {"ok": False, "error": f"no metrics kept for tick {at}"}
-        return {"ok": True, "seq": at, **self.metrics[at]}
+        return {"ok": True, "seq": at, **kept[at]}
 
     def _reload(self, request: ControlRequest) -> str | None:
         """``reset`` (with a new seed, if given) or ``set_world``, then restart the tick
@@ -391,6 +301,10 @@ class SimService(Service[SimConfig]):
                 world = load_world(request.world)
             except WorldError as exc:
                 return str(exc)
+            robots = [start.name for start in world.robot_starts()]
+            running = [body.name for body in self.core.bodies]
+            if robots != running:
+                return f"set_world: its robots ({', '.join(robots)}) are not the running ones"
             with self._core_lock:
                 self.core = SimCore(world, request.seed, self.config.base)
         else:
@@ -403,12 +317,13 @@ class SimService(Service[SimConfig]):
 
     # --- loop -----------------------------------------------------------------------------
     def _wait_for_answer(self, seq: int) -> bool:
-        """Lockstep: wait for a Twist answering scan ``seq``; False on timeout or restart."""
-        if seq == self.dropped_seq:
-            return True  # the scan never went out: the last command holds for this tick
+        """Lockstep: wait for every robot's Twist answering scan ``seq``; False on a restart
+        or pause (a timeout is counted and goes on)."""
+        pending = list(self.ports)
         deadline = time.monotonic() + self.config.lockstep_timeout_s
         while not self.stopping.is_set():
-            if self.commands.wait_for(lambda twist: twist.seq == seq, WAIT_SLICE_S) is not None:
+            pending = [port for port in pending if not port.answered(seq, WAIT_SLICE_S)]
+            if not pending:
                 return True
             if self._serve_control() or self.paused:
                 return False
@@ -416,22 +331,38 @@ class SimService(Service[SimConfig]):
                 return self._wait_for_services()
             if time.monotonic() >= deadline:
                 self.lockstep_timeouts += 1
+                of = ", ".join(
+                    name.removesuffix("/controller")
+                    for p in pending
+                    for name in self._named(p, ["controller"])
+                )
                 self.log.warning(
                     "lockstep",
-                    f"no Twist answering scan {seq} within {self.config.lockstep_timeout_s} s",
+                    f"no Twist ({of}) answering scan {seq} within"
+                    f" {self.config.lockstep_timeout_s} s",
                 )
                 return True
         return False
 
     def _lockstep_tick(self) -> None:
-        """Lockstep: once the Twist answering this tick has come, step (while the services
+        """Lockstep: once the Twists answering this tick have come, step (while the services
         finish this tick), and send the next tick once every tock due at it has come."""
         if not self._wait_for_answer(self.core.seq) or not self._wait_for_services():
             return
-        tick = self._step()
-        self._wait_for_tocks(tick.seq)
-        if self.core.seq == tick.seq:  # not restarted meanwhile (a pause still sends it)
-            self._publish(tick)
+        ticks = self._step()
+        self._wait_for_tocks(ticks[0].seq)
+        if self.core.seq == ticks[0].seq:  # not restarted meanwhile (a pause still sends it)
+            self._publish(ticks)
+
+    def _unheard(self) -> list[str]:
+        return [name for port in self.ports for name in self._named(port, port.gate.unheard())]
+
+    def _tocks_due(self, tick: int) -> list[str]:
+        return [
+            name
+            for port in self.ports
+            for name in self._named(port, port.gate.waiting(tick, frozenset(port.fresh)))
+        ]
 
     def _wait_until_heard(self) -> bool:
         """Lockstep: before tick 0, wait until every service of the run has said it is ready
@@ -439,7 +370,7 @@ class SimService(Service[SimConfig]):
         deadline = time.monotonic() + self.config.lockstep_timeout_s
         while not self.stopping.is_set():
             with self._gate_cond:
-                self._tocks_awaited = self.gate.unheard()
+                self._tocks_awaited = self._unheard()
                 if not self._tocks_awaited:
                     return True
                 self._gate_cond.wait(WAIT_SLICE_S)
@@ -459,7 +390,7 @@ class SimService(Service[SimConfig]):
         deadline = time.monotonic() + self.config.lockstep_timeout_s
         while not self.stopping.is_set():
             with self._gate_cond:
-                self._tocks_awaited = self.gate.waiting(tick, frozenset(self.fresh))
+                self._tocks_awaited = self._tocks_due(tick)
                 if not self._tocks_awaited:
                     return
                 self._gate_cond.wait(WAIT_SLICE_S)
@@ -517,6 +448,8 @@ class SimService(Service[SimConfig]):
     def state(self) -> dict[str, Any]:
         with self._core_lock:
             core = self.core.state()
+        for robot, port in zip(core.get("robots", []), self.ports, strict=False):
+            robot |= port.state()
         return {
             **super().state(),
             **core,
@@ -525,15 +458,6 @@ class SimService(Service[SimConfig]):
             "paused": self.paused,
             "lockstep_timeouts": self.lockstep_timeouts,
             "waiting_for": sorted({*self.waiting_for(), *self._tocks_awaited}),
-            "commands_applied": self.commands_applied,
-            "dropped_scans": self.dropped_scans,
+            **self.ports[0].state(),
             "odom_delay_s": self.config.odom_delay_s,
-            "latency_ms": _percentiles(self.latencies_ms),
         }
-
-
-def _percentiles(samples: list[float]) -> dict[str, float | int | None]:
-    if not samples:
-        return {"p50": None, "p99": None, "count": 0}
-    p50, p99 = np.percentile(samples, [50, 99])
-    return {"p50": float(p50), "p99": float(p99), "count": len(samples)}
