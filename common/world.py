@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -206,6 +206,21 @@ class World:
                     f"--cabinets: {self.source} has no cabinet {cabinet} (it has {known})"
                 )
         return ids
+
+    def for_robot(self, name: str | None) -> World:
+        """The world as robot ``name`` of a fleet (``sim.robots``) is given it: with that
+        robot's own start area, if it has one, as the map's. None: the world itself. A
+        ValueError names the robots for a name that is not one of them."""
+        if name is None:
+            return self
+        robots = {r.name: r for r in self.sim.robots}
+        if name not in robots:
+            known = f"its robots: {', '.join(robots)}" if robots else "it has a single robot"
+            raise ValueError(f"--robot: {self.source} has no robot '{name}' ({known})")
+        area = robots[name].start_area
+        if area is None:
+            return self
+        return replace(self, start_area=np.asarray(area, dtype=float))
 
     def robot_map(self) -> dict[str, Any]:
         """What the robot stack may know: the course-format map without the ``sim`` block."""

@@ -11,7 +11,7 @@ import argparse
 from common.service import C, ScanService, Service
 from common.session import SessionOptions
 from common.world import World
-from worlds import DEFAULT_WORLD, load_world
+from worlds import add_robot_world_arguments, robot_world
 
 
 class MapScanService(ScanService[C]):
@@ -23,10 +23,8 @@ class MapScanService(ScanService[C]):
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
-        parser.add_argument(
-            "--world", default=DEFAULT_WORLD, help="map file or shipped name (default: hospital)"
-        )
+        add_robot_world_arguments(parser, "the map")
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, options: SessionOptions, config: C) -> Service[C]:
-        return cls(options, config, world=load_world(args.world))
+        return cls(options, config, world=robot_world(args))

@@ -56,6 +56,22 @@ def square_room(side: float = 4.0, **sim: Any) -> World:
     )
 
 
+QUIET = {"laser": 0.0, "odom_trans": 0.0, "odom_rot": 0.0, "odom_bias": 0.0}  # noise off
+
+
+def fleet_room(robots, side=8.0, **sim):
+    """A closed square room of ``side`` m centred on the origin with ``robots`` (sim.robots)."""
+    h = side / 2
+    points = [{"x": -h, "y": -h}, {"x": h, "y": -h}, {"x": h, "y": h}, {"x": -h, "y": h}]
+    block = {"robots": robots, "noise": QUIET, **sim}
+    walls = [[0, 1], [1, 2], [2, 3], [3, 0]]
+    return world_from_dict({"points": points, "walls": walls, "sim": block}, "fleet_room")
+
+
+def at(name, x, y, a=0.0):
+    return {"name": name, "start": {"x": x, "y": y, "a": a}}
+
+
 def door_room(door_x: float, half_width: float, start_x: float, **sim: Any) -> World:
     """A closed 6 x 6 m room with one closed door across x = ``door_x``, |y| <= ``half_width``;
     the robot at (``start_x``, 0) facing +x, towards the door."""

@@ -6,6 +6,7 @@ generators built on the format, so it sits above ``common`` and ``common`` never
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from common.world import World, read_world
@@ -31,3 +32,20 @@ def resolve(name_or_path: str | Path) -> Path:
 def load_world(name_or_path: str | Path) -> World:
     """Load and validate a world file, or a shipped world by name."""
     return read_world(resolve(name_or_path))
+
+
+def add_robot_world_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--world`` (``what`` the service takes from it) and ``--robot``, for a service of
+    one robot's stack that reads the map."""
+    parser.add_argument(
+        "--world", default=DEFAULT_WORLD, help=f"{what} (a file or shipped name; default hospital)"
+    )
+    parser.add_argument(
+        "--robot",
+        help="a fleet's robot (the world's sim.robots) whose own start area this stack is given",
+    )
+
+
+def robot_world(args: argparse.Namespace) -> World:
+    """The world of ``--world`` as the robot of ``--robot`` is given it (its own start area)."""
+    return load_world(args.world).for_robot(args.robot)

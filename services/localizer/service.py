@@ -23,7 +23,7 @@ from common.world import World
 from services.localizer.localizer import Localizer, LocalizerParams
 from services.localizer.search import LaserScan
 from services.map_scan import MapScanService
-from worlds import load_world
+from worlds import robot_world
 
 POSE_SAVE_S = 1.0  # simulated seconds between writes of the pose file
 
@@ -67,8 +67,7 @@ class LocalizerService(MapScanService[LocalizerParams]):
     def from_args(
         cls, args: argparse.Namespace, options: SessionOptions, config: LocalizerParams
     ) -> Service[LocalizerParams]:
-        world = load_world(args.world)
-        return cls(options, config, world=world, pose_file=args.pose_file)
+        return cls(options, config, world=robot_world(args), pose_file=args.pose_file)
 
     def _save_pose(self, stamp: float, pose: tuple[float, float, float], odom: Odometry) -> None:
         if self.pose_file is None or stamp - self.pose_saved < POSE_SAVE_S:

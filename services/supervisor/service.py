@@ -34,7 +34,7 @@ from services.supervisor.faults import FaultClock
 from services.supervisor.hospital import Actions, HospitalFSM, HospitalParams, PathNews
 from services.supervisor.progress import ProgressStore
 from services.supervisor.snapshots import SnapshotFolder
-from worlds import DEFAULT_WORLD, load_world
+from worlds import add_robot_world_arguments, robot_world
 
 GOAL_CHANGE_M = 0.01
 FSM_DEBUG_EVERY = 10  # scans between repeats of an unchanged hospital state
@@ -80,9 +80,7 @@ class SupervisorService(ScanService[SupervisorConfig]):
         parser.add_argument(
             "--mission", choices=["escape", "hospital"], default="hospital", help="which mission"
         )
-        parser.add_argument(
-            "--world", default=DEFAULT_WORLD, help="hospital: the map with the cabinets"
-        )
+        add_robot_world_arguments(parser, "hospital: the map with the cabinets")
         parser.add_argument(
             "--cabinets", type=int, nargs="*", default=[], help="hospital: cabinet ids in order"
         )
@@ -101,7 +99,7 @@ class SupervisorService(ScanService[SupervisorConfig]):
     ) -> Service[SupervisorConfig]:
         if args.mission == "escape":
             return EscapeSupervisor(options, config)
-        world = load_world(args.world)
+        world = robot_world(args)
         return HospitalSupervisor(
             options,
             config,

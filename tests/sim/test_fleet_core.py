@@ -5,31 +5,15 @@ noise; the first robot's run is the one-robot world's when the others never meet
 world file refuses what cannot be a fleet's start, naming the entry."""
 
 import math
-import re
 
 import numpy as np
 import pytest
 
-from common.world import SINGLE_ROBOT, Noise, WorldError, world_from_dict
+from common.world import Noise, world_from_dict
 from services.sim.body import Body, move_until_contact
 from services.sim.core import ANGLE_INCREMENT, ANGLE_MIN, DT, SimCore
 from services.sim.odometry import DriftingOdometry
-from tests.conftest import square_room
-
-QUIET = {"laser": 0.0, "odom_trans": 0.0, "odom_rot": 0.0, "odom_bias": 0.0}
-
-
-def fleet_room(robots, side=8.0, **sim):
-    """A closed square room of ``side`` m centred on the origin with ``robots`` (sim.robots)."""
-    h = side / 2
-    points = [{"x": -h, "y": -h}, {"x": h, "y": -h}, {"x": h, "y": h}, {"x": -h, "y": h}]
-    block = {"robots": robots, "noise": QUIET, **sim}
-    walls = [[0, 1], [1, 2], [2, 3], [3, 0]]
-    return world_from_dict({"points": points, "walls": walls, "sim": block}, "fleet_room")
-
-
-def at(name, x, y, a=0.0):
-    return {"name": name, "start": {"x": x, "y": y, "a": a}}
+from tests.conftest import QUIET, at, fleet_room, square_room
 
 
 def beam(angle):
@@ -170,39 +154,3 @@ def test_a_bodys_outline_is_its_footprint():
     np.testing.assert_allclose(
         sorted(map(tuple, corners.round(12))), [(0.8, 1.9), (0.8, 2.1), (1.2, 1.9), (1.2, 2.1)]
     )
-
-
-def test_a_world_without_robots_has_one_at_its_start():
-    (only,) = square_room(noise=QUIET).robot_starts()
-    assert (only.name, only.pose) == (SINGLE_ROBOT, (0.0, 0.0, 0.0))
-    area = [[-1.0, 1.0], [1.0, 1.0], [1.0, 3.0], [-1.0, 3.0]]
-    world = fleet_room([at("a", 0.0, 0.0, 7.0), {"name": "b", "start_area": area}])
-    assert [(s.name, s.pose) for s in world.robot_starts()] == [
-        ("a", (0.0, 0.0, pytest.approx(7.0 - 2 * math.pi))),
-        ("b", (0.0, 2.0, 0.0)),
-    ]
-
-
-@pytest.mark.parametrize(
-    ("robots", "sim", "message"),
-    [
-        ([at("a", 0, 0)], {"start": {"x": 0.0, "y": 0.0}}, "sim.start: with sim.robots, each"),
-        ([at("a", 0.0, 0.0), at("a", 2.0, 0.0)], {}, "sim.robots[1].name: 'a' names two robots"),
-        (
-            [at("a", 0.0, 0.0), at("b", 0.15, 0.0)],
-            {},
-            "sim.robots[1]: the robot's footprint at (0.15, 0.0) overlaps sim.robots[0] ('a')",
-        ),
-        ([at("a", 3.95, 0.0)], {}, "sim.robots[0]: the robot's footprint at (3.95, 0.0) overlaps"),
-        ([{"name": "a"}], {}, "sim.robots[0]: a robot needs a start or a start_area"),
-        ([at("A", 0.0, 0.0)], {}, "sim.robots[0].name: "),
-        (
-            [{**at("a", 2.0, 2.0), "start_area": [[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]]}],
-            {},
-            "sim.robots[0].start: the start is outside its start_area",
-        ),
-    ],
-)
-def test_a_fleet_start_that_cannot_be_is_refused_naming_the_entry(robots, sim, message):
-    with pytest.raises(WorldError, match="^fleet_room: " + re.escape(message)):
-        fleet_room(robots, **sim)
