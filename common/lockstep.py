@@ -84,6 +84,15 @@ class TockInfo:
     seq: int
     sent: dict[str, int]
     requests: tuple[tuple[str, dict[str, Any]], ...] = ()
+    claims: tuple[dict[str, Any], ...] = ()  # a fleet's traffic claims: {passage, op}
+
+
+def _claim(raw: dict[str, Any]) -> dict[str, Any] | None:
+    """A traffic claim as a tock carries it, or None if it is not one."""
+    passage, op = raw.get("passage"), raw.get("op")
+    if type(passage) is not int or op not in ("acquire", "release"):
+        return None
+    return {"passage": passage, "op": op}
 
 
 def tock_info(tock: Tock) -> TockInfo:
@@ -95,7 +104,8 @@ def tock_info(tock: Tock) -> TockInfo:
         if isinstance(r.get("request"), dict)
         and tock.service in CONTROLLED_BY.get(str(r.get("service")), ())
     )
-    return TockInfo(tock.seq, dict(tock.sent), requests)
+    claims = tuple(c for c in map(_claim, tock.claims) if c is not None)
+    return TockInfo(tock.seq, dict(tock.sent), requests, claims)
 
 
 M = TypeVar("M")
@@ -167,6 +177,7 @@ class ProducerClock:
     latency: int
     tocks: dict[int, TockInfo] = field(default_factory=dict)
     requests_done: int = -(1 << 62)  # requests of tocks up to this tick were applied
+    claims_done: int = -(1 << 62)  # claims of tocks up to this tick were handed out
     # A tock counts every message since the producer started; ``offset`` is how many of those
     # could never reach this consumer (sent before it listened, or by the producer's former
     # life). None: to be fixed at the next ``complete``, from what has arrived by then.
@@ -176,7 +187,7 @@ class ProducerClock:
     def put(self, tock: TockInfo) -> None:
         if self.tocks and tock.seq < max(self.tocks) - HISTORY_TICKS:
             self.tocks.clear()  # the simulator restarted from tick 0
-            self.requests_done = -(1 << 62)
+            self.requests_done = self.claims_done = -(1 << 62)
         went_back = self._last is not None and any(
             n < self._last.sent.get(k, 0) for k, n in tock.sent.items()
         )
@@ -240,6 +251,14 @@ class ProducerClock:
         out = [request for seq in reversed(new) for request in self.tocks[seq].requests]
         self.requests_done = max(self.requests_done, limit)
         return out
+
+    def new_claims(self, tick: int) -> list[dict[str, Any]]:
+        """The traffic claims, each with the tick it was made at (``seq``), in the tocks that
+        became visible at ``tick``, oldest first; each is handed out once."""
+        limit = tick - self.latency
+        seqs = sorted(s for s in self.tocks if self.claims_done < s <= limit)
+        self.claims_done = max(self.claims_done, limit)
+        return [{"seq": s, **claim} for s in seqs for claim in self.tocks[s].claims]
 
 
 @dataclass
@@ -306,9 +325,13 @@ class TickGate:
             requests += [{"service": to, "request": r} for to, r in clock.new_requests(tick)]
         return {"tocks": tocks, "requests": requests}
 
+    def claims(self, tick: int) -> list[dict[str, Any]]:
+        """The traffic claims that became visible at ``tick``, of every producer."""
+        return [claim for clock in self.clocks.values() for claim in clock.new_claims(tick)]
+
     def reset(self) -> None:
         """The simulation went back to tick 0: tocks of the former run do not count."""
         for clock in self.clocks.values():
             clock.tocks.clear()
-            clock.requests_done = -(1 << 62)
+            clock.requests_done = clock.claims_done = -(1 << 62)
         self.ran.clear()

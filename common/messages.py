@@ -102,10 +102,13 @@ class Clock(Message):
     """Extension (exact lockstep), in a ``Scan``: what its tick may see. ``tocks`` holds, per
     lockstep service, its newest tock visible at this tick (of tick ``seq - d`` or before,
     ``d`` its latency), with the counts of what it had sent; ``requests`` are the control
-    requests (``{service, request}``) that became visible at this tick, oldest first."""
+    requests (``{service, request}``) that became visible at this tick, oldest first;
+    ``claims`` a fleet's traffic claims (``{robot, seq, passage, op}``, every robot's, the
+    same for every robot) that became visible since this robot's last scan, oldest first."""
 
     tocks: dict[str, DueTock]
     requests: list[dict[str, Any]] = []
+    claims: list[dict[str, Any]] = []
 
 
 class Scan(Message):
@@ -215,12 +218,14 @@ class Event(Message):
 class Tock(Message):
     """Extension (exact lockstep), on ``<ns>/lockstep/<service>``: ``service`` is done with
     tick ``seq``; ``sent`` counts the messages it has put on each output key so far (keys
-    relative to the namespace); ``requests`` are the control requests it made in that tick."""
+    relative to the namespace); ``requests`` are the control requests it made in that tick;
+    ``claims`` the traffic claims (``{passage, op}``) a fleet's robot made in it."""
 
     service: str
     seq: int
     sent: dict[str, int]
     requests: list[dict[str, Any]] = []
+    claims: list[dict[str, Any]] = []
     state: str | None = None  # the service's state in that tick (the supervisor's FSM state)
 
 

@@ -352,6 +352,8 @@ class Service(Generic[C]):
         self.lockstep_wait_s = 0.0  # wall time spent waiting for producers
         self._clocks: dict[str, ProducerClock] = {}  # lockstep: producers' tocks, as relayed
         self._requests: list[dict[str, Any]] = []  # lockstep: this tick's control requests
+        self._claims: list[dict[str, Any]] = []  # lockstep: this tick's traffic claims
+        self.clock_claims: list[dict[str, Any]] = []  # lockstep: the fleet's, due this tick
         self._control_handler: tuple[type[BaseModel], Callable[[Any], dict[str, Any]]] | None = None
         self._waiting: list[str] = []
         self.session = open_session(options)
@@ -451,6 +453,12 @@ class Service(Generic[C]):
             return
         self.session.get(self.keys.control(service), payload=pack(request), timeout=1.0)
 
+    def claim(self, passage: int, op: str) -> None:
+        """A fleet's traffic claim (``acquire`` or ``release`` a passage) in this tick's tock:
+        the simulator hands it to every robot of the fleet at the tick the model says."""
+        if self.lockstep is not None:  # (at real time a fleet has no traffic table yet)
+            self._claims.append({"passage": passage, "op": op})
+
     def on_control(self, model: type[M], handle: Callable[[M], dict[str, Any]]) -> None:
         """How this service handles a control request that comes in a scan's clock (another
         service's, relayed by the simulator at the tick the latency model says)."""
@@ -523,6 +531,7 @@ class Service(Generic[C]):
         for request in clock.requests:
             if request.get("service") == self.name and isinstance(request.get("request"), dict):
                 self._apply_control(request["request"])
+        self.clock_claims = clock.claims
 
     def _apply_control(self, request: dict[str, Any]) -> None:
         if self._control_handler is None:
@@ -540,9 +549,14 @@ class Service(Generic[C]):
             return
         sent = {k: n for k, n in self.sent.items() if k in OUTPUTS[self.name]}
         tock = Tock(
-            service=self.name, seq=self.tick, sent=sent, requests=self._requests, state=state
+            service=self.name,
+            seq=self.tick,
+            sent=sent,
+            requests=self._requests,
+            claims=self._claims,
+            state=state,
         )
-        self._requests = []
+        self._requests, self._claims = [], []
         self._put_tock(tock)
 
     def say_ready(self) -> None:

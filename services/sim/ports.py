@@ -46,6 +46,7 @@ class RobotPort:
     def __init__(self, sim: SimService, index: int, keys: Keys, cond: threading.Condition) -> None:
         self.sim = sim
         self.index = index
+        self.robot = sim.core.bodies[index].name
         self.keys = keys
         self._cond = cond
         self.commands = sim.subscribe(keys.cmd_vel, Twist, on_message=self._measure_latency)
@@ -71,6 +72,7 @@ class RobotPort:
         self.fresh: set[str] = set()
         self.gate = TickGate(LockstepConfig())  # the tocks of the robot's lockstep services
         self.tocks_awaited: list[str] = []
+        self.claims_out = 0  # how many of the fleet's traffic claims went out in this one's scans
 
     def listen_lockstep(self, session: zenoh.Session) -> list[Any]:
         """The liveliness and tock subscriptions of lockstep (the declared entities)."""
@@ -143,11 +145,18 @@ class RobotPort:
             return True
         return self.commands.wait_for(lambda twist: twist.seq == seq, timeout) is not None
 
-    def publish(self, tick: Tick, core_metrics: dict[str, Any], rng: np.random.Generator) -> None:
+    def publish(
+        self,
+        tick: Tick,
+        core_metrics: dict[str, Any],
+        rng: np.random.Generator,
+        claims: list[dict[str, Any]],
+    ) -> None:
         """Odometry, then the scan (services pair a scan with the odometry of its tick), then
         what no service waits on: the truth and the events. A lossy link (``drop_scans``,
         ``odom_delay_s`` of the simulator's config, drawn from ``rng``) holds odometry back
-        and leaves scans out."""
+        and leaves scans out. ``claims`` is the fleet's log of traffic claims: a scan carries
+        those its robot has not been sent yet."""
         config = self.sim.config
         self.late_odometry.append(
             Odometry(seq=tick.seq, stamp=tick.stamp, x=tick.odom[0], y=tick.odom[1], a=tick.odom[2])
@@ -163,7 +172,7 @@ class RobotPort:
             self.dropped_scans += 1
             self.dropped_seq = tick.seq
         else:
-            self._put_scan(tick)
+            self._put_scan(tick, claims)
         self.put_truth(Pose(stamp=tick.stamp, x=tick.truth[0], y=tick.truth[1], a=tick.truth[2]))
         for event in tick.events:
             self.sim.publish_event(event.kind, event.text, tick.stamp, event.data, self.keys)
@@ -175,7 +184,7 @@ class RobotPort:
         if len(self.metrics) > METRICS_KEPT:
             del self.metrics[min(self.metrics)]
 
-    def _put_scan(self, tick: Tick) -> None:
+    def _put_scan(self, tick: Tick, claims: list[dict[str, Any]]) -> None:
         with self._latency_lock:
             self._scan_sent[tick.seq] = time.perf_counter()
             if len(self._scan_sent) > 64:
@@ -191,18 +200,27 @@ class RobotPort:
                 range_max=RANGE_MAX,
                 ranges=tick.ranges,
                 odom_seq=None if self.odom_out == tick.seq else self.odom_out,
-                clock=self._clock(tick.seq),
+                clock=self._clock(tick.seq, claims),
             )
         )
 
-    def _clock(self, seq: int) -> Clock | None:
-        """Lockstep: what the scan of ``seq`` lets its tick see (the gate's tocks and the
-        requests that became due), and note that it went out."""
+    def _clock(self, seq: int, claims: list[dict[str, Any]]) -> Clock | None:
+        """Lockstep: what the scan of ``seq`` lets its tick see (the gate's tocks, the
+        requests that became due and the fleet's claims not sent yet), and note that it went
+        out."""
         if self.sim.clock != "lockstep":
             return None
         with self._cond:
             self.gate.sent(seq)
-            return Clock.model_validate(self.gate.clock(seq))
+            clock = self.gate.clock(seq)
+        clock["claims"], self.claims_out = claims[self.claims_out :], len(claims)
+        return Clock.model_validate(clock)
+
+    def new_claims(self, seq: int) -> list[dict[str, Any]]:
+        """Lockstep: the traffic claims of this robot's stack that became visible at ``seq``,
+        each with the robot's name."""
+        with self._cond:
+            return [{"robot": self.robot, **claim} for claim in self.gate.claims(seq)]
 
     def restart(self) -> None:
         """The tick sequence starts again from 0."""
@@ -210,6 +228,7 @@ class RobotPort:
         with self._cond:
             self.gate.reset()
         self.odom_out = -1
+        self.claims_out = 0
 
     def state(self) -> dict[str, Any]:
         return {

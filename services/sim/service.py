@@ -98,6 +98,7 @@ class SimService(Service[SimConfig]):
         self.control = self.requests(self.keys.sim_control)
         self._link = np.random.default_rng(self.config.link_seed)
         self._tocks_awaited: list[str] = []
+        self._claims: list[dict[str, Any]] = []  # the fleet's traffic claims, in the order due
         if clock == "lockstep":
             for port in self.ports:
                 self._declared += port.listen_lockstep(self.session)
@@ -173,7 +174,11 @@ class SimService(Service[SimConfig]):
 
     # --- publishing ---------------------------------------------------------------------
     def _publish(self, ticks: list[Tick]) -> None:
-        """Every robot's tick on its port, in the robots' order."""
+        """Every robot's tick on its port, in the robots' order, after the traffic claims of
+        every robot that became due at it (each robot is sent every claim, in one order)."""
+        if self.clock == "lockstep":
+            for port in self.ports:
+                self._claims += port.new_claims(ticks[0].seq)
         for port, tick in zip(self.ports, ticks, strict=True):
             body = self.core.bodies[port.index]
             metrics = {
@@ -181,7 +186,7 @@ class SimService(Service[SimConfig]):
                 "min_clearance_m": body.min_clearance,
                 "distance_m": body.distance,
             }
-            port.publish(tick, metrics, self._link)
+            port.publish(tick, metrics, self._link, self._claims)
 
     def _advance(self) -> list[Tick]:
         """Apply what arrived since the last tick, step once, publish."""
@@ -206,6 +211,7 @@ class SimService(Service[SimConfig]):
         return ticks
 
     def _restart(self) -> list[Tick]:
+        self._claims = []
         for port in self.ports:
             port.restart()
         with self._core_lock:

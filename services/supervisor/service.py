@@ -21,6 +21,7 @@ from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Spe
 from common.roster import MISSIONS
 from common.service import ScanService, Service, encoding_for
 from common.session import SessionOptions
+from common.traffic import RobotTraffic, TrafficParams, door_passages
 from common.world import World
 from services.supervisor.escape import (
     Beams,
@@ -38,6 +39,7 @@ from worlds import add_robot_world_arguments, robot_world
 
 GOAL_CHANGE_M = 0.01
 FSM_DEBUG_EVERY = 10  # scans between repeats of an unchanged hospital state
+WAIT_GOAL_IDS = 1_000_000  # a traffic wait's waypoint goals count up from here (the FSM's: 1...)
 GOAL_CHANGE_RAD = 0.1
 # the services the hospital supervisor watches: the rest of its mission
 NEEDED = frozenset(MISSIONS["hospital"]) - {"supervisor"}
@@ -48,6 +50,7 @@ class SupervisorConfig(StrictModel):
     exits: ExitParams = ExitParams()
     escape: EscapeParams = EscapeParams()
     hospital: HospitalParams = HospitalParams()
+    traffic: TrafficParams = TrafficParams()  # a fleet's robot: doorways one at a time
 
 
 def parse_tasks(payload: bytes, world: World) -> list[int]:
@@ -107,6 +110,7 @@ class SupervisorService(ScanService[SupervisorConfig]):
             cabinets=world.check_cabinets(args.cabinets),
             snapshots=args.snapshots,
             progress=args.progress,
+            robot=args.robot,
         )
 
     def transition_event(self, stamp: float, before: str, after: str, label: str = "") -> None:
@@ -203,9 +207,22 @@ class HospitalSupervisor(SupervisorService):
         cabinets: list[int],
         snapshots: FilePath | None = None,
         progress: FilePath | None = None,
+        robot: str | None = None,
     ) -> None:
         super().__init__(options, config)
         self.world = world
+        # a fleet's robot takes doorways one at a time (in lockstep: the claims ride the clock)
+        self.traffic = (
+            None
+            if robot is None
+            else RobotTraffic(
+                robot, door_passages(world.doors, self.config.traffic), self.config.traffic
+            )
+        )
+        self.fsm_goal: Goal | None = None  # the state machine's goal (a wait's is not)
+        self.cabinet_path: Path | None = None  # the newest plan for it
+        self.waiting_since: float | None = None  # s: since when the robot waits for a doorway
+        self.wait_goals = 0
         by_id = {c.id: c for c in world.cabinets}
         self.store = ProgressStore(progress)
         saved = self.store.load()
@@ -293,6 +310,8 @@ class HospitalSupervisor(SupervisorService):
             if scan.seq % FSM_DEBUG_EVERY == 0:
                 self._publish_fsm(scan)
             return
+        if self._traffic_wait(scan):
+            return
         pose, tracking, news, stopped = self._fsm_inputs(scan)
         before = len(self.fsm.transitions)
         act = self.fsm.update(scan.stamp, pose, tracking, news, stopped)
@@ -304,6 +323,40 @@ class HospitalSupervisor(SupervisorService):
         self.store.save(self.fsm.progress())
         if len(self.fsm.transitions) != before or scan.seq % FSM_DEBUG_EVERY == 0:
             self._publish_fsm(scan)
+
+    def _traffic_wait(self, scan: Scan) -> bool:
+        """A fleet's robot: take the claims its clock brought, claim what its plan needs,
+        and whether it waits for a doorway now (then its goal is the waiting point, and the
+        wait is taken off the state machine's clocks; the FSM's goal goes out again after)."""
+        if self.traffic is None:
+            return False
+        self.traffic.take(self.clock_claims)
+        path = self.paths.get()
+        if path is not None and self.fsm_goal is not None and path.goal_id == self.fsm_goal.id:
+            self.cabinet_path = path
+        estimate = self.poses.get()
+        if estimate is None or self.fsm_goal is None or self.cabinet_path is None:
+            return False
+        decision = self.traffic.step((estimate.x, estimate.y), self.cabinet_path.points)
+        for passage, op in decision.claims:
+            self.claim(passage, op)
+        if decision.wait_at is None:
+            if self.waiting_since is not None:
+                self.fsm.shift(scan.stamp - self.waiting_since)
+                self.waiting_since = None
+                self.publish_goal(self.fsm_goal.model_copy(update={"seq": self.tick}))
+                self.request("planner", {"cmd": "replan"})
+            return False
+        if self.waiting_since is None:
+            self.waiting_since = scan.stamp
+            self.wait_goals += 1
+            x, y = decision.wait_at
+            wait = Goal(stamp=scan.stamp, id=WAIT_GOAL_IDS + self.wait_goals, x=x, y=y,
+                        a=estimate.a, kind="waypoint", cabinet=None, seq=self.tick)  # fmt: skip
+            self.put_goal(wait)
+            text = f"waiting at ({x:.2f}, {y:.2f}) for a doorway"
+            self._event(scan.stamp, "traffic", text, self.fsm_goal.cabinet or -1)
+        return True
 
     def _fsm_inputs(
         self, scan: Scan
@@ -332,18 +385,17 @@ class HospitalSupervisor(SupervisorService):
         if act.goal is not None:
             goal_id, goal_cabinet = act.goal
             tx, ty, ta = goal_cabinet.target
-            self.publish_goal(
-                Goal(
-                    stamp=scan.stamp,
-                    id=goal_id,
-                    x=tx,
-                    y=ty,
-                    a=ta,
-                    kind="cabinet",
-                    cabinet=goal_cabinet.id,
-                    seq=self.tick,
-                )
+            self.fsm_goal = Goal(
+                stamp=scan.stamp,
+                id=goal_id,
+                x=tx,
+                y=ty,
+                a=ta,
+                kind="cabinet",
+                cabinet=goal_cabinet.id,
+                seq=self.tick,
             )
+            self.publish_goal(self.fsm_goal)
 
     def _send_requests(self, scan: Scan, act: Actions) -> None:
         """Ask the other services for what ``act`` wants: a map reset (mapper), a replan

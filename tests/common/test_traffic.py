@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from services.fleet.traffic import (
+from common.traffic import (
     Claim,
     TrafficParams,
     TrafficTable,

@@ -222,3 +222,34 @@ def decide(
         claims.append((passage.id, "acquire"))
     assert path is not None
     return Decision(tuple(claims), waiting_point(position, path, passage, params.wait_back))
+
+
+@dataclass
+class RobotTraffic:
+    """One robot's side of the traffic: its copy of the table, fed with the fleet's claims
+    as its clock hands them out, and its decision at each tick."""
+
+    robot: str
+    passages: list[Passage]
+    params: TrafficParams
+    table: TrafficTable = field(default_factory=TrafficTable)
+
+    def take(self, claims: list[dict[str, object]]) -> None:
+        """The fleet's claims that became visible (``{robot, seq, passage, op}``), applied
+        tick by tick: every robot's table goes through the same batches."""
+        batches: dict[int, list[Claim]] = {}
+        for raw in claims:
+            seq, robot, passage, op = (raw.get(k) for k in ("seq", "robot", "passage", "op"))
+            if (
+                isinstance(seq, int)
+                and isinstance(robot, str)
+                and isinstance(passage, int)
+                and (op == "acquire" or op == "release")
+            ):
+                batches.setdefault(seq, []).append(Claim(seq, robot, passage, op))
+        for seq in sorted(batches):
+            self.table.apply(batches[seq])
+
+    def step(self, position: tuple[float, float], path: FloatArray | None) -> Decision:
+        """What to claim and where to wait (see ``decide``)."""
+        return decide(self.robot, position, path, self.passages, self.table, self.params)
