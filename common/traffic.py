@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
 from common.config import StrictModel
 from common.geometry import FloatArray, point_in_polygon
@@ -36,10 +37,16 @@ Op = Literal["acquire", "release"]
 class TrafficParams(StrictModel):
     """Where passages begin and how far ahead a robot asks for them (m)."""
 
-    depth: float = 0.7  # the zone reaches this far either side of the doorway's line
-    margin: float = 0.1  # and this far past its ends
-    lookahead: float = 2.0  # a passage is asked for when the path enters its zone this near
-    wait_back: float = 0.3  # a waiting robot stands this far before the zone, along its path
+    # the zone reaches this far either side of the doorway's line: a robot leaves it once its
+    # footprint is out of the door, and two zones across a 1.5 m hallway leave it a lane
+    depth: float = Field(0.6, gt=0)
+    margin: float = Field(0.1, ge=0)  # and this far past the door's ends
+    lookahead: float = Field(
+        2.0, gt=0
+    )  # a passage is asked for once the path enters its zone this near
+    wait_back: float = Field(
+        0.4, ge=0
+    )  # a waiting robot stands this far before the zone, along its path
 
 
 @dataclass(frozen=True)

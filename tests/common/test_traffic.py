@@ -18,7 +18,7 @@ from common.traffic import (
     waiting_point,
 )
 
-PARAMS = TrafficParams()  # depth 0.7, margin 0.1, lookahead 2.0, wait_back 0.3
+PARAMS = TrafficParams(depth=0.7, margin=0.1, lookahead=2.0, wait_back=0.3)
 DOOR = np.array([[0.0, -0.4, 0.0, 0.0], [0.0, 0.0, 0.0, 0.4]])  # two panels across x = 0
 
 
