@@ -438,12 +438,28 @@ def _world_check(args: argparse.Namespace) -> int:
 def _world_generate(args: argparse.Namespace) -> int:
     data = random_escape_room(args.seed, pockets=not args.no_pockets)
     world_from_dict(data, f"generated room (seed {args.seed})")
+    return _write_world(data, args.out)
+
+
+def _world_fleet(args: argparse.Namespace) -> int:
+    from worlds.fleet import fleet_hospital
+
+    try:
+        data = fleet_hospital(args.seed, robots=args.robots, cabinets=args.cabinets)
+    except ValueError as exc:
+        print(f"pico: {exc}", file=sys.stderr)
+        return 2
+    world_from_dict(data, f"generated fleet hospital (seed {args.seed})")
+    return _write_world(data, args.out)
+
+
+def _write_world(data: dict[str, Any], out: Path | None) -> int:
     text = json.dumps(data, indent=1) + "\n"
-    if args.out is None:
+    if out is None:
         sys.stdout.write(text)
     else:
-        args.out.write_text(text)
-        print(f"wrote {args.out}", file=sys.stderr)
+        out.write_text(text)
+        print(f"wrote {out}", file=sys.stderr)
     return 0
 
 
@@ -491,6 +507,12 @@ def _add_run_mission(run: argparse.ArgumentParser) -> None:
     )
     pace.add_argument(
         "--speed", type=float, help="realtime at this speed factor instead of lockstep"
+    )
+    run.add_argument(
+        "--robots",
+        type=int,
+        help="a fleet: the world's first N robots (its sim.robots), the cabinets (default: all"
+        " of the world's) shared out among them (see pico world fleet)",
     )
     run.add_argument("--timeout", type=float, default=300.0, help="give up after S sim seconds")
     run.add_argument("--report", type=Path, help="write the run report (JSON) here")
@@ -569,6 +591,14 @@ def _add_world(sub: Any) -> None:
         help="leave out the room's dead-end pockets (the same room, without its traps)",
     )
     generate.set_defaults(func=_world_generate)
+    fleet = world_sub.add_parser(
+        "fleet", help="a random hospital for a fleet: two rows of rooms, a cabinet each, N robots"
+    )
+    fleet.add_argument("--seed", type=int, default=0)
+    fleet.add_argument("--robots", type=count, default=3, help="robots, each its start area")
+    fleet.add_argument("--cabinets", type=count, default=9, help="rooms, one cabinet each")
+    fleet.add_argument("--out", type=Path, help="file to write (default: standard output)")
+    fleet.set_defaults(func=_world_fleet)
 
 
 def _add_introspection(sub: Any) -> None:

@@ -869,8 +869,45 @@ def run_mission(options: MissionOptions) -> dict[str, Any]:
     return result
 
 
+# what a fleet run does not take (yet): the option and the argument it is in
+_NOT_FOR_FLEETS = (
+    ("--mission", "mission"), ("--speed", "speed"), ("--trace", "trace"),
+    ("--snapshots", "snapshots"), ("--video", "video"), ("--http", "http"),
+    ("--record", "record"), ("--foxglove", "foxglove"), ("--config", "config"),
+    ("--profile", "profile"), ("--secure", "secure"), ("--start-order", "start_order"),
+    ("--kill", "kill"),
+)  # fmt: skip
+
+
+def main_fleet(args: Any) -> int:
+    """``pico run --robots N``: exit 0 on SUCCESS, 1 on a failed run, 2 on a bad option."""
+    from pico.fleet_run import FleetOptions, run_fleet
+
+    for flag, name in _NOT_FOR_FLEETS:
+        if getattr(args, name, None):
+            print(f"pico: {flag} is not for a fleet run (--robots)", file=sys.stderr)
+            return 2
+    options = FleetOptions(
+        world=args.world,
+        robots=args.robots,
+        cabinets=args.cabinets,
+        timeout=args.timeout,
+        seed=args.seed,
+        endpoint=args.endpoint,
+        report=args.report,
+    )
+    try:
+        result = run_fleet(options)
+    except (ValueError, StackError) as exc:
+        print(f"pico: {exc}", file=sys.stderr)
+        return 2
+    return 0 if result["success"] else 1
+
+
 def main_run(args: Any) -> int:
     """``pico run``: exit 0 on SUCCESS, 1 on a failed run, 2 on a bad option or stack."""
+    if getattr(args, "robots", None) is not None:
+        return main_fleet(args)
     options = MissionOptions(
         world=args.world,
         mission=args.mission,

@@ -123,7 +123,13 @@ class Stack:
         self.stop()
 
     def log_path(self, name: str) -> Path:
-        return self.log_dir / f"{name}.log"
+        return self.log_dir / f"{name.replace('/', '.')}.log"
+
+    def namespace_of(self, name: str) -> str:
+        """The namespace of process ``name``: a fleet's robot's service is ``<robot>/<service>``
+        and runs under ``<ns>/<robot>``; any other under the stack's namespace."""
+        robot, _, _ = name.rpartition("/")
+        return f"{self.namespace}/{robot}" if robot else self.namespace
 
     def _spawn(self, name: str, args: Sequence[str]) -> subprocess.Popen[bytes]:
         with self.log_path(name).open("wb") as log:
@@ -164,7 +170,8 @@ class Stack:
         at once, and wait for every liveliness token: their start-ups (imports, sessions) run
         side by side instead of one after the other."""
         for name, own in flags.items():
-            self._spawn(name, ["-m", f"services.{name}", *self._service_flags(name, own)])
+            module = name.rpartition("/")[2]
+            self._spawn(name, ["-m", f"services.{module}", *self._service_flags(name, own)])
         self.wait_alive(list(flags))
 
     def _service_flags(self, name: str, flags: Sequence[str]) -> tuple[str, ...]:
@@ -176,7 +183,7 @@ class Stack:
         if self.peers and "--listen" not in flags:
             flags = (*flags, "--listen", PEER_LISTEN)
         self.flags[name] = tuple(flags)
-        return ("--connect", self.endpoint, "--namespace", self.namespace, *flags)
+        return ("--connect", self.endpoint, "--namespace", self.namespace_of(name), *flags)
 
     def dead(self) -> list[str]:
         """The services (and router) that have exited."""
@@ -241,11 +248,14 @@ class Stack:
             time.sleep(0.01)
 
     def wait_alive(self, names: Sequence[str]) -> None:
-        keys = Keys(self.namespace)
+        """Wait until the liveliness token of each process of ``names`` is up (a fleet's
+        robot's services' in the robot's namespace); StackError names one that exited."""
         deadline = time.monotonic() + READY_TIMEOUT_S
         with contextlib.closing(self.session()) as session:
             while True:
-                if set(names) <= alive_services(session, keys):
+                spaces = {self.namespace_of(name) for name in names}
+                alive = {ns: alive_services(session, Keys(ns)) for ns in spaces}
+                if all(n.rpartition("/")[2] in alive[self.namespace_of(n)] for n in names):
                     return
                 for name in names:
                     if self.processes[name].poll() is not None:

@@ -1,0 +1,323 @@
+"""``pico run WORLD --robots N``: a fleet's hospital mission end to end, every service of every
+robot its own process, in exact lockstep.
+
+The world's ``sim.robots`` names the robots (its first N run). Before anything starts, the
+cabinets are shared out by greedy insertion on the makespan (``services.fleet.allocation``),
+on the shortest paths of the robot-side map (walls and cabinets). One simulator serves every
+robot; each robot's stack runs under ``<ns>/<robot>`` and takes doorways one at a time. The run
+is judged from the truth: each robot's cabinets by the contract's test at the tick it announced
+each, and no contact of any kind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import json
+import shutil
+import tempfile
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, polygon_segments
+from common.keys import Keys
+from common.messages import Event, MessageError, Pose, Tock, decode, pack, unpack_map
+from common.roster import mission_services
+from common.tick import RATE_HZ
+from common.world import World, world_from_dict
+from pico.evaluation import BEST_SPEED, shortest_path
+from pico.progress import sayer
+from pico.stack import Stack, free_port
+from pico.verdict import judge_cabinets
+from services.fleet.allocation import Allocation, Timing, allocate, makespan_lower_bound
+from worlds import load_world
+
+STALL_S = 45.0  # wall seconds without a tick: the run has stalled
+VISIT_S = 1.0  # s a cabinet takes beyond the drive (positioning, the announcement): the rule's
+
+
+@dataclass(frozen=True, kw_only=True)
+class FleetOptions:
+    """One fleet mission as ``pico run --robots`` asks for it (times in simulated seconds)."""
+
+    world: str
+    robots: int
+    cabinets: Sequence[int] | None = None  # None or empty: every cabinet of the world
+    timeout: float = 300.0
+    seed: int | None = None
+    endpoint: str | None = None
+    report: Path | None = None
+    quiet: bool = False
+
+
+@dataclass(frozen=True)
+class FleetPlan:
+    """A fleet run checked and planned before anything starts."""
+
+    world: World  # with only the robots that run
+    robots: list[str]
+    cabinets: list[int]
+    allocation: Allocation  # routes as indices into ``cabinets``
+    makespan_bound_s: float  # no fleet can finish sooner (the true world's shortest paths)
+    one_robot_bound_s: float  # nor one robot alone (the first robot, the same rule's order)
+
+    def route(self, robot: int) -> list[int]:
+        """Robot ``robot``'s cabinets (ids), in order."""
+        return [self.cabinets[i] for i in self.allocation.routes[robot]]
+
+
+def path_costs(
+    world: World, starts: list[tuple[float, float]], cabinets: list[int], solid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Shortest path lengths (m) for a disc of the footprint's smallest half-extent around
+    ``solid``: from each start to each cabinet's target, and between the targets."""
+    radius = min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
+    by_id = {c.id: c for c in world.cabinets}
+    targets = [np.array(by_id[c].target[:2]) for c in cabinets]
+    start = np.array(
+        [[shortest_path(np.array(s), (t, t), solid, radius) for t in targets] for s in starts]
+    )
+    between = np.zeros((len(targets), len(targets)))
+    for i, a in enumerate(targets):
+        for j in range(i + 1, len(targets)):
+            between[i, j] = between[j, i] = shortest_path(
+                a, (targets[j], targets[j]), solid, radius
+            )
+    return start, between
+
+
+def plan_fleet(options: FleetOptions) -> FleetPlan:
+    """The fleet run ``options`` ask for, checked; ValueError with one line naming the option."""
+    world = load_world(options.world)
+    have = [r.name for r in world.sim.robots]
+    if options.robots < 1:
+        raise ValueError(f"--robots: at least 1, got {options.robots}")
+    if len(have) < options.robots:
+        raise ValueError(
+            f"--robots {options.robots}: {world.source} has {len(have)} robots in sim.robots"
+            " (pico world fleet makes a hospital for a fleet)"
+        )
+    raw = copy.deepcopy(world.raw)
+    raw["sim"]["robots"] = raw["sim"]["robots"][: options.robots]
+    world = world_from_dict(raw, str(world.source))
+    cabinets = world.check_cabinets(list(options.cabinets or [c.id for c in world.cabinets]))
+    starts = [s.pose[:2] for s in world.robot_starts()]
+    robot_side = np.vstack([world.walls, *(polygon_segments(c.polygon) for c in world.cabinets)])
+    start, between = path_costs(world, starts, cabinets, robot_side)
+    timing = Timing(BEST_SPEED, VISIT_S)
+    allocation = allocate(list(range(len(cabinets))), start, between, timing)
+    truth = np.vstack([world.static_segments(), *(world.doors[i] for i in world.sim.doors_closed)])
+    true_start, true_between = path_costs(world, starts, cabinets, truth)
+    reach = list(range(len(cabinets)))
+    bound = makespan_lower_bound(reach, true_start, true_between, timing)
+    alone = makespan_lower_bound(reach, true_start[:1], true_between, timing)
+    return FleetPlan(world, [r.name for r in world.sim.robots], cabinets, allocation, bound, alone)
+
+
+@dataclass
+class FleetRecording:
+    """What the run's client hears of each robot: truths, arrivals, the supervisor's states."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    truths: dict[str, list[Pose]] = field(default_factory=dict)
+    reached: dict[str, list[Event]] = field(default_factory=dict)
+    states: dict[str, dict[int, str]] = field(default_factory=dict)
+
+    def listen(self, session: Any, namespace: str, robot: str) -> list[Any]:
+        keys = Keys(f"{namespace}/{robot}")
+        self.truths[robot], self.reached[robot], self.states[robot] = [], [], {}
+
+        def keep(model: type[Any], store: Any) -> Any:
+            def callback(sample: Any) -> None:
+                try:
+                    message = decode(sample.payload.to_bytes(), model)
+                except MessageError:
+                    return
+                with self.lock:
+                    store(message)
+
+            return callback
+
+        def state(tock: Tock) -> None:
+            if tock.state is not None:
+                self.states[robot][tock.seq] = tock.state
+
+        return [
+            session.declare_subscriber(keys.truth, keep(Pose, self.truths[robot].append)),
+            session.declare_subscriber(
+                keys.event("reached"), keep(Event, self.reached[robot].append)
+            ),
+            session.declare_subscriber(keys.lockstep("supervisor"), keep(Tock, state)),
+        ]
+
+    def finished_at(self, robot: str) -> float | None:
+        """When (s) the robot's supervisor first said FINISHED, if it has."""
+        with self.lock:
+            ticks = [seq for seq, s in self.states[robot].items() if s == "FINISHED"]
+        return min(ticks) / RATE_HZ if ticks else None
+
+    def stamp(self) -> float:
+        with self.lock:
+            return max((t[-1].stamp for t in self.truths.values() if t), default=0.0)
+
+
+def _flags(plan: FleetPlan, options: FleetOptions, world_file: Path) -> dict[str, list[str]]:
+    """Every process's flags: the simulator, then each robot's services (``<robot>/<name>``)."""
+    services = mission_services("hospital")
+    exact = ["--lockstep", ",".join(sorted(services))]
+    seed = [] if options.seed is None else ["--seed", str(options.seed)]
+    w = ["--world", str(world_file)]
+    flags = {"sim": [*w, "--clock", "lockstep", "--paused", *exact, *seed]}
+    for i, robot in enumerate(plan.robots):
+        mine = [*w, "--robot", robot, *exact]
+        flags[f"{robot}/localizer"] = mine
+        flags[f"{robot}/mapper"] = [*w, *exact]
+        flags[f"{robot}/planner"] = list(exact)
+        flags[f"{robot}/controller"] = ["--mission", "hospital", *exact]
+        cabinets = ["--cabinets", *map(str, plan.route(i))]
+        flags[f"{robot}/supervisor"] = ["--mission", "hospital", *mine, *cabinets]
+    return flags
+
+
+def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, Any]:
+    for reply in session.get(key, payload=payload, timeout=5.0):
+        if reply.ok is not None:
+            try:
+                return unpack_map(reply.ok.payload.to_bytes())
+            except MessageError:
+                return {}
+    return {}
+
+
+def _follow(stack: Stack, rec: FleetRecording, robots: list[str], timeout: float) -> str | None:
+    """Wait until every robot's supervisor has finished (None), or why the run ended."""
+    last, quiet_since = -1.0, time.monotonic()
+    while True:
+        if all(rec.finished_at(r) is not None for r in robots):
+            return None
+        dead = stack.dead()
+        if dead:
+            return f"{dead[0]} exited (log: {stack.log_path(dead[0])})"
+        stamp = rec.stamp()
+        if stamp >= timeout:
+            return "timeout"
+        if stamp > last:
+            last, quiet_since = stamp, time.monotonic()
+        elif time.monotonic() - quiet_since > STALL_S:
+            return f"no simulator tick for {STALL_S} s of wall time"
+        time.sleep(0.05)
+
+
+def _robot_report(
+    plan: FleetPlan, index: int, rec: FleetRecording, body: dict[str, Any]
+) -> dict[str, Any]:
+    robot = plan.robots[index]
+    route = plan.route(index)
+    judged = judge_cabinets(plan.world, route, rec.truths[robot], rec.reached[robot], {})
+    return {
+        "name": robot,
+        "cabinets": judged,
+        "time_s": rec.finished_at(robot),
+        "distance_m": body.get("distance_m"),
+        "collisions": body.get("collisions", 0),
+        "robot_contacts": body.get("robot_contacts", 0),
+        "min_clearance_m": body.get("min_clearance_m"),
+        "min_robot_clearance_m": body.get("min_robot_clearance_m"),
+    }
+
+
+def fleet_report(
+    plan: FleetPlan, rec: FleetRecording, sim_state: dict[str, Any], ended: str | None, wall: float
+) -> dict[str, Any]:
+    """The run's report: per robot, and the fleet's makespan against its lower bound."""
+    bodies = {b.get("name"): b for b in sim_state.get("robots", [])}
+    robots = [_robot_report(plan, i, rec, bodies.get(r, {})) for i, r in enumerate(plan.robots)]
+    times = [r["time_s"] for r in robots]
+    makespan = max(times) if times and all(t is not None for t in times) else None
+    contacts = sum(r["collisions"] + r["robot_contacts"] for r in robots)
+    missed = [c["id"] for r in robots for c in r["cabinets"] if not c["reached"]]
+    reason = ended or (
+        f"{contacts} contact(s)"
+        if contacts
+        else (f"cabinets {missed} not reached" if missed else "finished")
+    )
+    return {
+        "world": plan.world.name,
+        "mission": "hospital",
+        "robots_count": len(plan.robots),
+        "allocation": "greedy insertion on the makespan",
+        "success": reason == "finished",
+        "reason": reason,
+        "makespan_s": makespan,
+        "makespan_lower_bound_s": plan.makespan_bound_s,
+        "one_robot_lower_bound_s": plan.one_robot_bound_s,
+        "ratio": None if makespan is None else makespan / plan.makespan_bound_s,
+        "collisions": sum(r["collisions"] for r in robots),
+        "robot_contacts": sum(r["robot_contacts"] for r in robots),
+        "sim_time_s": rec.stamp(),
+        "wall_time_s": wall,
+        "robots": robots,
+    }
+
+
+def run_fleet(options: FleetOptions) -> dict[str, Any]:
+    """Run a fleet mission and return its report (also written to ``options.report``)."""
+    plan = plan_fleet(options)
+    say = sayer(options.quiet)
+    endpoint = options.endpoint or f"tcp/127.0.0.1:{free_port()}"
+    log_dir = Path(tempfile.mkdtemp(prefix="pico-fleet-"))
+    world_file = log_dir / "world.json"
+    world_file.write_text(json.dumps(plan.world.raw))
+    for i, robot in enumerate(plan.robots):
+        say(f"pico run: {robot} visits {plan.route(i) or 'nothing'}")
+    rec = FleetRecording()
+    stack = Stack(endpoint, log_dir=log_dir)
+    with stack:
+        say(f"pico run: {plan.world.name}, {len(plan.robots)} robots, lockstep, router {endpoint}")
+        stack.start_router()
+        stack.start_services(_flags(plan, options, world_file))
+        keys = Keys()
+        with contextlib.closing(stack.session()) as session:
+            subscribers = [s for r in plan.robots for s in rec.listen(session, keys.namespace, r)]
+            started = time.monotonic()
+            _query(session, keys.sim_control, pack({"cmd": "resume"}))
+            ended = _follow(stack, rec, plan.robots, options.timeout)
+            _query(session, keys.sim_control, pack({"cmd": "pause"}))
+            wall = time.monotonic() - started
+            sim_state = _query(session, keys.state("sim"))
+            for subscriber in subscribers:
+                subscriber.undeclare()
+    result = fleet_report(plan, rec, sim_state, ended, wall)
+    if options.report is not None:
+        options.report.write_text(json.dumps(result, indent=2) + "\n")
+    if result["success"]:
+        shutil.rmtree(log_dir, ignore_errors=True)
+    else:
+        say(f"pico run: the services' logs are in {log_dir}")
+    _summary(result, say)
+    return result
+
+
+def _summary(result: dict[str, Any], say: Any) -> None:
+    for robot in result["robots"]:
+        done = [c["id"] for c in robot["cabinets"] if c["reached"]]
+        t = "-" if robot["time_s"] is None else f"{robot['time_s']:.1f} s"
+        say(
+            f"  {robot['name']}: cabinets {done} in {t}, {robot['distance_m'] or 0:.1f} m,"
+            f" contacts {robot['collisions']} + {robot['robot_contacts']} with robots"
+        )
+    span = result["makespan_s"]
+    shown = "-" if span is None else f"{span:.1f} s"
+    ratio = "" if result["ratio"] is None else f" (ratio {result['ratio']:.2f})"
+    verdict = "SUCCESS" if result["success"] else f"FAILED ({result['reason']})"
+    say(
+        f"pico run: {verdict}: makespan {shown}{ratio}, lower bound"
+        f" {result['makespan_lower_bound_s']:.1f} s ({result['robots_count']} robots;"
+        f" one robot at least {result['one_robot_lower_bound_s']:.1f} s)"
+    )
