@@ -85,6 +85,13 @@ def _bench_hospital(args: argparse.Namespace) -> int:
     return run_hospital_bench(args.scenarios, args.seed, report, profile=args.profile)
 
 
+def _bench_fleet(args: argparse.Namespace) -> int:
+    from pico.fleet_bench import run_fleet_bench
+
+    report = args.report or Path("bench-fleet.json")
+    return run_fleet_bench(args.hospitals, args.robots, args.seed, args.cabinets, report)
+
+
 def _bench_ablation(args: argparse.Namespace) -> int:
     from pico.ablation import (
         ABLATION_HOSPITAL_TIMEOUT_S,
@@ -269,6 +276,25 @@ def _add_bench_missions(suites: Any) -> None:
     _seed_flag(ablation)
 
 
+def _add_bench_fleet(suites: Any) -> None:
+    """The fleet suite: 1 to 4 robots on generated hospitals."""
+    fleet = _suite(
+        suites, "fleet", "1, 2, 3 and 4 robots on generated hospitals, real processes in lockstep",
+        _bench_fleet, " (default: bench-fleet.json)",
+    )  # fmt: skip
+    fleet.add_argument(
+        "--hospitals", type=positive, default=10, help="generated hospitals (default 10)"
+    )
+    fleet.add_argument(
+        "--robots", type=positive, nargs="+", default=[1, 2, 3, 4],
+        help="fleet sizes (default 1 2 3 4; 1 is the reference of the others)",
+    )  # fmt: skip
+    fleet.add_argument(
+        "--cabinets", type=positive, default=9, help="cabinets per hospital (default 9)"
+    )
+    _seed_flag(fleet)
+
+
 def _add_bench_faults(suites: Any) -> None:
     """The suites of faults and long runs: chaos and soak."""
     chaos = _suite(
@@ -420,6 +446,7 @@ def _add_bench(sub: Any) -> None:
     _add_bench_stack(suites)
     _add_bench_missions(suites)
     _add_bench_faults(suites)
+    _add_bench_fleet(suites)
     _add_bench_localizer(suites)
     _add_bench_services(suites)
     _add_bench_mutation(suites)

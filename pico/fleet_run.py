@@ -14,6 +14,8 @@ from __future__ import annotations
 import contextlib
 import copy
 import json
+import math
+import os
 import shutil
 import tempfile
 import threading
@@ -25,7 +27,12 @@ from typing import Any
 
 import numpy as np
 
-from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, polygon_segments
+from common.geometry import (
+    FOOTPRINT_HALF_LENGTH,
+    FOOTPRINT_HALF_WIDTH,
+    polygon_segments,
+    wrap_angle,
+)
 from common.keys import Keys
 from common.messages import Event, MessageError, Pose, Tock, decode, pack, unpack_map
 from common.roster import mission_services
@@ -34,11 +41,13 @@ from common.world import World, world_from_dict
 from pico.evaluation import BEST_SPEED, shortest_path
 from pico.progress import sayer
 from pico.stack import Stack, free_port
+from pico.stack_bench import cpu_seconds
 from pico.verdict import judge_cabinets
 from services.fleet.allocation import Allocation, Timing, allocate, makespan_lower_bound
 from worlds import load_world
 
 STALL_S = 45.0  # wall seconds without a tick: the run has stalled
+MOVED_M, TURNED_RAD = 0.02, 0.05  # how far a robot goes or turns that counts as progress
 VISIT_S = 1.0  # s a cabinet takes beyond the drive (positioning, the announcement): the rule's
 
 
@@ -50,6 +59,7 @@ class FleetOptions:
     robots: int
     cabinets: Sequence[int] | None = None  # None or empty: every cabinet of the world
     timeout: float = 300.0
+    deadlock_s: float = 30.0  # s simulated without progress by any robot still at work
     seed: int | None = None
     endpoint: str | None = None
     report: Path | None = None
@@ -128,6 +138,7 @@ class FleetRecording:
     truths: dict[str, list[Pose]] = field(default_factory=dict)
     reached: dict[str, list[Event]] = field(default_factory=dict)
     states: dict[str, dict[int, str]] = field(default_factory=dict)
+    moved: dict[str, tuple[float, Pose]] = field(default_factory=dict)  # when, and from where
 
     def listen(self, session: Any, namespace: str, robot: str) -> list[Any]:
         keys = Keys(f"{namespace}/{robot}")
@@ -166,6 +177,24 @@ class FleetRecording:
         with self.lock:
             return max((t[-1].stamp for t in self.truths.values() if t), default=0.0)
 
+    def still_since(self, robots: list[str]) -> float | None:
+        """Since when (s) no robot still at work has moved, None while one is moving or all
+        have finished."""
+        working = [r for r in robots if self.finished_at(r) is None]
+        since: list[float] = []
+        with self.lock:
+            for robot in working:
+                if not self.truths[robot]:
+                    return None
+                now = self.truths[robot][-1]
+                stamp, there = self.moved.get(robot, (now.stamp, now))
+                far = math.hypot(now.x - there.x, now.y - there.y) > MOVED_M
+                if far or abs(wrap_angle(now.a - there.a)) > TURNED_RAD:
+                    stamp, there = now.stamp, now
+                self.moved[robot] = (stamp, there)
+                since.append(stamp)
+        return max(since) if since else None
+
 
 def _flags(plan: FleetPlan, options: FleetOptions, world_file: Path) -> dict[str, list[str]]:
     """Every process's flags: the simulator, then each robot's services (``<robot>/<name>``)."""
@@ -195,8 +224,12 @@ def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, An
     return {}
 
 
-def _follow(stack: Stack, rec: FleetRecording, robots: list[str], timeout: float) -> str | None:
-    """Wait until every robot's supervisor has finished (None), or why the run ended."""
+def _follow(
+    stack: Stack, rec: FleetRecording, robots: list[str], options: FleetOptions
+) -> str | None:
+    """Wait until every robot's supervisor has finished (None), or why the run ended: a
+    process exited, the timeout, a deadlock (no robot at work moved for ``deadlock_s``), or
+    no tick for ``STALL_S`` of wall time."""
     last, quiet_since = -1.0, time.monotonic()
     while True:
         if all(rec.finished_at(r) is not None for r in robots):
@@ -205,8 +238,11 @@ def _follow(stack: Stack, rec: FleetRecording, robots: list[str], timeout: float
         if dead:
             return f"{dead[0]} exited (log: {stack.log_path(dead[0])})"
         stamp = rec.stamp()
-        if stamp >= timeout:
+        if stamp >= options.timeout:
             return "timeout"
+        still = rec.still_since(robots)
+        if still is not None and stamp - still >= options.deadlock_s:
+            return f"deadlock: no robot at work moved for {options.deadlock_s:g} s"
         if stamp > last:
             last, quiet_since = stamp, time.monotonic()
         elif time.monotonic() - quiet_since > STALL_S:
@@ -287,13 +323,17 @@ def run_fleet(options: FleetOptions) -> dict[str, Any]:
             subscribers = [s for r in plan.robots for s in rec.listen(session, keys.namespace, r)]
             started = time.monotonic()
             _query(session, keys.sim_control, pack({"cmd": "resume"}))
-            ended = _follow(stack, rec, plan.robots, options.timeout)
+            ended = _follow(stack, rec, plan.robots, options)
             _query(session, keys.sim_control, pack({"cmd": "pause"}))
             wall = time.monotonic() - started
+            cpu = sum(process_cpu_s(p.pid) for p in stack.processes.values())
             sim_state = _query(session, keys.state("sim"))
             for subscriber in subscribers:
                 subscriber.undeclare()
     result = fleet_report(plan, rec, sim_state, ended, wall)
+    simulated = max(result["sim_time_s"], 1e-9)
+    result["cpu_s"] = cpu
+    result["cpu_per_robot"] = cpu / simulated / len(plan.robots)  # CPU-s per simulated s
     if options.report is not None:
         options.report.write_text(json.dumps(result, indent=2) + "\n")
     if result["success"]:
@@ -302,6 +342,15 @@ def run_fleet(options: FleetOptions) -> dict[str, Any]:
         say(f"pico run: the services' logs are in {log_dir}")
     _summary(result, say)
     return result
+
+
+def process_cpu_s(pid: int) -> float:
+    """User plus system CPU time (s) of process ``pid`` so far; 0.0 if it is gone."""
+    try:
+        text = (Path("/proc") / str(pid) / "stat").read_text()
+    except OSError:
+        return 0.0
+    return cpu_seconds(text, os.sysconf("SC_CLK_TCK"))
 
 
 def _summary(result: dict[str, Any], say: Any) -> None:
