@@ -31,7 +31,7 @@ from pydantic import Field
 from common.config import StrictModel
 from common.geometry import FloatArray, point_in_polygon
 
-Op = Literal["acquire", "release"]
+Op = Literal["acquire", "release", "leave"]  # leave: a robot that is gone gives up everything
 
 
 class TrafficParams(StrictModel):
@@ -98,6 +98,9 @@ class TrafficTable:
         does not matter), then hand each free passage to the first robot waiting that holds
         none."""
         for claim in sorted(claims, key=lambda c: (c.seq, c.robot, c.passage, c.op)):
+            if claim.op == "leave":
+                self._leave(claim.robot)
+                continue
             queue = self.waiting.setdefault(claim.passage, [])
             if claim.op == "release":
                 if self.holders.get(claim.passage) == claim.robot:
@@ -108,6 +111,13 @@ class TrafficTable:
             ):
                 queue.append((claim.seq, claim.robot))
         self._grant()
+
+    def _leave(self, robot: str) -> None:
+        """``robot`` is gone (its stack died, the fleet took its tasks): it holds nothing and
+        waits for nothing."""
+        self.holders = {p: r for p, r in self.holders.items() if r != robot}
+        for queue in self.waiting.values():
+            queue[:] = [(s, r) for s, r in queue if r != robot]
 
     def _grant(self) -> None:
         for passage in sorted(self.waiting):
@@ -251,7 +261,7 @@ class RobotTraffic:
                 isinstance(seq, int)
                 and isinstance(robot, str)
                 and isinstance(passage, int)
-                and (op == "acquire" or op == "release")
+                and (op == "acquire" or op == "release" or op == "leave")
             ):
                 batches.setdefault(seq, []).append(Claim(seq, robot, passage, op))
         for seq in sorted(batches):

@@ -5,7 +5,6 @@ Nothing here is seen by the robot stack.
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 
@@ -18,17 +17,15 @@ from common.geometry import (
     MAX_VY,
     FloatArray,
     box_polygon,
-    point_segment_distance,
-    segment_distances,
     wrap_angle,
 )
+from common.paths import shortest_path
 from common.world import World
 
 # m/s: the best speed the caps allow, on the robot's diagonal with vx and vy each at its cap;
 # the contract's lower_bound_s divides the shortest path's length by it
 BEST_SPEED = math.hypot(MAX_VX, MAX_VY)
 ONE_AXIS_SPEED = MAX_VX  # m/s: lower_bound_05_s, the older figure, divides by this
-CORNER_POINTS = 8
 
 
 def finish_line(world: World) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -49,51 +46,6 @@ def past_finish(world: World, pose: tuple[float, float, float]) -> bool:
     a, _, n, _ = finish_line(world)
     corners = box_polygon(*pose, 2 * FOOTPRINT_HALF_LENGTH, 2 * FOOTPRINT_HALF_WIDTH)
     return bool(np.all((corners - a) @ n > 0))
-
-
-def _clear(p: FloatArray, targets: FloatArray, walls: FloatArray, radius: float) -> np.ndarray:
-    """Which of the straight moves from p to each target keep a disc of ``radius`` off all walls."""
-    moves = np.hstack([np.broadcast_to(p, targets.shape), targets])
-    return np.asarray(segment_distances(moves, walls).min(axis=1) >= radius - 1e-9)
-
-
-def shortest_path(
-    start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float
-) -> float:
-    """Length (m) of the shortest path for a disc of ``radius`` from ``start`` to the segment
-    ``goal``, on a visibility graph through points around every wall end; inf if none."""
-    ends = np.unique(walls.reshape(-1, 2).round(6), axis=0)
-    ring = radius / math.cos(math.pi / CORNER_POINTS) * 1.01
-    angles = np.arange(CORNER_POINTS) * 2 * math.pi / CORNER_POINTS
-    around = (ends[:, None, :] + ring * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(
-        -1, 2
-    )
-    nodes = np.vstack([start, around[point_segment_distance(around, walls).min(axis=1) >= radius]])
-    a, b = goal
-    best = math.inf
-    dist = np.full(len(nodes), math.inf)
-    dist[0] = 0.0
-    queue: list[tuple[float, int]] = [(0.0, 0)]
-    done = np.zeros(len(nodes), dtype=bool)
-    while queue:
-        d, i = heapq.heappop(queue)
-        if done[i] or d >= best:
-            continue
-        done[i] = True
-        p = nodes[i]
-        t = float(np.clip((p - a) @ (b - a) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0))
-        foot = a + t * (b - a)
-        if _clear(p, foot[None, :], walls, radius)[0]:
-            best = min(best, d + float(np.linalg.norm(foot - p)))
-        todo = np.flatnonzero(~done)
-        steps = np.linalg.norm(nodes[todo] - p, axis=1)
-        better = d + steps < dist[todo]
-        todo, steps = todo[better], steps[better]
-        reachable = _clear(p, nodes[todo], walls, radius)
-        for j, step in zip(todo[reachable], steps[reachable], strict=True):
-            dist[j] = d + step
-            heapq.heappush(queue, (d + step, int(j)))
-    return best
 
 
 def escape_path_length(world: World) -> float:

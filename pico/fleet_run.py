@@ -35,10 +35,11 @@ from common.geometry import (
 )
 from common.keys import Keys
 from common.messages import Event, MessageError, Pose, Tock, decode, pack, unpack_map
+from common.paths import path_costs
 from common.roster import mission_services
 from common.tick import RATE_HZ
 from common.world import World, world_from_dict
-from pico.evaluation import BEST_SPEED, shortest_path
+from pico.evaluation import BEST_SPEED
 from pico.progress import sayer
 from pico.stack import Stack, free_port
 from pico.stack_bench import cpu_seconds
@@ -82,24 +83,13 @@ class FleetPlan:
         return [self.cabinets[i] for i in self.allocation.routes[robot]]
 
 
-def path_costs(
-    world: World, starts: list[tuple[float, float]], cabinets: list[int], solid: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Shortest path lengths (m) for a disc of the footprint's smallest half-extent around
-    ``solid``: from each start to each cabinet's target, and between the targets."""
-    radius = min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH)
+def _costs(world: World, cabinets: list[int], solid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``path_costs`` from the robots' starts to the cabinets' targets, around ``solid``, for a
+    disc of the footprint's smallest half-extent (the judge's bound's)."""
     by_id = {c.id: c for c in world.cabinets}
-    targets = [np.array(by_id[c].target[:2]) for c in cabinets]
-    start = np.array(
-        [[shortest_path(np.array(s), (t, t), solid, radius) for t in targets] for s in starts]
-    )
-    between = np.zeros((len(targets), len(targets)))
-    for i, a in enumerate(targets):
-        for j in range(i + 1, len(targets)):
-            between[i, j] = between[j, i] = shortest_path(
-                a, (targets[j], targets[j]), solid, radius
-            )
-    return start, between
+    starts = [s.pose[:2] for s in world.robot_starts()]
+    targets = [by_id[c].target[:2] for c in cabinets]
+    return path_costs(starts, targets, solid, min(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH))
 
 
 def plan_fleet(options: FleetOptions) -> FleetPlan:
@@ -117,13 +107,12 @@ def plan_fleet(options: FleetOptions) -> FleetPlan:
     raw["sim"]["robots"] = raw["sim"]["robots"][: options.robots]
     world = world_from_dict(raw, str(world.source))
     cabinets = world.check_cabinets(list(options.cabinets or [c.id for c in world.cabinets]))
-    starts = [s.pose[:2] for s in world.robot_starts()]
     robot_side = np.vstack([world.walls, *(polygon_segments(c.polygon) for c in world.cabinets)])
-    start, between = path_costs(world, starts, cabinets, robot_side)
+    start, between = _costs(world, cabinets, robot_side)
     timing = Timing(BEST_SPEED, VISIT_S)
     allocation = allocate(list(range(len(cabinets))), start, between, timing)
     truth = np.vstack([world.static_segments(), *(world.doors[i] for i in world.sim.doors_closed)])
-    true_start, true_between = path_costs(world, starts, cabinets, truth)
+    true_start, true_between = _costs(world, cabinets, truth)
     reach = list(range(len(cabinets)))
     bound = makespan_lower_bound(reach, true_start, true_between, timing)
     alone = makespan_lower_bound(reach, true_start[:1], true_between, timing)

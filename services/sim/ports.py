@@ -73,6 +73,7 @@ class RobotPort:
         self.gate = TickGate(LockstepConfig())  # the tocks of the robot's lockstep services
         self.tocks_awaited: list[str] = []
         self.claims_out = 0  # how many of the fleet's traffic claims went out in this one's scans
+        self.retired = False  # a fleet's robot whose stack is gone for good: nothing waits for it
 
     def listen_lockstep(self, session: zenoh.Session) -> list[Any]:
         """The liveliness and tock subscriptions of lockstep (the declared entities)."""
@@ -234,6 +235,7 @@ class RobotPort:
         return {
             "commands_applied": self.commands_applied,
             "dropped_scans": self.dropped_scans,
+            "retired": self.retired,
             "latency_ms": percentiles(self.latencies_ms),
         }
 

@@ -54,7 +54,7 @@ class ControlRequest(StrictModel):
     """``metrics``: the collisions, minimum clearance and distance as they were at tick
     ``at`` (a lockstep run ends at a tick the simulator has gone past)."""
 
-    cmd: Literal["reset", "pause", "resume", "step", "set_world", "metrics", "teleport"]
+    cmd: Literal["reset", "pause", "resume", "step", "set_world", "metrics", "teleport", "retire"]
     n: int = Field(1, ge=1, le=100_000)
     x: float | None = None  # teleport (extension): where the robot is carried, telling no one
     y: float | None = None
@@ -62,7 +62,7 @@ class ControlRequest(StrictModel):
     world: str | None = None
     seed: int | None = None
     at: int | None = None
-    robot: str | None = None  # teleport, metrics (extension): a fleet's robot by name
+    robot: str | None = None  # teleport, metrics, retire (extension): a fleet's robot by name
 
 
 class SimService(Service[SimConfig]):
@@ -124,7 +124,8 @@ class SimService(Service[SimConfig]):
         a fleet's as ``<robot>/<service>``."""
         if self.clock != "lockstep":
             return []
-        return [name for port in self.ports for name in self._named(port, port.gone())]
+        live = [port for port in self.ports if not port.retired]
+        return [name for port in live for name in self._named(port, port.gone())]
 
     def _named(self, port: RobotPort, services: list[str]) -> list[str]:
         if port.keys == self.keys:
@@ -247,6 +248,8 @@ class SimService(Service[SimConfig]):
             error = self._teleport(request)
         elif request.cmd == "metrics":
             return self._metrics_reply(request), False
+        elif request.cmd == "retire":
+            error = self._retire(request)
         elif request.cmd in ("reset", "set_world"):
             error = self._reload(request)
             restart = error is None
@@ -283,6 +286,23 @@ class SimService(Service[SimConfig]):
                 self.core.teleport((request.x, request.y, request.a), robot)
         except ValueError as exc:
             return str(exc)
+        return None
+
+    def _retire(self, request: ControlRequest) -> str | None:
+        """A fleet's robot whose stack is gone for good (the fleet manager took its tasks):
+        the ticks no longer wait for it, and the doorways it held or waited for are free. Its
+        body stays where it stopped, an obstacle to the others."""
+        if request.robot is None:
+            return "retire needs 'robot'"
+        robot = self._robot(request.robot)
+        if isinstance(robot, str):
+            return robot
+        port = self.ports[robot]
+        if not port.retired:
+            port.retired = True
+            leave = {"robot": port.robot, "seq": self.core.seq, "passage": -1, "op": "leave"}
+            self._claims.append(leave)
+            self.logger.info("robot %s retired at tick %d", port.robot, self.core.seq)
         return None
 
     def _metrics_reply(self, request: ControlRequest) -> dict[str, Any]:
@@ -328,7 +348,7 @@ class SimService(Service[SimConfig]):
         pending = list(self.ports)
         deadline = time.monotonic() + self.config.lockstep_timeout_s
         while not self.stopping.is_set():
-            pending = [port for port in pending if not port.answered(seq, WAIT_SLICE_S)]
+            pending = [p for p in pending if not p.retired and not p.answered(seq, WAIT_SLICE_S)]
             if not pending:
                 return True
             if self._serve_control() or self.paused:
@@ -361,12 +381,14 @@ class SimService(Service[SimConfig]):
             self._publish(ticks)
 
     def _unheard(self) -> list[str]:
-        return [name for port in self.ports for name in self._named(port, port.gate.unheard())]
+        live = [port for port in self.ports if not port.retired]
+        return [name for port in live for name in self._named(port, port.gate.unheard())]
 
     def _tocks_due(self, tick: int) -> list[str]:
         return [
             name
             for port in self.ports
+            if not port.retired
             for name in self._named(port, port.gate.waiting(tick, frozenset(port.fresh)))
         ]
 

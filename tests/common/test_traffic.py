@@ -113,3 +113,11 @@ def test_two_robots_meeting_at_a_door_both_pass_and_never_share_its_zone():
     for robot in ("a", "b"):
         assert np.allclose(pos[robot], goals[robot])
     assert table.holders == {}  # both gave it back
+
+
+def test_a_robot_that_leaves_gives_up_what_it_holds_and_waits_for():
+    table = TrafficTable()
+    table.apply([Claim(1, "a", 0, "acquire"), Claim(1, "b", 0, "acquire")])
+    table.apply([Claim(2, "a", 1, "acquire")])  # a holds 0 and waits for 1
+    table.apply([Claim(3, "a", -1, "leave")])
+    assert table.holders == {0: "b"} and not table.asked("a", 1)

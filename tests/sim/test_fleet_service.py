@@ -102,3 +102,21 @@ def test_a_fleet_tick_waits_for_each_robots_own_tocks(client, fleet_sim):
     assert scans["a"][0].empty()  # tick 1 waits for b's tock of tick 0 too
     tock["b"].put(encode(Tock(service="supervisor", seq=0, sent={})))
     assert scans["a"][0].get(timeout=5.0).seq == 1 and scans["b"][0].get(timeout=5.0).seq == 1
+
+
+def test_a_retired_robot_is_not_waited_for(client, fleet_sim):
+    scans = {name: listen(client, keys.scan, Scan) for name, keys in ROBOT_KEYS.items()}
+    cmd = client.declare_publisher(ROBOT_KEYS["a"].cmd_vel)
+    assert control(client, cmd="resume")["ok"]
+    assert scans["a"][0].get(timeout=5.0).seq == 0
+    cmd.put(encode(Twist(stamp=0.0, seq=0, vx=0.0, vy=0.0, va=0.0)))
+    time.sleep(0.3)
+    assert scans["a"][0].empty()  # b has not answered scan 0
+    assert control(client, cmd="retire", robot="b")["ok"]
+    for k in range(1, 5):  # b is no longer waited for: a's answers alone make the ticks
+        scan = scans["a"][0].get(timeout=5.0)
+        assert scan.seq == k
+        if k == 1:
+            assert {"robot": "b", "seq": 0, "passage": -1, "op": "leave"} in scan.clock.claims
+        cmd.put(encode(Twist(stamp=scan.stamp, seq=k, vx=0.0, vy=0.0, va=0.0)))
+    assert "no robot 'c'" in control(client, cmd="retire", robot="c")["error"]

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from common.geometry import FOOTPRINT_HALF_LENGTH
+from common.paths import shortest_path
 from common.traffic import TrafficParams, door_passages
 from common.world import world_from_dict
-from pico.evaluation import shortest_path
 from worlds.fleet import fleet_hospital
 
 

@@ -1,0 +1,84 @@
+"""Shortest paths among walls (pure geometry): the judge's lower bounds and a fleet's costs.
+
+A disc of a given radius goes from a point to a goal segment on a visibility graph through
+points set around every wall end; the length is exact for the disc up to the ring's polygon.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+
+from common.geometry import FloatArray, point_segment_distance, segment_distances
+
+CORNER_POINTS = 8
+
+
+def _clear(p: FloatArray, targets: FloatArray, walls: FloatArray, radius: float) -> np.ndarray:
+    """Which of the straight moves from p to each target keep a disc of ``radius`` off all walls."""
+    moves = np.hstack([np.broadcast_to(p, targets.shape), targets])
+    return np.asarray(segment_distances(moves, walls).min(axis=1) >= radius - 1e-9)
+
+
+def shortest_path(
+    start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float
+) -> float:
+    """Length (m) of the shortest path for a disc of ``radius`` from ``start`` to the segment
+    ``goal``, on a visibility graph through points around every wall end; inf if none."""
+    ends = np.unique(walls.reshape(-1, 2).round(6), axis=0)
+    ring = radius / math.cos(math.pi / CORNER_POINTS) * 1.01
+    angles = np.arange(CORNER_POINTS) * 2 * math.pi / CORNER_POINTS
+    around = (ends[:, None, :] + ring * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(
+        -1, 2
+    )
+    nodes = np.vstack([start, around[point_segment_distance(around, walls).min(axis=1) >= radius]])
+    a, b = goal
+    best = math.inf
+    dist = np.full(len(nodes), math.inf)
+    dist[0] = 0.0
+    queue: list[tuple[float, int]] = [(0.0, 0)]
+    done = np.zeros(len(nodes), dtype=bool)
+    while queue:
+        d, i = heapq.heappop(queue)
+        if done[i] or d >= best:
+            continue
+        done[i] = True
+        p = nodes[i]
+        t = float(np.clip((p - a) @ (b - a) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0))
+        foot = a + t * (b - a)
+        if _clear(p, foot[None, :], walls, radius)[0]:
+            best = min(best, d + float(np.linalg.norm(foot - p)))
+        todo = np.flatnonzero(~done)
+        steps = np.linalg.norm(nodes[todo] - p, axis=1)
+        better = d + steps < dist[todo]
+        todo, steps = todo[better], steps[better]
+        reachable = _clear(p, nodes[todo], walls, radius)
+        for j, step in zip(todo[reachable], steps[reachable], strict=True):
+            dist[j] = d + step
+            heapq.heappush(queue, (d + step, int(j)))
+    return best
+
+
+def path_costs(
+    starts: list[tuple[float, float]],
+    targets: list[tuple[float, float]],
+    solid: FloatArray,
+    radius: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Shortest path lengths (m) for a disc of ``radius`` around ``solid``: from each start to
+    each target ``[start, target]``, and between the targets ``[target, target]`` (inf where
+    there is none)."""
+    points = [np.asarray(t, dtype=float) for t in targets]
+    start = np.array(
+        [
+            [shortest_path(np.asarray(s, float), (t, t), solid, radius) for t in points]
+            for s in starts
+        ]
+    ).reshape(len(starts), len(points))
+    between = np.zeros((len(points), len(points)))
+    for i, a in enumerate(points):
+        for j in range(i + 1, len(points)):
+            between[i, j] = between[j, i] = shortest_path(a, (points[j], points[j]), solid, radius)
+    return start, between
