@@ -541,6 +541,12 @@ def _add_run_mission(run: argparse.ArgumentParser) -> None:
         help="a fleet: the world's first N robots (its sim.robots), the cabinets (default: all"
         " of the world's) shared out among them (see pico world fleet)",
     )
+    run.add_argument(
+        "--kill-robot",
+        metavar="ROBOT@T",
+        help="a fleet: kill -9 every service of ROBOT at T simulated seconds (not started"
+        " again: the fleet manager gives its cabinets to the others)",
+    )
     run.add_argument("--timeout", type=float, default=300.0, help="give up after S sim seconds")
     run.add_argument("--report", type=Path, help="write the run report (JSON) here")
     run.add_argument("--trace", type=Path, help="write one CSV row per tick here")

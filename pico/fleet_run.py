@@ -30,7 +30,6 @@ import numpy as np
 from common.geometry import (
     FOOTPRINT_HALF_LENGTH,
     FOOTPRINT_HALF_WIDTH,
-    polygon_segments,
     wrap_angle,
 )
 from common.keys import Keys
@@ -44,7 +43,7 @@ from pico.progress import sayer
 from pico.stack import Stack, free_port
 from pico.stack_bench import cpu_seconds
 from pico.verdict import judge_cabinets
-from services.fleet.allocation import Allocation, Timing, allocate, makespan_lower_bound
+from services.fleet.allocation import Timing, makespan_lower_bound
 from worlds import load_world
 
 STALL_S = 45.0  # wall seconds without a tick: the run has stalled
@@ -59,6 +58,7 @@ class FleetOptions:
     world: str
     robots: int
     cabinets: Sequence[int] | None = None  # None or empty: every cabinet of the world
+    kill_robot: tuple[str, float] | None = None  # kill -9 a robot's whole stack at t (s)
     timeout: float = 300.0
     deadlock_s: float = 30.0  # s simulated without progress by any robot still at work
     seed: int | None = None
@@ -69,18 +69,14 @@ class FleetOptions:
 
 @dataclass(frozen=True)
 class FleetPlan:
-    """A fleet run checked and planned before anything starts."""
+    """A fleet run checked before anything starts, with its bounds (the fleet manager shares
+    the cabinets out once it runs)."""
 
     world: World  # with only the robots that run
     robots: list[str]
     cabinets: list[int]
-    allocation: Allocation  # routes as indices into ``cabinets``
     makespan_bound_s: float  # no fleet can finish sooner (the true world's shortest paths)
-    one_robot_bound_s: float  # nor one robot alone (the first robot, the same rule's order)
-
-    def route(self, robot: int) -> list[int]:
-        """Robot ``robot``'s cabinets (ids), in order."""
-        return [self.cabinets[i] for i in self.allocation.routes[robot]]
+    one_robot_bound_s: float  # nor one robot alone (the first robot)
 
 
 def _costs(world: World, cabinets: list[int], solid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -107,16 +103,15 @@ def plan_fleet(options: FleetOptions) -> FleetPlan:
     raw["sim"]["robots"] = raw["sim"]["robots"][: options.robots]
     world = world_from_dict(raw, str(world.source))
     cabinets = world.check_cabinets(list(options.cabinets or [c.id for c in world.cabinets]))
-    robot_side = np.vstack([world.walls, *(polygon_segments(c.polygon) for c in world.cabinets)])
-    start, between = _costs(world, cabinets, robot_side)
+    if options.kill_robot is not None and options.kill_robot[0] not in have[: options.robots]:
+        raise ValueError(f"--kill-robot: no robot '{options.kill_robot[0]}' in this run")
     timing = Timing(BEST_SPEED, VISIT_S)
-    allocation = allocate(list(range(len(cabinets))), start, between, timing)
     truth = np.vstack([world.static_segments(), *(world.doors[i] for i in world.sim.doors_closed)])
     true_start, true_between = _costs(world, cabinets, truth)
     reach = list(range(len(cabinets)))
     bound = makespan_lower_bound(reach, true_start, true_between, timing)
     alone = makespan_lower_bound(reach, true_start[:1], true_between, timing)
-    return FleetPlan(world, [r.name for r in world.sim.robots], cabinets, allocation, bound, alone)
+    return FleetPlan(world, [r.name for r in world.sim.robots], cabinets, bound, alone)
 
 
 @dataclass
@@ -157,10 +152,18 @@ class FleetRecording:
         ]
 
     def finished_at(self, robot: str) -> float | None:
-        """When (s) the robot's supervisor first said FINISHED, if it has."""
+        """When (s) the robot's supervisor said FINISHED for the last time, if that is its
+        state now (a new queue from the fleet takes it out of FINISHED again)."""
         with self.lock:
-            ticks = [seq for seq, s in self.states[robot].items() if s == "FINISHED"]
-        return min(ticks) / RATE_HZ if ticks else None
+            ticks = sorted(self.states[robot])
+            if not ticks or self.states[robot][ticks[-1]] != "FINISHED":
+                return None
+            first = ticks[-1]
+            for seq in reversed(ticks):
+                if self.states[robot][seq] != "FINISHED":
+                    break
+                first = seq
+        return first / RATE_HZ
 
     def stamp(self) -> float:
         with self.lock:
@@ -185,20 +188,23 @@ class FleetRecording:
         return max(since) if since else None
 
 
-def _flags(plan: FleetPlan, options: FleetOptions, world_file: Path) -> dict[str, list[str]]:
-    """Every process's flags: the simulator, then each robot's services (``<robot>/<name>``)."""
+def _flags(
+    plan: FleetPlan, options: FleetOptions, world_file: Path, routes: dict[str, list[int]]
+) -> dict[str, list[str]]:
+    """Every process's flags: the simulator, then each robot's services (``<robot>/<name>``),
+    each supervisor with the cabinets the fleet manager gave its robot."""
     services = mission_services("hospital")
     exact = ["--lockstep", ",".join(sorted(services))]
     seed = [] if options.seed is None else ["--seed", str(options.seed)]
     w = ["--world", str(world_file)]
     flags = {"sim": [*w, "--clock", "lockstep", "--paused", *exact, *seed]}
-    for i, robot in enumerate(plan.robots):
+    for robot in plan.robots:
         mine = [*w, "--robot", robot, *exact]
         flags[f"{robot}/localizer"] = mine
         flags[f"{robot}/mapper"] = [*w, *exact]
         flags[f"{robot}/planner"] = list(exact)
         flags[f"{robot}/controller"] = ["--mission", "hospital", *exact]
-        cabinets = ["--cabinets", *map(str, plan.route(i))]
+        cabinets = ["--cabinets", *map(str, routes[robot])]
         flags[f"{robot}/supervisor"] = ["--mission", "hospital", *mine, *cabinets]
     return flags
 
@@ -214,22 +220,30 @@ def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, An
 
 
 def _follow(
-    stack: Stack, rec: FleetRecording, robots: list[str], options: FleetOptions
+    stack: Stack, session: Any, rec: FleetRecording, robots: list[str], options: FleetOptions
 ) -> str | None:
-    """Wait until every robot's supervisor has finished (None), or why the run ended: a
+    """Wait until every robot still at work has finished (None), or why the run ended: a
     process exited, the timeout, a deadlock (no robot at work moved for ``deadlock_s``), or
-    no tick for ``STALL_S`` of wall time."""
+    no tick for ``STALL_S`` of wall time. ``kill_robot`` is carried out on the way."""
     last, quiet_since = -1.0, time.monotonic()
+    killed: list[str] = []
     while True:
-        if all(rec.finished_at(r) is not None for r in robots):
+        retired = _query(session, Keys().state("fleet")).get("retired", []) if killed else []
+        working = [r for r in robots if r not in retired]
+        if all(rec.finished_at(r) is not None for r in working) and set(killed) <= set(retired):
             return None
-        dead = stack.dead()
+        dead = [n for n in stack.dead() if n.partition("/")[0] not in killed]
         if dead:
             return f"{dead[0]} exited (log: {stack.log_path(dead[0])})"
         stamp = rec.stamp()
+        kill = options.kill_robot
+        if kill is not None and not killed and stamp >= kill[1]:
+            for name in [n for n in stack.processes if n.startswith(f"{kill[0]}/")]:
+                stack.kill(name)
+            killed.append(kill[0])
         if stamp >= options.timeout:
             return "timeout"
-        still = rec.still_since(robots)
+        still = rec.still_since(working)
         if still is not None and stamp - still >= options.deadlock_s:
             return f"deadlock: no robot at work moved for {options.deadlock_s:g} s"
         if stamp > last:
@@ -240,13 +254,16 @@ def _follow(
 
 
 def _robot_report(
-    plan: FleetPlan, index: int, rec: FleetRecording, body: dict[str, Any]
+    plan: FleetPlan, robot: str, route: list[int], rec: FleetRecording, body: dict[str, Any]
 ) -> dict[str, Any]:
-    robot = plan.robots[index]
-    route = plan.route(index)
-    judged = judge_cabinets(plan.world, route, rec.truths[robot], rec.reached[robot], {})
+    """One robot's figures: the cabinets it was given in the end, each it announced judged on
+    the truth of that tick, when it finished, and what the simulator counted."""
+    announced = [int(e.data.get("cabinet", -1)) for e in rec.reached[robot]]
+    visited = list(dict.fromkeys(announced))
+    judged = judge_cabinets(plan.world, visited, rec.truths[robot], rec.reached[robot], {})
     return {
         "name": robot,
+        "route": route,
         "cabinets": judged,
         "time_s": rec.finished_at(robot),
         "distance_m": body.get("distance_m"),
@@ -258,15 +275,26 @@ def _robot_report(
 
 
 def fleet_report(
-    plan: FleetPlan, rec: FleetRecording, sim_state: dict[str, Any], ended: str | None, wall: float
+    plan: FleetPlan,
+    rec: FleetRecording,
+    sim_state: dict[str, Any],
+    fleet_state: dict[str, Any],
+    ended: str | None,
+    wall: float,
 ) -> dict[str, Any]:
-    """The run's report: per robot, and the fleet's makespan against its lower bound."""
+    """The run's report: per robot, and the fleet's makespan (the robots still at work at
+    the end) against its lower bound. A success: every cabinet reached by some robot, on the
+    truth, and no contact of any kind."""
     bodies = {b.get("name"): b for b in sim_state.get("robots", [])}
-    robots = [_robot_report(plan, i, rec, bodies.get(r, {})) for i, r in enumerate(plan.robots)]
-    times = [r["time_s"] for r in robots]
+    routes, retired = fleet_state.get("routes", {}), list(fleet_state.get("retired", []))
+    robots = [
+        _robot_report(plan, r, list(routes.get(r, [])), rec, bodies.get(r, {})) for r in plan.robots
+    ]
+    times = [r["time_s"] for r in robots if r["name"] not in retired]
     makespan = max(times) if times and all(t is not None for t in times) else None
     contacts = sum(r["collisions"] + r["robot_contacts"] for r in robots)
-    missed = [c["id"] for r in robots for c in r["cabinets"] if not c["reached"]]
+    reached = {c["id"] for r in robots for c in r["cabinets"] if c["reached"]}
+    missed = [c for c in plan.cabinets if c not in reached]
     reason = ended or (
         f"{contacts} contact(s)"
         if contacts
@@ -285,6 +313,7 @@ def fleet_report(
         "ratio": None if makespan is None else makespan / plan.makespan_bound_s,
         "collisions": sum(r["collisions"] for r in robots),
         "robot_contacts": sum(r["robot_contacts"] for r in robots),
+        "retired": retired,
         "sim_time_s": rec.stamp(),
         "wall_time_s": wall,
         "robots": robots,
@@ -299,27 +328,32 @@ def run_fleet(options: FleetOptions) -> dict[str, Any]:
     log_dir = Path(tempfile.mkdtemp(prefix="pico-fleet-"))
     world_file = log_dir / "world.json"
     world_file.write_text(json.dumps(plan.world.raw))
-    for i, robot in enumerate(plan.robots):
-        say(f"pico run: {robot} visits {plan.route(i) or 'nothing'}")
     rec = FleetRecording()
     stack = Stack(endpoint, log_dir=log_dir)
+    keys = Keys()
     with stack:
         say(f"pico run: {plan.world.name}, {len(plan.robots)} robots, lockstep, router {endpoint}")
         stack.start_router()
-        stack.start_services(_flags(plan, options, world_file))
-        keys = Keys()
+        fleet = ["--world", str(world_file), "--robots", ",".join(plan.robots)]
+        fleet += ["--cabinets", *map(str, plan.cabinets)]
+        stack.start_service("fleet", *fleet, "--progress", str(log_dir / "fleet-progress.json"))
         with contextlib.closing(stack.session()) as session:
+            routes = _query(session, keys.state("fleet")).get("routes", {})
+            for robot in plan.robots:
+                say(f"pico run: {robot} visits {routes.get(robot) or 'nothing'}")
+            stack.start_services(_flags(plan, options, world_file, routes))
             subscribers = [s for r in plan.robots for s in rec.listen(session, keys.namespace, r)]
             started = time.monotonic()
             _query(session, keys.sim_control, pack({"cmd": "resume"}))
-            ended = _follow(stack, rec, plan.robots, options)
+            ended = _follow(stack, session, rec, plan.robots, options)
             _query(session, keys.sim_control, pack({"cmd": "pause"}))
             wall = time.monotonic() - started
             cpu = sum(process_cpu_s(p.pid) for p in stack.processes.values())
             sim_state = _query(session, keys.state("sim"))
+            fleet_state = _query(session, keys.state("fleet"))
             for subscriber in subscribers:
                 subscriber.undeclare()
-    result = fleet_report(plan, rec, sim_state, ended, wall)
+    result = fleet_report(plan, rec, sim_state, fleet_state, ended, wall)
     simulated = max(result["sim_time_s"], 1e-9)
     result["cpu_s"] = cpu
     result["cpu_per_robot"] = cpu / simulated / len(plan.robots)  # CPU-s per simulated s

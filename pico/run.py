@@ -887,9 +887,18 @@ def main_fleet(args: Any) -> int:
         if getattr(args, name, None):
             print(f"pico: {flag} is not for a fleet run (--robots)", file=sys.stderr)
             return 2
+    kill = None
+    if args.kill_robot:
+        robot, _, at = args.kill_robot.partition("@")
+        try:
+            kill = (robot, float(at))
+        except ValueError:
+            print(f"pico: --kill-robot: '{args.kill_robot}' is not ROBOT@SECONDS", file=sys.stderr)
+            return 2
     options = FleetOptions(
         world=args.world,
         robots=args.robots,
+        kill_robot=kill,
         cabinets=args.cabinets,
         timeout=args.timeout,
         seed=args.seed,
@@ -908,6 +917,9 @@ def main_run(args: Any) -> int:
     """``pico run``: exit 0 on SUCCESS, 1 on a failed run, 2 on a bad option or stack."""
     if getattr(args, "robots", None) is not None:
         return main_fleet(args)
+    if getattr(args, "kill_robot", None):
+        print("pico: --kill-robot is for a fleet run (--robots)", file=sys.stderr)
+        return 2
     options = MissionOptions(
         world=args.world,
         mission=args.mission,

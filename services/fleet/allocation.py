@@ -36,6 +36,9 @@ class Timing:
     visit_s: float = 1.0
 
 
+DEFAULT_TIMING = Timing()
+
+
 @dataclass(frozen=True)
 class Allocation:
     """Each robot's route, and the cabinets no robot can reach."""
@@ -56,7 +59,7 @@ def allocate(
     cabinets: list[int],
     start: Costs,
     between: Costs,
-    timing: Timing = Timing(),
+    timing: Timing = DEFAULT_TIMING,
     committed: tuple[Route, ...] | None = None,
 ) -> Allocation:
     """Greedy insertion of ``cabinets`` (indices into the matrices) into the routes
@@ -97,7 +100,7 @@ def _best_insertion(
 
 
 def makespan_lower_bound(
-    cabinets: list[int], start: Costs, between: Costs, timing: Timing = Timing()
+    cabinets: list[int], start: Costs, between: Costs, timing: Timing = DEFAULT_TIMING
 ) -> float:
     """Seconds no fleet can beat: the longest single visit from the nearest robot, or the
     visits' sum shared by all robots (each visit from the nearest robot or cabinet), whichever

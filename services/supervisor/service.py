@@ -21,6 +21,7 @@ from common.messages import Event, Goal, Odometry, Path, PoseEstimate, Scan, Spe
 from common.roster import MISSIONS
 from common.service import ScanService, Service, encoding_for
 from common.session import SessionOptions
+from common.store import ProgressStore
 from common.traffic import RobotTraffic, TrafficParams, door_passages
 from common.world import World
 from services.supervisor.escape import (
@@ -33,7 +34,6 @@ from services.supervisor.escape import (
 )
 from services.supervisor.faults import FaultClock
 from services.supervisor.hospital import Actions, HospitalFSM, HospitalParams, PathNews
-from services.supervisor.progress import ProgressStore
 from services.supervisor.snapshots import SnapshotFolder
 from worlds import add_robot_world_arguments, robot_world
 

@@ -1,8 +1,9 @@
-"""The hospital supervisor's progress file: what a restarted supervisor goes on from.
+"""A service's progress file: what a restarted supervisor or fleet manager goes on from.
 
-The FSM's ``progress()`` (the queue, the cabinet being announced, the visits) is written
-whenever it changes, atomically, so that a supervisor killed at any moment leaves the old
-progress or the new one, never half of one. Without a file nothing is kept.
+The progress (the supervisor's queue, the cabinet being announced, the visits; the fleet's
+routes, visits and robots gone) is written whenever it changes, atomically, so that a process
+killed at any moment leaves the old progress or the new one, never half of one. Without a file
+nothing is kept.
 """
 
 from __future__ import annotations

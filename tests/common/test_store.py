@@ -1,8 +1,8 @@
-"""The hospital supervisor's progress file (services.supervisor.progress)."""
+"""The hospital supervisor's progress file (common.store)."""
 
 import json
 
-from services.supervisor.progress import ProgressStore
+from common.store import ProgressStore
 
 
 def test_the_progress_is_written_when_it_changes_and_read_back(tmp_path):
