@@ -17,6 +17,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import tempfile
 import threading
 import time
@@ -33,14 +34,14 @@ from common.geometry import (
     wrap_angle,
 )
 from common.keys import Keys
-from common.messages import Event, MessageError, Pose, Tock, decode, pack, unpack_map
+from common.messages import Event, MessageError, Pose, Tock, decode, pack
 from common.paths import path_costs
 from common.roster import mission_services
 from common.tick import RATE_HZ
 from common.world import World, world_from_dict
 from pico.evaluation import BEST_SPEED
 from pico.progress import sayer
-from pico.stack import Stack, free_port
+from pico.stack import Stack, free_port, query
 from pico.stack_bench import cpu_seconds
 from pico.verdict import judge_cabinets
 from services.fleet.allocation import Timing, makespan_lower_bound
@@ -209,16 +210,6 @@ def _flags(
     return flags
 
 
-def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, Any]:
-    for reply in session.get(key, payload=payload, timeout=5.0):
-        if reply.ok is not None:
-            try:
-                return unpack_map(reply.ok.payload.to_bytes())
-            except MessageError:
-                return {}
-    return {}
-
-
 def _follow(
     stack: Stack, session: Any, rec: FleetRecording, robots: list[str], options: FleetOptions
 ) -> str | None:
@@ -228,7 +219,7 @@ def _follow(
     last, quiet_since = -1.0, time.monotonic()
     killed: list[str] = []
     while True:
-        retired = _query(session, Keys().state("fleet")).get("retired", []) if killed else []
+        retired = query(session, Keys().state("fleet")).get("retired", []) if killed else []
         working = [r for r in robots if r not in retired]
         if all(rec.finished_at(r) is not None for r in working) and set(killed) <= set(retired):
             return None
@@ -338,19 +329,19 @@ def run_fleet(options: FleetOptions) -> dict[str, Any]:
         fleet += ["--cabinets", *map(str, plan.cabinets)]
         stack.start_service("fleet", *fleet, "--progress", str(log_dir / "fleet-progress.json"))
         with contextlib.closing(stack.session()) as session:
-            routes = _query(session, keys.state("fleet")).get("routes", {})
+            routes = query(session, keys.state("fleet")).get("routes", {})
             for robot in plan.robots:
                 say(f"pico run: {robot} visits {routes.get(robot) or 'nothing'}")
             stack.start_services(_flags(plan, options, world_file, routes))
             subscribers = [s for r in plan.robots for s in rec.listen(session, keys.namespace, r)]
             started = time.monotonic()
-            _query(session, keys.sim_control, pack({"cmd": "resume"}))
+            query(session, keys.sim_control, pack({"cmd": "resume"}))
             ended = _follow(stack, session, rec, plan.robots, options)
-            _query(session, keys.sim_control, pack({"cmd": "pause"}))
+            query(session, keys.sim_control, pack({"cmd": "pause"}))
             wall = time.monotonic() - started
             cpu = sum(process_cpu_s(p.pid) for p in stack.processes.values())
-            sim_state = _query(session, keys.state("sim"))
-            fleet_state = _query(session, keys.state("fleet"))
+            sim_state = query(session, keys.state("sim"))
+            fleet_state = query(session, keys.state("fleet"))
             for subscriber in subscribers:
                 subscriber.undeclare()
     result = fleet_report(plan, rec, sim_state, fleet_state, ended, wall)
@@ -393,3 +384,42 @@ def _summary(result: dict[str, Any], say: Any) -> None:
         f" {result['makespan_lower_bound_s']:.1f} s ({result['robots_count']} robots;"
         f" one robot at least {result['one_robot_lower_bound_s']:.1f} s)"
     )
+
+
+# what a fleet run does not take (yet): the option and the argument it is in
+_NOT_FOR_FLEETS = (
+    ("--mission", "mission"), ("--speed", "speed"), ("--trace", "trace"),
+    ("--snapshots", "snapshots"), ("--video", "video"), ("--http", "http"),
+    ("--record", "record"), ("--foxglove", "foxglove"), ("--config", "config"),
+    ("--profile", "profile"), ("--secure", "secure"), ("--start-order", "start_order"),
+    ("--kill", "kill"),
+)  # fmt: skip
+
+
+def main_fleet(args: Any) -> int:
+    """``pico run --robots N``: exit 0 on SUCCESS, 1 on a failed run, 2 on a bad option."""
+    from pico.run import exit_code
+
+    for flag, name in _NOT_FOR_FLEETS:
+        if getattr(args, name, None):
+            print(f"pico: {flag} is not for a fleet run (--robots)", file=sys.stderr)
+            return 2
+    kill = None
+    if args.kill_robot:
+        robot, _, at = args.kill_robot.partition("@")
+        try:
+            kill = (robot, float(at))
+        except ValueError:
+            print(f"pico: --kill-robot: '{args.kill_robot}' is not ROBOT@SECONDS", file=sys.stderr)
+            return 2
+    options = FleetOptions(
+        world=args.world,
+        robots=args.robots,
+        kill_robot=kill,
+        cabinets=args.cabinets,
+        timeout=args.timeout,
+        seed=args.seed,
+        endpoint=args.endpoint,
+        report=args.report,
+    )
+    return exit_code(run_fleet, options)

@@ -57,7 +57,7 @@ from pico.profiles import profile_label, profile_path, stack_config
 from pico.progress import sayer
 from pico.recording import LiveView, Recorder, host_port, writable
 from pico.secure import run_deployment, run_endpoint
-from pico.stack import MAX_RESTARTS, Stack, StackError, free_port
+from pico.stack import MAX_RESTARTS, Stack, StackError, free_port, query
 from pico.verdict import first_tick_of, judge_cabinets, localization, tick_of, verdict_failure
 from services.supervisor.escape import State as EscapeState
 from services.supervisor.hospital import State as HospitalState
@@ -229,16 +229,6 @@ class Fault:
     scheduled: bool
 
 
-def _query(session: Any, key: str, payload: bytes | None = None) -> dict[str, Any]:
-    for reply in session.get(key, payload=payload, timeout=5.0):
-        if reply.ok is not None:
-            try:
-                return unpack_map(reply.ok.payload.to_bytes())
-            except MessageError:
-                return {}
-    return {}
-
-
 def _decoded(model: type[M], handle: Callable[[M], object]) -> Callable[[Any], None]:
     """A subscriber callback that hands on valid messages and drops the rest."""
 
@@ -328,7 +318,7 @@ def _wait_for_snapshots(session: Any, keys: Keys, count: int, timeout: float = 5
     """Let the viewer save the views of the last cabinet before the stack stops."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if int(_query(session, keys.state("viewer")).get("snapshots", 0)) >= count:
+        if int(query(session, keys.state("viewer")).get("snapshots", 0)) >= count:
             return
         time.sleep(0.1)
 
@@ -608,13 +598,13 @@ def _ask_states(session: Any, keys: Keys, rec: Recording, services: list[str]) -
 ]:  # fmt: skip
     """The simulator's state with its metrics as at the run's last tick (not at the pause),
     each service's time per scan, and the supervisor's state."""
-    sim_state = _query(session, keys.state("sim"))
-    handle_ms = {name: _query(session, keys.state(name)).get("handle_ms") for name in services}
+    sim_state = query(session, keys.state("sim"))
+    handle_ms = {name: query(session, keys.state(name)).get("handle_ms") for name in services}
     end = tick_of(rec.truths[-1].stamp) if rec.truths else 0
-    metrics = _query(session, keys.sim_control, pack({"cmd": "metrics", "at": end}))
+    metrics = query(session, keys.sim_control, pack({"cmd": "metrics", "at": end}))
     if metrics.get("ok"):
         sim_state.update({k: metrics[k] for k in _METRICS})
-    return sim_state, handle_ms, _query(session, keys.state("supervisor"))
+    return sim_state, handle_ms, query(session, keys.state("supervisor"))
 
 
 @dataclass
@@ -651,17 +641,17 @@ def _observe(watch: Watch, plan: MissionPlan, options: MissionOptions, viewer: b
     # recorder), which went out before the query on the same link: none of its messages of
     # the first tick on is missed
     for name in ["sim", *plan.services]:
-        _query(session, keys.state(name))
+        query(session, keys.state(name))
     if options.on_phase is not None:
         options.on_phase("running")
     wall_start = time.monotonic()
-    _query(session, keys.sim_control, pack({"cmd": "resume"}))
+    query(session, keys.sim_control, pack({"cmd": "resume"}))
     still = None if options.give_up_still_s is None else StandStill(options.give_up_still_s)
     success, reason, finish_t = _follow(
         watch.done(plan, options), watch.stack, rec, options.timeout, watch.say, session,
         plan.kills, watch.faults, still,
     )  # fmt: skip
-    _query(session, keys.sim_control, pack({"cmd": "pause"}))
+    query(session, keys.sim_control, pack({"cmd": "pause"}))
     if options.on_phase is not None:
         options.on_phase("ended")
     if success and plan.mission == "hospital":
@@ -673,7 +663,7 @@ def _observe(watch: Watch, plan: MissionPlan, options: MissionOptions, viewer: b
     sim_state, handle_ms, supervisor_state = _ask_states(session, keys, rec, plan.services)
     if options.soak:
         names = ["sim", *plan.services]
-        watch.soaking.finish(watch.stack, {n: _query(session, keys.state(n)) for n in names})
+        watch.soaking.finish(watch.stack, {n: query(session, keys.state(n)) for n in names})
     if viewer and options.snapshots is not None:
         _wait_for_snapshots(session, keys, len(rec.reached))
     if not sim_state:
@@ -869,53 +859,11 @@ def run_mission(options: MissionOptions) -> dict[str, Any]:
     return result
 
 
-# what a fleet run does not take (yet): the option and the argument it is in
-_NOT_FOR_FLEETS = (
-    ("--mission", "mission"), ("--speed", "speed"), ("--trace", "trace"),
-    ("--snapshots", "snapshots"), ("--video", "video"), ("--http", "http"),
-    ("--record", "record"), ("--foxglove", "foxglove"), ("--config", "config"),
-    ("--profile", "profile"), ("--secure", "secure"), ("--start-order", "start_order"),
-    ("--kill", "kill"),
-)  # fmt: skip
-
-
-def main_fleet(args: Any) -> int:
-    """``pico run --robots N``: exit 0 on SUCCESS, 1 on a failed run, 2 on a bad option."""
-    from pico.fleet_run import FleetOptions, run_fleet
-
-    for flag, name in _NOT_FOR_FLEETS:
-        if getattr(args, name, None):
-            print(f"pico: {flag} is not for a fleet run (--robots)", file=sys.stderr)
-            return 2
-    kill = None
-    if args.kill_robot:
-        robot, _, at = args.kill_robot.partition("@")
-        try:
-            kill = (robot, float(at))
-        except ValueError:
-            print(f"pico: --kill-robot: '{args.kill_robot}' is not ROBOT@SECONDS", file=sys.stderr)
-            return 2
-    options = FleetOptions(
-        world=args.world,
-        robots=args.robots,
-        kill_robot=kill,
-        cabinets=args.cabinets,
-        timeout=args.timeout,
-        seed=args.seed,
-        endpoint=args.endpoint,
-        report=args.report,
-    )
-    try:
-        result = run_fleet(options)
-    except (ValueError, StackError) as exc:
-        print(f"pico: {exc}", file=sys.stderr)
-        return 2
-    return 0 if result["success"] else 1
-
-
 def main_run(args: Any) -> int:
     """``pico run``: exit 0 on SUCCESS, 1 on a failed run, 2 on a bad option or stack."""
     if getattr(args, "robots", None) is not None:
+        from pico.fleet_run import main_fleet
+
         return main_fleet(args)
     if getattr(args, "kill_robot", None):
         print("pico: --kill-robot is for a fleet run (--robots)", file=sys.stderr)
@@ -942,8 +890,14 @@ def main_run(args: Any) -> int:
         start_order=None if args.start_order is None else args.start_order.split(","),
         kills=args.kill or (),
     )
+    return exit_code(run_mission, options)
+
+
+def exit_code(run: Callable[[Any], dict[str, Any]], options: Any) -> int:
+    """``run(options)``'s exit code: 0 on SUCCESS, 1 on a failed run, 2 on a bad option or a
+    stack that could not run (said in one line)."""
     try:
-        result = run_mission(options)
+        result = run(options)
     except (ValueError, StackError) as exc:
         print(f"pico: {exc}", file=sys.stderr)
         return 2

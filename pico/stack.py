@@ -20,6 +20,7 @@ import zenoh
 
 from common.deployment import identity_file, load_identity
 from common.keys import Keys
+from common.messages import MessageError, unpack_map
 from common.roster import OPERATOR
 from common.session import SessionOptions, open_session
 
@@ -288,3 +289,14 @@ class Stack:
                     process.kill()
                     process.wait()
         self.processes.clear()
+
+
+def query(session: Any, key: str, payload: bytes | None = None) -> dict[str, Any]:
+    """The first valid reply's map to a query on ``key`` (with ``payload``); {} if none."""
+    for reply in session.get(key, payload=payload, timeout=5.0):
+        if reply.ok is not None:
+            try:
+                return unpack_map(reply.ok.payload.to_bytes())
+            except MessageError:
+                return {}
+    return {}
