@@ -61,6 +61,44 @@ def shortest_path(
     return best
 
 
+def shortest_paths(
+    start: FloatArray, targets: FloatArray, walls: FloatArray, radius: float
+) -> FloatArray:
+    """``shortest_path`` from ``start`` to each point of ``targets`` ``(K, 2)`` at once: one
+    search, which goes on until no target can get nearer (the lengths are those of K
+    searches, to the last bit)."""
+    ends = np.unique(walls.reshape(-1, 2).round(6), axis=0)
+    ring = radius / math.cos(math.pi / CORNER_POINTS) * 1.01
+    angles = np.arange(CORNER_POINTS) * 2 * math.pi / CORNER_POINTS
+    around = (ends[:, None, :] + ring * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(
+        -1, 2
+    )
+    nodes = np.vstack([start, around[point_segment_distance(around, walls).min(axis=1) >= radius]])
+    best = np.full(len(targets), math.inf)
+    dist = np.full(len(nodes), math.inf)
+    dist[0] = 0.0
+    queue: list[tuple[float, int]] = [(0.0, 0)]
+    done = np.zeros(len(nodes), dtype=bool)
+    while queue:
+        d, i = heapq.heappop(queue)
+        if done[i] or d >= best.max():
+            continue
+        done[i] = True
+        p = nodes[i]
+        seen = _clear(p, targets, walls, radius)
+        reach = d + np.linalg.norm(targets - p, axis=1)
+        best = np.where(seen, np.minimum(best, reach), best)
+        todo = np.flatnonzero(~done)
+        steps = np.linalg.norm(nodes[todo] - p, axis=1)
+        better = d + steps < dist[todo]
+        todo, steps = todo[better], steps[better]
+        reachable = _clear(p, nodes[todo], walls, radius)
+        for j, step in zip(todo[reachable], steps[reachable], strict=True):
+            dist[j] = d + step
+            heapq.heappush(queue, (d + step, int(j)))
+    return best
+
+
 def path_costs(
     starts: list[tuple[float, float]],
     targets: list[tuple[float, float]],
@@ -70,15 +108,11 @@ def path_costs(
     """Shortest path lengths (m) for a disc of ``radius`` around ``solid``: from each start to
     each target ``[start, target]``, and between the targets ``[target, target]`` (inf where
     there is none)."""
-    points = [np.asarray(t, dtype=float) for t in targets]
-    start = np.array(
-        [
-            [shortest_path(np.asarray(s, float), (t, t), solid, radius) for t in points]
-            for s in starts
-        ]
-    ).reshape(len(starts), len(points))
+    points = np.asarray(targets, dtype=float).reshape(-1, 2)
+    start = np.array([shortest_paths(np.asarray(p, float), points, solid, radius) for p in starts])
+    start = start.reshape(len(starts), len(points))
     between = np.zeros((len(points), len(points)))
-    for i, a in enumerate(points):
-        for j in range(i + 1, len(points)):
-            between[i, j] = between[j, i] = shortest_path(a, (points[j], points[j]), solid, radius)
+    for i in range(len(points) - 1):
+        between[i, i + 1 :] = shortest_paths(points[i], points[i + 1 :], solid, radius)
+    between = np.triu(between) + np.triu(between, 1).T
     return start, between
