@@ -628,8 +628,8 @@ def _add_world(sub: Any) -> None:
         "fleet", help="a random hospital for a fleet: two rows of rooms, a cabinet each, N robots"
     )
     fleet.add_argument("--seed", type=int, default=0)
-    fleet.add_argument("--robots", type=count, default=3, help="robots, each its start area")
-    fleet.add_argument("--cabinets", type=count, default=9, help="rooms, one cabinet each")
+    fleet.add_argument("--robots", type=positive, default=3, help="robots, each its start area")
+    fleet.add_argument("--cabinets", type=positive, default=9, help="rooms, one cabinet each")
     fleet.add_argument("--out", type=Path, help="file to write (default: standard output)")
     fleet.set_defaults(func=_world_fleet)
 
