@@ -104,7 +104,9 @@ def tock_info(tock: Tock) -> TockInfo:
         if isinstance(r.get("request"), dict)
         and tock.service in CONTROLLED_BY.get(str(r.get("service")), ())
     )
-    claims = tuple(c for c in map(_claim, tock.claims) if c is not None)
+    # a fleet's robot's doorways are its supervisor's to claim
+    raw = tock.claims if tock.service == "supervisor" else []
+    claims = tuple(c for c in map(_claim, raw) if c is not None)
     return TockInfo(tock.seq, dict(tock.sent), requests, claims)
 
 

@@ -353,7 +353,8 @@ class Service(Generic[C]):
         self._clocks: dict[str, ProducerClock] = {}  # lockstep: producers' tocks, as relayed
         self._requests: list[dict[str, Any]] = []  # lockstep: this tick's control requests
         self._claims: list[dict[str, Any]] = []  # lockstep: this tick's traffic claims
-        self.clock_claims: list[dict[str, Any]] = []  # lockstep: the fleet's, due this tick
+        # lockstep: the fleet's traffic claims the clocks brought, until the service takes them
+        self.clock_claims: list[dict[str, Any]] = []
         self._control_handler: tuple[type[BaseModel], Callable[[Any], dict[str, Any]]] | None = None
         self._waiting: list[str] = []
         self.session = open_session(options)
@@ -531,7 +532,7 @@ class Service(Generic[C]):
         for request in clock.requests:
             if request.get("service") == self.name and isinstance(request.get("request"), dict):
                 self._apply_control(request["request"])
-        self.clock_claims = clock.claims
+        self.clock_claims += clock.claims
 
     def _apply_control(self, request: dict[str, Any]) -> None:
         if self._control_handler is None:

@@ -92,6 +92,7 @@ class TrafficTable:
 
     holders: dict[int, str] = field(default_factory=dict)
     waiting: dict[int, list[tuple[int, str]]] = field(default_factory=dict)
+    left: set[str] = field(default_factory=set)  # robots gone: their claims count no more
 
     def apply(self, claims: list[Claim]) -> None:
         """Take a batch of claims (every robot's of one tick: their order within the batch
@@ -100,6 +101,7 @@ class TrafficTable:
         for claim in sorted(claims, key=lambda c: (c.seq, c.robot, c.passage, c.op)):
             if claim.op == "leave":
                 self._leave(claim.robot)
+            if claim.robot in self.left:
                 continue
             queue = self.waiting.setdefault(claim.passage, [])
             if claim.op == "release":
@@ -114,7 +116,8 @@ class TrafficTable:
 
     def _leave(self, robot: str) -> None:
         """``robot`` is gone (its stack died, the fleet took its tasks): it holds nothing and
-        waits for nothing."""
+        waits for nothing, and what it claims after does not count."""
+        self.left.add(robot)
         self.holders = {p: r for p, r in self.holders.items() if r != robot}
         for queue in self.waiting.values():
             queue[:] = [(s, r) for s, r in queue if r != robot]

@@ -218,11 +218,17 @@ def _follow(
     no tick for ``STALL_S`` of wall time. ``kill_robot`` is carried out on the way."""
     last, quiet_since = -1.0, time.monotonic()
     killed: list[str] = []
+    retired: list[str] = []
     while True:
-        retired = query(session, Keys().state("fleet")).get("retired", []) if killed else []
-        working = [r for r in robots if r not in retired]
-        if all(rec.finished_at(r) is not None for r in working) and set(killed) <= set(retired):
-            return None
+        working = [r for r in robots if r not in retired and r not in killed]
+        if all(rec.finished_at(r) is not None for r in working):
+            # done only when the fleet has nothing pending: a queue it has just given out
+            # may not have reached its robot yet
+            fleet = query(session, Keys().state("fleet"))
+            retired = list(fleet.get("retired", []))
+            pending = fleet.get("pending", {})
+            if set(killed) <= set(retired) and not any(pending.get(r) for r in working):
+                return None
         dead = [n for n in stack.dead() if n.partition("/")[0] not in killed]
         if dead:
             return f"{dead[0]} exited (log: {stack.log_path(dead[0])})"

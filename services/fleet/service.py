@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ from pydantic import Field
 from common.config import StrictModel
 from common.geometry import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH, polygon_segments
 from common.keys import Keys
-from common.messages import Event, PoseEstimate, pack
+from common.messages import Event, PoseEstimate, pack, unpack_map
 from common.paths import path_costs
 from common.service import Service
 from common.session import SessionOptions
@@ -74,16 +75,16 @@ class FleetService(Service[FleetConfig]):
         saved = self.store.load()
         self.fleet = Fleet.resumed(saved) if saved is not None else self._allocate()
         self.store.save(self.fleet.progress())
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # what the callbacks store
+        self._state_lock = threading.Lock()  # the fleet's state, read by the state queryable
         self.alive: dict[str, set[str]] = {r: set() for r in robots}  # services up, by robot
         self.up_once: set[str] = set()  # robots whose supervisor has been up
         self.gone_since: dict[str, float] = {}
         self.robot_keys = {r: Keys(f"{self.keys.namespace}/{r}") for r in robots}
-        self.reached = {
-            r: self.reader(k.event("reached"), Event) for r, k in self.robot_keys.items()
-        }
+        self.arrivals: list[tuple[str, Event]] = []  # every robot's, as they came (a FIFO)
+        for robot, keys in self.robot_keys.items():
+            self.subscribe(keys.event("reached"), Event, self._arrived_callback(robot))
         self.poses = {r: self.reader(k.pose, PoseEstimate) for r, k in self.robot_keys.items()}
-        self.seen = dict.fromkeys(robots, 0)
         self._declared.append(
             self.session.liveliness().declare_subscriber(
                 f"{self.keys.namespace}/*/alive/*", self._on_token, history=True
@@ -91,10 +92,13 @@ class FleetService(Service[FleetConfig]):
         )
 
     def _start(self, robot: str) -> tuple[float, float]:
-        """Where ``robot`` starts, as its stack knows it: the middle of its start area."""
-        area = self.world.for_robot(robot).start_area
-        assert area is not None, f"robot {robot} has no start area"
-        middle = area.mean(axis=0)
+        """Where ``robot`` starts, as its stack knows it: the middle of its start area (its
+        start, when it has no area of its own)."""
+        spec = next(r for r in self.world.sim.robots if r.name == robot)
+        if spec.start_area is None:
+            (start,) = [s for s in self.world.robot_starts() if s.name == robot]
+            return start.pose[0], start.pose[1]
+        middle = np.asarray(spec.start_area, dtype=float).mean(axis=0)
         return float(middle[0]), float(middle[1])
 
     def _allocate(self) -> Fleet:
@@ -148,22 +152,29 @@ class FleetService(Service[FleetConfig]):
     def run(self) -> None:
         while not self.stopping.wait(LOOP_S):
             self.drain_readers()
+            self._take_visits()
             for robot in self.robots:
-                self._take_visits(robot)
                 if robot not in self.fleet.retired and self._gone_for_good(robot):
                     self._retire(robot)
             self.store.save(self.fleet.progress())
 
-    def _take_visits(self, robot: str) -> None:
-        reader = self.reached[robot]
-        count = reader.count
-        if count == self.seen[robot]:
-            return
-        self.seen[robot] = count
-        event = reader.get()
-        cabinet = None if event is None else event.data.get("cabinet")
-        if isinstance(cabinet, int) and cabinet not in self.fleet.done.get(robot, []):
-            self.fleet.visited(robot, cabinet)
+    def _arrived_callback(self, robot: str) -> Callable[[Event], None]:
+        def arrived(event: Event) -> None:
+            with self._lock:
+                self.arrivals.append((robot, event))
+
+        return arrived
+
+    def _take_visits(self) -> None:
+        """Each robot's cabinets announced since the last look (a repeat of an announcement,
+        from a supervisor started again, counts once)."""
+        with self._lock:
+            arrivals, self.arrivals = self.arrivals, []
+        for robot, event in arrivals:
+            cabinet = event.data.get("cabinet")
+            if isinstance(cabinet, int) and cabinet not in self.fleet.done.get(robot, []):
+                with self._state_lock:
+                    self.fleet.visited(robot, cabinet)
 
     def _gone_for_good(self, robot: str) -> bool:
         """Whether the robot's supervisor, up once, has been gone ``grace_s`` (wall)."""
@@ -176,24 +187,36 @@ class FleetService(Service[FleetConfig]):
         return time.monotonic() - since >= self.config.grace_s
 
     def _retire(self, robot: str) -> None:
-        """Tell the simulator, and give the robot's cabinets left to the others."""
+        """Give the robot's cabinets left to the others (their queues go out before the state
+        says so), then have the simulator stop waiting for it; a refused ``retire`` is asked
+        again at the next look."""
         self.logger.warning("robot %s is gone: its cabinets %s go to the others", robot,
                             self.fleet.queue(robot))  # fmt: skip
-        self.session.get(self.keys.sim_control, payload=pack({"cmd": "retire", "robot": robot}))
         working = [r for r in self.robots if r not in self.fleet.retired and r != robot]
         here = {r: self._where(r) for r in working}
         points = [self.targets[c] for c in self.cabinets]
         start = path_costs(from_points(working, self.fleet, here, self.targets), points,
                            self.solid, self.radius)[0]  # fmt: skip
-        changed = reassign(self.fleet, robot, self.cabinets, start, self.between, self.timing)
-        for other, queue in changed.items():
-            self.session.put(self.robot_keys[other].supervisor_tasks, pack(queue))
-            self.logger.info("robot %s: queue now %s", other, queue)
+        with self._state_lock:
+            changed = reassign(self.fleet, robot, self.cabinets, start, self.between, self.timing)
+            for other, queue in changed.items():
+                self.session.put(self.robot_keys[other].supervisor_tasks, pack(queue))
+                self.logger.info("robot %s: queue now %s", other, queue)
         self.store.save(self.fleet.progress())
+        self._tell_sim(robot)
+
+    def _tell_sim(self, robot: str) -> None:
+        request = pack({"cmd": "retire", "robot": robot})
+        for reply in self.session.get(self.keys.sim_control, payload=request, timeout=5.0):
+            if reply.ok is not None and unpack_map(reply.ok.payload.to_bytes()).get("ok"):
+                return
+        self.logger.warning("the simulator did not take robot %s's retirement", robot)
 
     def _where(self, robot: str) -> tuple[float, float]:
         pose = self.poses[robot].get()
         return self._start(robot) if pose is None else (pose.x, pose.y)
 
     def state(self) -> dict[str, Any]:
-        return {**super().state(), **self.fleet.progress()}
+        with self._state_lock:
+            progress = self.fleet.progress()
+        return {**super().state(), **progress}

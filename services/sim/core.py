@@ -323,8 +323,8 @@ class SimCore:
         return [self._tick(i, said) for i, said in enumerate(events)]
 
     def state(self) -> dict[str, Any]:
-        """A msgpack-ready summary for ``pico/sim/state`` (the first robot's; every robot's
-        under ``robots`` when there are several)."""
+        """A msgpack-ready summary for ``pico/sim/state`` (the first robot's; a fleet's
+        world's every robot's under ``robots``)."""
         out = {
             "world": self.world.name,
             "seq": self.seq,
@@ -335,9 +335,18 @@ class SimCore:
             "in_start_area": self.world.start_area is not None
             and point_in_polygon(self.truth[:2], self.world.start_area),
         }
-        if len(self.bodies) > 1:
-            out["robots"] = [_body_state(body) for body in self.bodies]
+        if self.world.sim.robots:
+            out["robots"] = [_body_state(body) | _contacts(body) for body in self.bodies]
         return out
+
+
+def _contacts(body: Body) -> dict[str, Any]:
+    """A fleet's robot's name and what it touched of the other robots."""
+    return {
+        "name": body.name,
+        "robot_contacts": body.robot_contacts,
+        "min_robot_clearance_m": body.min_robot_clearance,
+    }
 
 
 def _body_state(body: Body) -> dict[str, Any]:
@@ -350,12 +359,6 @@ def _body_state(body: Body) -> dict[str, Any]:
         "distance_m": body.distance,
         "teleports": body.teleports,
     }
-    if math.isfinite(body.min_robot_clearance):
-        state |= {
-            "name": body.name,
-            "robot_contacts": body.robot_contacts,
-            "min_robot_clearance_m": body.min_robot_clearance,
-        }
     return state
 
 

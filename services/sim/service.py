@@ -179,7 +179,8 @@ class SimService(Service[SimConfig]):
         every robot that became due at it (each robot is sent every claim, in one order)."""
         if self.clock == "lockstep":
             for port in self.ports:
-                self._claims += port.new_claims(ticks[0].seq)
+                claims = port.new_claims(ticks[0].seq)  # (handed out, whether relayed or not)
+                self._claims += [] if port.retired else claims
         for port, tick in zip(self.ports, ticks, strict=True):
             body = self.core.bodies[port.index]
             metrics = {

@@ -277,7 +277,12 @@ class HospitalSupervisor(SupervisorService):
         return step.waiting
 
     def _resend_goal(self) -> None:
-        """The goal again (a restarted planner or controller has not seen it), and a new plan."""
+        """The goal again (a restarted planner or controller has not seen it), and a new plan:
+        a robot waiting for a doorway its waiting point's (the next tick's traffic sends it)."""
+        if self.waiting_since is not None:
+            self.waiting_since = None  # (the wait's goal goes out again at the next tick)
+            self.request("planner", {"cmd": "replan"})
+            return
         if self.goal is not None:
             self.publish_goal(self.goal.model_copy(update={"seq": self.tick}))
             self.request("planner", {"cmd": "replan"})
@@ -306,6 +311,9 @@ class HospitalSupervisor(SupervisorService):
         return current + list(self.fsm.queue)
 
     def on_scan(self, scan: Scan, odom: Odometry | None) -> None:
+        if self.traffic is not None:  # every claim, in every tick, whatever comes after
+            self.traffic.take(self.clock_claims)
+            self.clock_claims = []
         if self._services_gone(scan.stamp):
             if scan.seq % FSM_DEBUG_EVERY == 0:
                 self._publish_fsm(scan)
@@ -328,9 +336,8 @@ class HospitalSupervisor(SupervisorService):
         """A fleet's robot: take the claims its clock brought, claim what its plan needs,
         and whether it waits for a doorway now (then its goal is the waiting point, and the
         wait is taken off the state machine's clocks; the FSM's goal goes out again after)."""
-        if self.traffic is None:
+        if self.traffic is None or self.lockstep is None:  # (at real time no claim goes out)
             return False
-        self.traffic.take(self.clock_claims)
         path = self.paths.get()
         if path is not None and self.fsm_goal is not None and path.goal_id == self.fsm_goal.id:
             self.cabinet_path = path
@@ -385,6 +392,7 @@ class HospitalSupervisor(SupervisorService):
         if act.goal is not None:
             goal_id, goal_cabinet = act.goal
             tx, ty, ta = goal_cabinet.target
+            self.cabinet_path = None  # the plan for the former goal no longer counts
             self.fsm_goal = Goal(
                 stamp=scan.stamp,
                 id=goal_id,

@@ -121,3 +121,11 @@ def test_a_robot_that_leaves_gives_up_what_it_holds_and_waits_for():
     table.apply([Claim(2, "a", 1, "acquire")])  # a holds 0 and waits for 1
     table.apply([Claim(3, "a", -1, "leave")])
     assert table.holders == {0: "b"} and not table.asked("a", 1)
+
+
+def test_what_a_robot_claims_after_it_left_does_not_count():
+    # a dead robot's last claims come in the batch of its leave, or after it
+    table = TrafficTable()
+    table.apply([Claim(5, "a", -1, "leave"), Claim(5, "a", 0, "acquire")])
+    table.apply([Claim(6, "a", 1, "acquire"), Claim(6, "b", 1, "acquire")])
+    assert table.holders == {1: "b"} and not table.asked("a", 0)

@@ -154,3 +154,8 @@ def test_a_bodys_outline_is_its_footprint():
     np.testing.assert_allclose(
         sorted(map(tuple, corners.round(12))), [(0.8, 1.9), (0.8, 2.1), (1.2, 1.9), (1.2, 2.1)]
     )
+
+
+def test_a_fleet_world_of_one_robot_lists_it_with_its_contacts():
+    (robot,) = SimCore(fleet_room([at("a", 0.0, 0.0)])).state()["robots"]
+    assert (robot["name"], robot["robot_contacts"], robot["collisions"]) == ("a", 0, 0)
