@@ -22,18 +22,27 @@ def _clear(p: FloatArray, targets: FloatArray, walls: FloatArray, radius: float)
     return np.asarray(segment_distances(moves, walls).min(axis=1) >= radius - 1e-9)
 
 
-def shortest_path(
-    start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float
-) -> float:
-    """Length (m) of the shortest path for a disc of ``radius`` from ``start`` to the segment
-    ``goal``, on a visibility graph through points around every wall end; inf if none."""
+def _nodes(start: FloatArray, walls: FloatArray, radius: float) -> FloatArray:
+    """The visibility graph's nodes: ``start``, then the points of a ring about every wall
+    end that are ``radius`` clear of every wall."""
     ends = np.unique(walls.reshape(-1, 2).round(6), axis=0)
     ring = radius / math.cos(math.pi / CORNER_POINTS) * 1.01
     angles = np.arange(CORNER_POINTS) * 2 * math.pi / CORNER_POINTS
     around = (ends[:, None, :] + ring * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(
         -1, 2
     )
-    nodes = np.vstack([start, around[point_segment_distance(around, walls).min(axis=1) >= radius]])
+    nodes: FloatArray = np.vstack(
+        [start, around[point_segment_distance(around, walls).min(axis=1) >= radius]]
+    )
+    return nodes
+
+
+def shortest_path(
+    start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float
+) -> float:
+    """Length (m) of the shortest path for a disc of ``radius`` from ``start`` to the segment
+    ``goal``, on a visibility graph through points around every wall end; inf if none."""
+    nodes = _nodes(start, walls, radius)
     a, b = goal
     best = math.inf
     dist = np.full(len(nodes), math.inf)
@@ -67,13 +76,7 @@ def shortest_paths(
     """``shortest_path`` from ``start`` to each point of ``targets`` ``(K, 2)`` at once: one
     search, which goes on until no target can get nearer (the lengths are those of K
     searches, to the last bit)."""
-    ends = np.unique(walls.reshape(-1, 2).round(6), axis=0)
-    ring = radius / math.cos(math.pi / CORNER_POINTS) * 1.01
-    angles = np.arange(CORNER_POINTS) * 2 * math.pi / CORNER_POINTS
-    around = (ends[:, None, :] + ring * np.stack([np.cos(angles), np.sin(angles)], axis=1)).reshape(
-        -1, 2
-    )
-    nodes = np.vstack([start, around[point_segment_distance(around, walls).min(axis=1) >= radius]])
+    nodes = _nodes(start, walls, radius)
     best = np.full(len(targets), math.inf)
     dist = np.full(len(nodes), math.inf)
     dist[0] = 0.0
