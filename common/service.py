@@ -354,6 +354,8 @@ class Service(Generic[C]):
         self._requests: list[dict[str, Any]] = []  # lockstep: this tick's control requests
         self._claims: list[dict[str, Any]] = []  # lockstep: this tick's traffic claims
         # lockstep: the fleet's traffic claims the clocks brought, until the service takes them
+        # (kept only by a service that takes them: a fleet robot's supervisor)
+        self.takes_claims = False
         self.clock_claims: list[dict[str, Any]] = []
         self._control_handler: tuple[type[BaseModel], Callable[[Any], dict[str, Any]]] | None = None
         self._waiting: list[str] = []
@@ -532,7 +534,8 @@ class Service(Generic[C]):
         for request in clock.requests:
             if request.get("service") == self.name and isinstance(request.get("request"), dict):
                 self._apply_control(request["request"])
-        self.clock_claims += clock.claims
+        if self.takes_claims:
+            self.clock_claims += clock.claims
 
     def _apply_control(self, request: dict[str, Any]) -> None:
         if self._control_handler is None:

@@ -36,6 +36,8 @@ from common.geometry import (
     segments_cross,
     wrap_angle,
 )
+from common.keys import DATA_KEYS
+from common.roster import SERVICES
 
 Index = Annotated[StrictInt, Field(ge=0)]
 Segment = tuple[Index, Index]
@@ -97,6 +99,11 @@ class Teleport(StrictModel):
 
 ROBOT_NAME = r"^[a-z][a-z0-9_]{0,31}$"  # a robot's name is a key segment: <ns>/<robot>/scan
 SINGLE_ROBOT = "pico"  # the name of the one robot of a world without ``sim.robots``
+# what follows the namespace in a key already (``<ns>/sim/state``, ``<ns>/alive/...``): no
+# robot may be called so, or its keys would be another's
+RESERVED_NAMES = frozenset(
+    {*SERVICES, "fleet", "alive", "lockstep", "debug", *(k.split("/")[0] for k in DATA_KEYS)}
+)
 
 
 class RobotSpec(StrictModel):
@@ -401,6 +408,8 @@ def _check_robots(sim: SimBlock, solids: list[Solid], source: str) -> None:
         where = f"sim.robots[{i}]"
         if robot.start is None and robot.start_area is None:
             raise _fail(source, where, "a robot needs a start or a start_area")
+        if robot.name in RESERVED_NAMES:
+            raise _fail(source, f"{where}.name", f"'{robot.name}' is a key of its own: not a name")
         if any(r.name == robot.name for r in sim.robots[:i]):
             raise _fail(source, f"{where}.name", f"'{robot.name}' names two robots")
         if robot.start_area is not None:

@@ -102,6 +102,8 @@ class RobotPort:
             if sample.kind == zenoh.SampleKind.PUT:
                 if name in self.seen_alive and name not in self.alive:
                     self.fresh.add(name)
+                    if name == "supervisor":  # a new one: every claim again, for its table
+                        self.claims_out = 0
                 self.alive.add(name)
                 self.seen_alive.add(name)
             else:

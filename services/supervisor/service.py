@@ -219,6 +219,7 @@ class HospitalSupervisor(SupervisorService):
                 robot, door_passages(world.doors, self.config.traffic), self.config.traffic
             )
         )
+        self.takes_claims = self.traffic is not None
         self.fsm_goal: Goal | None = None  # the state machine's goal (a wait's is not)
         self.cabinet_path: Path | None = None  # the newest plan for it
         self.waiting_since: float | None = None  # s: since when the robot waits for a doorway

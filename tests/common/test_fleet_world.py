@@ -36,6 +36,8 @@ def test_a_world_without_robots_has_one_at_its_start():
         ),
         ([at("a", 3.95, 0.0)], {}, "sim.robots[0]: the robot's footprint at (3.95, 0.0) overlaps"),
         ([{"name": "a"}], {}, "sim.robots[0]: a robot needs a start or a start_area"),
+        ([at("sim", 0.0, 0.0)], {}, "sim.robots[0].name: 'sim' is a key of its own"),
+        ([at("scan", 0.0, 0.0)], {}, "sim.robots[0].name: 'scan' is a key of its own"),
         ([at("A", 0.0, 0.0)], {}, "sim.robots[0].name: "),
         (
             [{**at("a", 2.0, 2.0), "start_area": [[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]]}],
