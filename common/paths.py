@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -37,28 +38,24 @@ def _nodes(start: FloatArray, walls: FloatArray, radius: float) -> FloatArray:
     return nodes
 
 
-def shortest_path(
-    start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float
-) -> float:
-    """Length (m) of the shortest path for a disc of ``radius`` from ``start`` to the segment
-    ``goal``, on a visibility graph through points around every wall end; inf if none."""
+def _settle(
+    start: FloatArray, walls: FloatArray, radius: float, bound: Callable[[], float]
+) -> Iterator[tuple[float, FloatArray]]:
+    """Dijkstra on the visibility graph from ``start``: each node as it is settled, with its
+    distance (m), in increasing order, until the next would be ``bound()`` or further (the
+    caller lowers the bound between two nodes, as it finds its goals)."""
     nodes = _nodes(start, walls, radius)
-    a, b = goal
-    best = math.inf
     dist = np.full(len(nodes), math.inf)
     dist[0] = 0.0
     queue: list[tuple[float, int]] = [(0.0, 0)]
     done = np.zeros(len(nodes), dtype=bool)
     while queue:
         d, i = heapq.heappop(queue)
-        if done[i] or d >= best:
+        if done[i] or d >= bound():
             continue
         done[i] = True
         p = nodes[i]
-        t = float(np.clip((p - a) @ (b - a) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0))
-        foot = a + t * (b - a)
-        if _clear(p, foot[None, :], walls, radius)[0]:
-            best = min(best, d + float(np.linalg.norm(foot - p)))
+        yield d, p
         todo = np.flatnonzero(~done)
         steps = np.linalg.norm(nodes[todo] - p, axis=1)
         better = d + steps < dist[todo]
@@ -67,7 +64,21 @@ def shortest_path(
         for j, step in zip(todo[reachable], steps[reachable], strict=True):
             dist[j] = d + step
             heapq.heappush(queue, (d + step, int(j)))
-    return best
+
+
+def shortest_path(
+    start: FloatArray, goal: tuple[FloatArray, FloatArray], walls: FloatArray, radius: float
+) -> float:
+    """Length (m) of the shortest path for a disc of ``radius`` from ``start`` to the segment
+    ``goal``, on a visibility graph through points around every wall end; inf if none."""
+    a, b = goal
+    best = [math.inf]
+    for d, p in _settle(start, walls, radius, lambda: best[0]):
+        t = float(np.clip((p - a) @ (b - a) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0))
+        foot = a + t * (b - a)
+        if _clear(p, foot[None, :], walls, radius)[0]:
+            best[0] = min(best[0], d + float(np.linalg.norm(foot - p)))
+    return best[0]
 
 
 def shortest_paths(
@@ -76,30 +87,12 @@ def shortest_paths(
     """``shortest_path`` from ``start`` to each point of ``targets`` ``(K, 2)`` at once: one
     search, which goes on until no target can get nearer (the lengths are those of K
     searches, to the last bit)."""
-    nodes = _nodes(start, walls, radius)
-    best = np.full(len(targets), math.inf)
-    dist = np.full(len(nodes), math.inf)
-    dist[0] = 0.0
-    queue: list[tuple[float, int]] = [(0.0, 0)]
-    done = np.zeros(len(nodes), dtype=bool)
-    while queue:
-        d, i = heapq.heappop(queue)
-        if done[i] or d >= best.max():
-            continue
-        done[i] = True
-        p = nodes[i]
+    best = [np.full(len(targets), math.inf)]
+    for d, p in _settle(start, walls, radius, lambda: float(best[0].max(initial=-math.inf))):
         seen = _clear(p, targets, walls, radius)
         reach = d + np.linalg.norm(targets - p, axis=1)
-        best = np.where(seen, np.minimum(best, reach), best)
-        todo = np.flatnonzero(~done)
-        steps = np.linalg.norm(nodes[todo] - p, axis=1)
-        better = d + steps < dist[todo]
-        todo, steps = todo[better], steps[better]
-        reachable = _clear(p, nodes[todo], walls, radius)
-        for j, step in zip(todo[reachable], steps[reachable], strict=True):
-            dist[j] = d + step
-            heapq.heappush(queue, (d + step, int(j)))
-    return best
+        best[0] = np.where(seen, np.minimum(best[0], reach), best[0])
+    return best[0]
 
 
 def path_costs(

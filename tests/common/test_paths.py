@@ -23,3 +23,8 @@ def test_one_search_to_several_targets_is_a_search_to_each():
     start_costs, between = path_costs([(1.0, 1.0)], [tuple(t) for t in targets], walls, 0.1)
     assert start_costs.tolist() == [want]
     assert np.allclose(between, between.T) and between[0, 1] == between[1, 0] > 0
+
+
+def test_no_targets_give_no_lengths():
+    walls = np.array([[0.0, 0.0, 1.0, 0.0]])
+    assert shortest_paths(np.array([0.5, 0.5]), np.zeros((0, 2)), walls, 0.1).shape == (0,)
