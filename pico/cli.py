@@ -89,7 +89,9 @@ def _bench_fleet(args: argparse.Namespace) -> int:
     from pico.fleet_bench import run_fleet_bench
 
     report = args.report or Path("bench-fleet.json")
-    return run_fleet_bench(args.hospitals, args.robots, args.seed, args.cabinets, report)
+    return run_fleet_bench(
+        args.hospitals, args.robots, args.seed, args.cabinets, report, kills=args.kills
+    )
 
 
 def _bench_ablation(args: argparse.Namespace) -> int:
@@ -292,6 +294,10 @@ def _add_bench_fleet(suites: Any) -> None:
     fleet.add_argument(
         "--cabinets", type=positive, default=9, help="cabinets per hospital (default 9)"
     )
+    fleet.add_argument(
+        "--kills", action="store_true",
+        help="each hospital's largest fleet once more, one robot's stack killed at a seeded moment",
+    )  # fmt: skip
     _seed_flag(fleet)
 
 

@@ -17,6 +17,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from pico.fleet_run import FleetOptions, run_fleet
 from pico.progress import Progress, sayer
 from worlds.fleet import fleet_hospital
@@ -43,13 +45,20 @@ def _row(name: str, result: dict[str, Any], one: float | None) -> str:
 
 
 def fleet_suite(
-    hospitals: int, robots: Sequence[int], seed: int, cabinets: int, quiet: bool = False
+    hospitals: int,
+    robots: Sequence[int],
+    seed: int,
+    cabinets: int,
+    quiet: bool = False,
+    kills: bool = False,
 ) -> dict[str, Any]:
-    """Run the suite; its rows, the summary line and the figures per fleet size."""
+    """Run the suite; its rows, the summary line and the figures per fleet size. With
+    ``kills``, each hospital's largest fleet runs once more with one robot's whole stack
+    killed: a seeded robot, at a seeded moment between 3 s and 70 % of that fleet's makespan."""
     say = sayer(quiet)
     most = max(robots)
     rows: list[dict[str, Any]] = []
-    progress = Progress(hospitals * len(robots))
+    progress = Progress(hospitals * (len(robots) + (kills and most > 1)))
     say(progress.blank + HEADER)
     with tempfile.TemporaryDirectory(prefix="pico-bench-fleet-") as tmp:
         for k in range(seed, seed + hospitals):
@@ -66,6 +75,20 @@ def fleet_suite(
                     one = result["makespan_s"]
                 rows.append({"hospital": world["name"], "one_robot_s": one, **result})
                 say(progress.prefix(len(rows)) + _row(world["name"], result, one))
+            span = rows[-1]["makespan_s"]
+            if kills and most > 1 and span is not None:
+                rng = np.random.default_rng(k)
+                victim = f"r{int(rng.integers(1, most + 1))}"
+                at = round(float(rng.uniform(3.0, max(3.0, 0.7 * span))), 1)
+                options = FleetOptions(
+                    world=str(path), robots=most, deadlock_s=DEADLOCK_S, timeout=400.0,
+                    quiet=True, kill_robot=(victim, at),
+                )  # fmt: skip
+                result = run_fleet(options)
+                rows.append({"hospital": world["name"], "one_robot_s": one, **result,
+                             "killed": f"{victim}@{at}"})  # fmt: skip
+                say(progress.prefix(len(rows)) + _row(world["name"], result, one)
+                    + f" killed {victim}@{at}")  # fmt: skip
     return {"rows": rows, "summary": summary(rows, robots)}
 
 
@@ -73,8 +96,9 @@ def summary(rows: list[dict[str, Any]], robots: Sequence[int]) -> dict[str, Any]
     """Per fleet size: runs that succeeded, the medians of makespan against one robot and
     against its bound; in all: contacts, deadlocks, and the 3-robot target."""
     sizes: dict[str, Any] = {}
+    killed = [r for r in rows if r.get("killed")]
     for n in robots:
-        mine = [r for r in rows if r["robots_count"] == n]
+        mine = [r for r in rows if r["robots_count"] == n and not r.get("killed")]
         vs_one = [
             r["makespan_s"] / r["one_robot_s"]
             for r in mine
@@ -95,6 +119,7 @@ def summary(rows: list[dict[str, Any]], robots: Sequence[int]) -> dict[str, Any]
         "deadlocks": sum(r["reason"].startswith("deadlock") for r in rows),
         "three_vs_one_target": TARGET_THREE,
         "three_vs_one_met": three is not None and three <= TARGET_THREE,
+        "kills": f"{sum(r['success'] for r in killed)}/{len(killed)}",
     }
 
 
@@ -109,6 +134,8 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
             f" / lower bound {bound}, {size['cpu_per_robot_median']:.3f} CPU-s per sim s a robot"
         )
     met = "met" if s["three_vs_one_met"] else "missed"
+    if s.get("kills", "0/0") != "0/0":
+        lines.append(f"  one robot killed: {s['kills']} runs visited every cabinet")
     lines.append(
         f"summary: {s['collisions']} wall and {s['robot_contacts']} robot contacts,"
         f" {s['deadlocks']} deadlocks; 3 robots / one robot:"
@@ -118,13 +145,18 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
 
 
 def run_fleet_bench(
-    hospitals: int, robots: Sequence[int], seed: int, cabinets: int, report: Path
+    hospitals: int,
+    robots: Sequence[int],
+    seed: int,
+    cabinets: int,
+    report: Path,
+    kills: bool = False,
 ) -> int:
     """``pico bench fleet``: the table, the summary, the figures in ``report``; exit 1 when a
     run failed (a contact, a deadlock, a cabinet not reached), else 0."""
     say = sayer(False)
     say(f"pico bench fleet: {hospitals} hospitals of {cabinets} cabinets, robots {list(robots)}")
-    result = fleet_suite(hospitals, robots, seed, cabinets)
+    result = fleet_suite(hospitals, robots, seed, cabinets, kills=kills)
     for line in summary_lines(result):
         say(line)
     report.write_text(json.dumps(result, indent=2) + "\n")

@@ -40,3 +40,15 @@ def test_a_deadlock_and_contacts_are_counted_and_a_failed_run_has_no_ratio():
         "ok": "0/1", "vs_one_median": None, "vs_bound_median": None, "cpu_per_robot_median": 0.4,
     }  # fmt: skip
     assert not got["three_vs_one_met"]
+
+
+def test_a_run_with_a_robot_killed_counts_apart_from_its_fleet_size():
+    rows = [
+        row(3, 40.0, 100.0, 1.5),
+        {**row(3, 60.0, 100.0, 2.4), "killed": "r2@12.5"},
+        {**row(3, None, 100.0, None, ok=False, reason="timeout"), "killed": "r1@4.0"},
+    ]
+    got = summary(rows, [3])
+    assert got["sizes"]["3"]["ok"] == "1/1" and got["sizes"]["3"]["vs_one_median"] == 0.4
+    assert got["kills"] == "1/2"
+    assert "one robot killed: 1/2" in summary_lines({"summary": got})[-2]
